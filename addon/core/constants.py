@@ -1,0 +1,59 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Numbers shared by the Python core and the OSL shader.
+
+This module is the single source of truth: ``osl_header()`` renders it as
+``osl/ewa_constants.h`` (written by ``python -m ewa_texture_filter gen-osl-header``
+and checked by the tests), so no number is typed twice.
+"""
+
+#: Gaussian pixel model: sigma in screen pixels. 0.5 px equals Cycles' Gaussian
+#: pixel filter of width 2.0 (Cycles uses sigma = width / 4), see docs/math.md.
+DEFAULT_SIGMA_PX = 0.5
+#: Where the Gaussian is cut off, in sigmas (docs/math.md, "Cut-off").
+DEFAULT_CUTOFF_SIGMAS = 3.0
+#: Entries of the default 1D radial weight table (indexed by r squared).
+DEFAULT_TABLE_SIZE = 256
+#: Anisotropy above this is clamped by widening the minor axis (blur, never alias).
+DEFAULT_MAX_ANISOTROPY = 16.0
+#: The level is the finest one on which the kernel's minor sigma spans at least
+#: this many texels, so that texel-centre weights sample the kernel finely enough.
+DEFAULT_MIN_MINOR_SIGMA_TEXELS = 1.0
+#: Kernels finer than a level-0 texel get cell weights from at most this many
+#: sub-samples per axis per texel; finer still, the minor axis is widened.
+MAX_SUBSAMPLES = 4
+#: Texels one lookup may weight, at the most; coarser levels are used beyond it.
+DEFAULT_TEXEL_BUDGET = 1024
+#: Largest footprint axis honoured, in level-0 texels per pixel; beyond this
+#: every texture is covered many times over and the coarsest level answers.
+MAX_AXIS_TEXELS = 1.0e8
+#: Smallest footprint axis honoured, in level-0 texels per pixel.
+MIN_AXIS_TEXELS = 1.0e-8
+#: Version of the EXR files this project writes (weight maps and mip atlases).
+FORMAT_VERSION = 1
+#: Texels of wrapped border around each level in the mip atlas, so that a
+#: bilinear fetch anywhere in [-0.5, size + 0.5] reads correct neighbours.
+ATLAS_GUTTER = 2
+
+
+def shared_constants():
+    """The constants above as a name -> value mapping (the OSL header's content)."""
+    return {
+        name: value
+        for name, value in globals().items()
+        if name.isupper() and isinstance(value, (int, float))
+    }
+
+
+def osl_header():
+    """Text of ``osl/ewa_constants.h``, generated from this module."""
+    lines = [
+        "// SPDX-License-Identifier: GPL-3.0-or-later",
+        "// Generated from addon/core/constants.py by",
+        "// `python -m ewa_texture_filter gen-osl-header`: do not edit by hand.",
+        "#pragma once",
+        "",
+    ]
+    for name, value in shared_constants().items():
+        literal = repr(float(value)) if isinstance(value, float) else str(value)
+        lines.append(f"#define EWA_{name} {literal}")
+    return "\n".join(lines) + "\n"

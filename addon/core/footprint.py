@@ -1,0 +1,306 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Footprint math: from a screen-space Jacobian to what one filtered lookup does.
+
+Everything is vectorised over N lookups and written so the OSL shader can follow
+it line by line in float32: scaled closed-form 2x2 SVD, no division by det J,
+no squares of unscaled entries. Equations are numbered as in docs/math.md.
+
+Conventions: texel coordinates p = (x, y) = (u W, (1 - v) H); texel (i, j) has
+its centre at (i + 0.5, j + 0.5). A Jacobian J (..., 2, 2) holds dp/dx in column
+0 and dp/dy in column 1, in level-0 texels per screen pixel (eq. 1).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import constants
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """The knobs of one lookup; defaults come from ``constants`` (shared with OSL)."""
+
+    max_anisotropy: float = constants.DEFAULT_MAX_ANISOTROPY
+    min_minor_sigma_texels: float = constants.DEFAULT_MIN_MINOR_SIGMA_TEXELS
+    texel_budget: int = constants.DEFAULT_TEXEL_BUDGET
+    max_subsamples: int = constants.MAX_SUBSAMPLES
+
+    def __post_init__(self):
+        if not (math.isfinite(self.max_anisotropy) and self.max_anisotropy >= 1.0):
+            raise ValueError(f"max_anisotropy must be >= 1, got {self.max_anisotropy!r}")
+        if not (math.isfinite(self.min_minor_sigma_texels) and self.min_minor_sigma_texels > 0):
+            raise ValueError("min_minor_sigma_texels must be positive, "
+                             f"got {self.min_minor_sigma_texels!r}")
+        if not (isinstance(self.texel_budget, int) and self.texel_budget >= 4):
+            raise ValueError(f"texel_budget must be an integer >= 4, got {self.texel_budget!r}")
+        if not (isinstance(self.max_subsamples, int) and self.max_subsamples >= 1):
+            raise ValueError(f"max_subsamples must be a positive integer, got {self.max_subsamples!r}")
+
+
+def conic(J):
+    """Heckbert's conic (eq. 2): A U^2 + B U V + C V^2 = F bounds the unit-pixel ellipse.
+
+    F = (Ux Vy - Uy Vx)^2 = det(J)^2 (the paper prints a '+': erratum 1).
+    """
+    J = np.asarray(J, dtype=np.float64)
+    ux, uy, vx, vy = J[..., 0, 0], J[..., 0, 1], J[..., 1, 0], J[..., 1, 1]
+    a = vx * vx + vy * vy
+    b = -2.0 * (ux * vx + uy * vy)
+    c = ux * ux + uy * uy
+    f = (ux * vy - uy * vx) ** 2
+    return a, b, c, f
+
+
+def sanitize(J):
+    """Replace what no footprint can use (eq. 7): NaN -> 0 (point lookup), +-Inf -> huge.
+
+    NaN derivatives mean "unknown": the honest answer is the texel under the
+    centre. Infinite ones mean "everything": the coarsest level answers.
+    """
+    J = np.array(J, dtype=np.float64, copy=True)
+    J[np.isnan(J)] = 0.0
+    np.clip(J, -constants.MAX_AXIS_TEXELS, constants.MAX_AXIS_TEXELS, out=J)
+    return J
+
+
+def svd2(J):
+    """Closed-form SVD of 2x2 matrices: J = R(phi) diag(s1, s2) R(theta), s1 >= |s2|.
+
+    Entries are scaled by their largest magnitude first, so no intermediate
+    square overflows or vanishes in float32 (eq. 8). Returns s1 >= 0, s2 signed
+    (negative for mirrored UVs), phi (angle of the major axis in texel space)
+    and theta.
+    """
+    J = np.asarray(J, dtype=np.float64)
+    scale = np.max(np.abs(J.reshape(J.shape[:-2] + (4,))), axis=-1)
+    safe = np.where(scale > 0.0, scale, 1.0)
+    m = J / safe[..., None, None]
+    e = 0.5 * (m[..., 0, 0] + m[..., 1, 1])
+    f = 0.5 * (m[..., 0, 0] - m[..., 1, 1])
+    g = 0.5 * (m[..., 1, 0] + m[..., 0, 1])
+    h = 0.5 * (m[..., 1, 0] - m[..., 0, 1])
+    q = np.hypot(e, h)
+    r = np.hypot(f, g)
+    a1 = np.arctan2(g, f)
+    a2 = np.arctan2(h, e)
+    s1 = (q + r) * scale
+    s2 = (q - r) * scale
+    return s1, s2, 0.5 * (a2 + a1), 0.5 * (a2 - a1)
+
+
+def compose(s1, s2, phi, theta):
+    """Inverse of ``svd2``: R(phi) diag(s1, s2) R(theta)."""
+    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    out = np.empty(np.shape(s1) + (2, 2))
+    out[..., 0, 0] = cp * s1 * ct - sp * s2 * st
+    out[..., 0, 1] = -cp * s1 * st - sp * s2 * ct
+    out[..., 1, 0] = sp * s1 * ct + cp * s2 * st
+    out[..., 1, 1] = -sp * s1 * st + cp * s2 * ct
+    return out
+
+
+def level_sizes(width, height):
+    """Sizes of all mip levels, level 0 first, down to 1 x 1 (ceil halving)."""
+    if width < 1 or height < 1:
+        raise ValueError(f"texture size must be at least 1 x 1, got {width} x {height}")
+    sizes = [(int(width), int(height))]
+    while sizes[-1] != (1, 1):
+        w, h = sizes[-1]
+        sizes.append(((w + 1) // 2, (h + 1) // 2))
+    return sizes
+
+
+@dataclass
+class Plan:
+    """Everything one batch of lookups needs; arrays of length N (matrices N x 2 x 2).
+
+    ``to_kernel`` maps a texel offset (level-0 texels) to normalised kernel
+    coordinates; ``support`` is the matrix P = E E^T of the support ellipse in
+    level-L texel units (eq. 12), whose rows give the exact texel spans.
+    """
+
+    level: np.ndarray
+    subsamples: np.ndarray
+    major: np.ndarray
+    minor: np.ndarray
+    anisotropy: np.ndarray
+    clamped: np.ndarray
+    to_kernel: np.ndarray
+    support: np.ndarray
+    texel_scale: np.ndarray
+    texel_bound: np.ndarray
+    coarsest: np.ndarray
+
+
+def plan(J, kernel, width, height, settings=FilterSettings()):
+    """Level, clamps, compensated kernel matrix and support ellipse for each lookup.
+
+    Steps (docs/math.md, "From the Jacobian to a lookup"): SVD (eq. 8); clamp the
+    axes to [MIN_AXIS, MAX_AXIS] and the anisotropy by widening the minor axis
+    (eq. 9); the level from the minor sigma (eq. 10) and the texel budget
+    (eq. 13); variance compensation for the box reconstruction (eq. 11), or
+    sub-sampled cell weights when the kernel is finer than a level-0 texel.
+    """
+    J = sanitize(J)
+    sizes = np.array(level_sizes(width, height), dtype=np.float64)
+    top = len(sizes) - 1
+    s1, s2, phi, theta = svd2(J)
+    sign = np.where(s2 < 0.0, -1.0, 1.0)
+    major = np.clip(s1, constants.MIN_AXIS_TEXELS, constants.MAX_AXIS_TEXELS)
+    raw_minor = np.abs(s2)
+    minor = np.clip(np.maximum(raw_minor, major / settings.max_anisotropy),
+                    constants.MIN_AXIS_TEXELS, major)
+    clamped = minor > raw_minor * (1.0 + 1e-12)
+
+    sigma_k = math.sqrt(kernel.second_moment_px2())
+    minor_sigma = minor * sigma_k
+    s_min = settings.min_minor_sigma_texels
+    with np.errstate(divide="ignore"):
+        level = np.floor(np.log2(np.maximum(minor_sigma / s_min, 1e-300)))
+    level = np.clip(level, 0, top).astype(np.int64)
+
+    reach_px = kernel.radius_px * kernel.reach
+
+    def bound(lv, maj, mnr, grow):
+        scale_u = width / sizes[lv, 0]
+        scale_v = height / sizes[lv, 1]
+        e = compose(maj * reach_px + grow, mnr * reach_px + grow, phi, theta)
+        e[..., 0, :] /= scale_u[..., None]
+        e[..., 1, :] /= scale_v[..., None]
+        p = e @ np.swapaxes(e, -1, -2)
+        return _lattice_bound(p), p, np.stack([scale_u, scale_v], axis=-1)
+
+    def is_fine(lv):
+        return (lv == 0) & (minor_sigma < s_min)
+
+    for _ in range(top + 1):
+        count, _, _ = bound(level, major, minor, np.where(is_fine(level), math.sqrt(0.5), 0.0))
+        over = (count > settings.texel_budget) & (level < top)
+        if not over.any():
+            break
+        level = level + over
+
+    fine = is_fine(level)
+    subsamples = np.where(
+        fine, np.minimum(settings.max_subsamples, np.ceil(s_min / np.maximum(minor_sigma, 1e-300))),
+        1).astype(np.int64)
+    floor_minor = s_min / settings.max_subsamples / sigma_k
+    minor = np.where(fine, np.minimum(np.maximum(minor, floor_minor), major), minor)
+    clamped = clamped | (fine & (minor > raw_minor * (1.0 + 1e-12)))
+
+    scale_u = width / sizes[level, 0]
+    scale_v = height / sizes[level, 1]
+    box_var = np.where(fine, 0.0, scale_u * scale_v / 12.0) / sigma_k**2
+    major_w = np.sqrt(np.maximum(major**2 - box_var, (0.5 * major) ** 2))
+    minor_w = np.sqrt(np.maximum(minor**2 - box_var, (0.5 * minor) ** 2))
+    jw = compose(major_w, sign * minor_w, phi, theta)
+    to_kernel = _inverse2(jw) / kernel.radius_px
+
+    grow = np.where(fine, math.sqrt(0.5), 0.0)
+    count, support, texel_scale = bound(level, major_w, minor_w, grow)
+    coarsest = (level == top) & (count > settings.texel_budget)
+    return Plan(level=level, subsamples=subsamples, major=major, minor=minor,
+                anisotropy=major / minor, clamped=clamped, to_kernel=to_kernel,
+                support=support, texel_scale=texel_scale, texel_bound=count,
+                coarsest=coarsest)
+
+
+def _inverse2(m):
+    det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
+    inv = np.empty_like(m)
+    inv[..., 0, 0] = m[..., 1, 1] / det
+    inv[..., 0, 1] = -m[..., 0, 1] / det
+    inv[..., 1, 0] = -m[..., 1, 0] / det
+    inv[..., 1, 1] = m[..., 0, 0] / det
+    return inv
+
+
+def _lattice_bound(p):
+    """Upper bound on texel centres inside the ellipse d^T P^-1 d <= 1 (eq. 13).
+
+    Nosarzewska: a convex set of area A and perimeter L holds at most
+    A + L/2 + 1 lattice points; the perimeter is bounded by pi sqrt(2(a^2+b^2)).
+    """
+    tr = p[..., 0, 0] + p[..., 1, 1]
+    det = np.maximum(p[..., 0, 0] * p[..., 1, 1] - p[..., 0, 1] ** 2, 0.0)
+    area = math.pi * np.sqrt(det)
+    perimeter = math.pi * np.sqrt(2.0 * np.maximum(tr, 0.0))
+    return area + 0.5 * perimeter + 1.0
+
+
+def row_spans(center, support):
+    """Exact texel rows and column ranges of an ellipse (eq. 12), one footprint.
+
+    ``center`` is in level texel coordinates, ``support`` the ellipse matrix
+    P = [[p, r], [r, t]]: row y holds x in (r/t) y +- sqrt((p - r^2/t)(1 - y^2/t)).
+    Returns arrays (rows, first, last) of texel indices (inclusive; may be
+    outside the level, wrapping is the caller's).
+    """
+    p, r, t = support[0, 0], support[0, 1], support[1, 1]
+    cx, cy = center
+    t_safe = max(t, 1e-300)
+    half_y = math.sqrt(max(t, 0.0))
+    j0 = math.ceil(cy - half_y - 0.5)
+    j1 = math.floor(cy + half_y - 0.5)
+    rows = np.arange(j0, j1 + 1)
+    dy = rows + 0.5 - cy
+    shift = r / t_safe * dy
+    width = np.sqrt(np.maximum(p - r * r / t_safe, 0.0) * np.maximum(1.0 - dy * dy / t_safe, 0.0))
+    first = np.ceil(cx + shift - width - 0.5).astype(np.int64)
+    last = np.floor(cx + shift + width - 0.5).astype(np.int64)
+    return rows, first, last
+
+
+def texel_count(center, support):
+    """Number of texel centres inside one footprint's support ellipse."""
+    _, first, last = row_spans(center, support)
+    return int(np.maximum(last - first + 1, 0).sum())
+
+
+def screen_jacobian(P, dPdx, dPdy, duvdx, duvdy, world_to_raster, texture_size):
+    """True screen-space Jacobian from Cycles' compact differentials (eq. 14).
+
+    Cycles hands OSL two orthogonal tangent vectors ``dPdx``, ``dPdy`` of the
+    ray-cone radius (not the screen axes) and the UV change along them. Their
+    raster images D = d(raster)/d(t1, t2), obtained by central differences of
+    the projective world -> raster map, give d(uv)/d(raster) = G D^-1. The
+    result is converted to texels (x = u W, y = (1 - v) H).
+    Shapes: P, dPdx, dPdy (..., 3); duvdx, duvdy (..., 2); world_to_raster 4x4.
+    """
+    P, dPdx, dPdy = (np.asarray(a, dtype=np.float64) for a in (P, dPdx, dPdy))
+    M = np.asarray(world_to_raster, dtype=np.float64)
+
+    def project(points):
+        homog = points @ M[:3, :3].T + M[:3, 3]
+        return homog[..., :2] / homog[..., 2:3]
+
+    d1 = 0.5 * (project(P + dPdx) - project(P - dPdx))
+    d2 = 0.5 * (project(P + dPdy) - project(P - dPdy))
+    D = np.stack([d1, d2], axis=-1)
+    G = np.stack([np.asarray(duvdx, dtype=np.float64), np.asarray(duvdy, dtype=np.float64)],
+                 axis=-1)
+    J_uv = G @ _inverse2(D)
+    width, height = texture_size
+    to_texels = np.array([[width, 0.0], [0.0, -height]])
+    return to_texels @ J_uv
+
+
+def projective_jacobian(P, dPdx, dPdy, duvdx, duvdy, world_to_raster, texture_size):
+    """``screen_jacobian`` with the analytic derivative of the projection (a test oracle)."""
+    P, dPdx, dPdy = (np.asarray(a, dtype=np.float64) for a in (P, dPdx, dPdy))
+    M = np.asarray(world_to_raster, dtype=np.float64)
+    homog = P @ M[:3, :3].T + M[:3, 3]
+    w = homog[..., 2:3]
+    raster = homog[..., :2] / w
+
+    def derivative(direction):
+        dh = direction @ M[:3, :3].T
+        return (dh[..., :2] - raster * dh[..., 2:3]) / w
+
+    D = np.stack([derivative(dPdx), derivative(dPdy)], axis=-1)
+    G = np.stack([np.asarray(duvdx, dtype=np.float64), np.asarray(duvdy, dtype=np.float64)],
+                 axis=-1)
+    width, height = texture_size
+    return np.array([[width, 0.0], [0.0, -height]]) @ (G @ _inverse2(D))

@@ -1,0 +1,181 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The NumPy EWA filter that the OSL shader is tested against.
+
+``mirror_filter`` does what the shader does, lookup by lookup: the plan from
+``footprint.plan`` (level, clamps, compensation), the exact texel row spans of the
+support ellipse, weights at texel centres (or sub-sampled over texel cells when
+the kernel is finer than a texel), wrapping done on texel indices, and a
+normalised weighted sum. ``exact_filter`` (from ``exact``) is the ground truth it
+is measured against: the footprint integral of the box-reconstructed level-0
+texture under the untruncated Gaussian pixel.
+"""
+
+import numpy as np
+
+from . import footprint
+
+WRAPS = ("repeat", "extend", "clip", "mirror")
+#: Footprint-texel pairs evaluated at once; bounds memory at a few hundred MB.
+_CHUNK_PAIRS = 2_000_000
+
+
+def wrap_index(index, size, wrap):
+    """Texel index after wrapping; -1 marks a CLIP texel outside (its value is 0)."""
+    if wrap == "repeat":
+        return np.mod(index, size)
+    if wrap == "extend":
+        return np.clip(index, 0, size - 1)
+    if wrap == "clip":
+        return np.where((index >= 0) & (index < size), index, -1)
+    if wrap == "mirror":
+        m = np.mod(index, 2 * size)
+        return np.where(m < size, m, 2 * size - 1 - m)
+    raise ValueError(f"unknown wrap mode {wrap!r}; choose one of {', '.join(WRAPS)}")
+
+
+class Pyramid:
+    """Mip levels flattened into one array, for gathers across levels at once."""
+
+    def __init__(self, levels):
+        if not levels:
+            raise ValueError("a pyramid needs at least one level")
+        channels = levels[0].shape[2]
+        sizes = footprint.level_sizes(levels[0].shape[1], levels[0].shape[0])
+        if len(levels) != len(sizes):
+            raise ValueError(f"expected {len(sizes)} levels for a {sizes[0][0]} x {sizes[0][1]} "
+                             f"texture, got {len(levels)}")
+        for level, (w, h) in zip(levels, sizes):
+            if level.shape != (h, w, channels):
+                raise ValueError(f"level of shape {level.shape} where {(h, w, channels)} belongs")
+        self.width, self.height, self.channels = sizes[0][0], sizes[0][1], channels
+        self.sizes = np.array(sizes, dtype=np.int64)
+        flat = [np.asarray(level, dtype=np.float64).reshape(-1, channels) for level in levels]
+        self.offsets = np.cumsum([0] + [f.shape[0] for f in flat])[:-1]
+        self.texels = np.concatenate(flat + [np.zeros((1, channels))])
+        self.zero = self.texels.shape[0] - 1
+
+    def gather(self, level, i, j, wrap):
+        """Texel values at integer indices of ``level`` (arrays), wrapped."""
+        w, h = self.sizes[level, 0], self.sizes[level, 1]
+        iw, jw = wrap_index(i, w, wrap), wrap_index(j, h, wrap)
+        flat = np.where((iw < 0) | (jw < 0), self.zero, self.offsets[level] + jw * w + iw)
+        return self.texels[flat]
+
+
+def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
+                  settings=footprint.FilterSettings(), interp="linear", return_stats=False):
+    """Filter N lookups exactly as the shader does; returns (N, C) float64.
+
+    ``levels``: mip levels (``mip.build_levels`` or read back from an atlas);
+    ``t0`` (N, 2) texel coordinates; ``J`` (N, 2, 2) texels per pixel;
+    ``weights``: a ``WeightMap`` or None for analytic kernel evaluation.
+    With ``return_stats`` also returns a dict of per-lookup level, texel count and
+    anisotropy (the shader's debug outputs).
+    """
+    if wrap not in WRAPS:
+        raise ValueError(f"unknown wrap mode {wrap!r}; choose one of {', '.join(WRAPS)}")
+    pyramid = levels if isinstance(levels, Pyramid) else Pyramid(levels)
+    t0 = np.asarray(t0, dtype=np.float64).reshape(-1, 2)
+    J = np.asarray(J, dtype=np.float64).reshape(-1, 2, 2)
+    if t0.shape[0] != J.shape[0]:
+        raise ValueError(f"{t0.shape[0]} centres but {J.shape[0]} Jacobians")
+    t0 = np.where(np.isfinite(t0), t0, 0.0)
+    plan = footprint.plan(J, kernel, pyramid.width, pyramid.height, settings)
+    weigh = kernel.evaluate if weights is None else (lambda x, y: weights.lookup(x, y, interp))
+
+    n = t0.shape[0]
+    out = np.zeros((n, pyramid.channels))
+    counts = np.zeros(n, dtype=np.int64)
+    center = t0 / plan.texel_scale
+
+    spans = [_spans(center, plan.support, k) for k in range(n)]
+    per_lookup = np.array([s[3] * plan.subsamples[k] ** 2 for k, s in enumerate(spans)])
+    start = 0
+    while start < n:
+        stop = start + 1
+        total = per_lookup[start]
+        while stop < n and total + per_lookup[stop] <= _CHUNK_PAIRS:
+            total += per_lookup[stop]
+            stop += 1
+        chunk = range(start, stop)
+        _accumulate(chunk, spans, plan, t0, pyramid, wrap, weigh, out, counts)
+        _fill_untouched(chunk, spans, plan, t0, pyramid, wrap, out, counts)
+        start = stop
+
+    coarse = plan.coarsest
+    if coarse.any():
+        top = len(pyramid.sizes) - 1
+        cells = np.floor(center[coarse]).astype(np.int64)
+        out[coarse] = pyramid.gather(np.full(coarse.sum(), top), cells[:, 0], cells[:, 1], wrap)
+        counts[coarse] = 1
+    if return_stats:
+        return out, {"level": plan.level, "texels": counts, "anisotropy": plan.anisotropy,
+                     "subsamples": plan.subsamples, "coarsest": coarse}
+    return out
+
+
+def _spans(center, support, k):
+    rows, first, last = footprint.row_spans(center[k], support[k])
+    lengths = np.maximum(last - first + 1, 0)
+    return rows, first, lengths, int(lengths.sum())
+
+
+def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts):
+    """Weighted sums for a chunk of lookups, all texel pairs at once."""
+    owner, col, row = [], [], []
+    for k in indices:
+        if plan.coarsest[k]:
+            continue
+        rows, first, lengths, total = spans[k]
+        if total == 0:
+            continue
+        r = np.repeat(rows, lengths)
+        starts = np.repeat(first - np.cumsum(lengths) + lengths, lengths)
+        c = starts + np.arange(total)
+        owner.append(np.full(total, k))
+        col.append(c)
+        row.append(r)
+    if not owner:
+        return
+    owner = np.concatenate(owner)
+    col = np.concatenate(col)
+    row = np.concatenate(row)
+    level = plan.level[owner]
+    values = pyramid.gather(level, col, row, wrap)
+    scale = plan.texel_scale[owner]
+    m = plan.subsamples[owner]
+    weight = np.zeros(owner.shape[0])
+    for sub in np.unique(m):
+        sel = m == sub
+        offsets = (np.arange(sub) + 0.5) / sub
+        ox, oy = np.meshgrid(offsets, offsets, indexing="xy")
+        px = (col[sel, None] + ox.ravel()[None, :]) * scale[sel, 0, None] - t0[owner[sel], 0, None]
+        py = (row[sel, None] + oy.ravel()[None, :]) * scale[sel, 1, None] - t0[owner[sel], 1, None]
+        tk = plan.to_kernel[owner[sel]]
+        x = tk[:, 0, 0, None] * px + tk[:, 0, 1, None] * py
+        y = tk[:, 1, 0, None] * px + tk[:, 1, 1, None] * py
+        weight[sel] = weigh(x, y).mean(axis=1)
+    n = out.shape[0]
+    total_w = np.bincount(owner, weights=weight, minlength=n)
+    for ch in range(out.shape[1]):
+        out[:, ch] += np.bincount(owner, weights=weight * values[:, ch], minlength=n)
+    counts += np.bincount(owner, minlength=n)
+    touched = np.unique(owner)
+    good = touched[total_w[touched] != 0.0]
+    out[good] /= total_w[good, None]
+    empty = touched[total_w[touched] == 0.0]
+    if empty.size:
+        center = t0[empty] / plan.texel_scale[empty]
+        cells = np.floor(center).astype(np.int64)
+        out[empty] = pyramid.gather(plan.level[empty], cells[:, 0], cells[:, 1], wrap)
+
+
+def _fill_untouched(indices, spans, plan, t0, pyramid, wrap, out, counts):
+    """Lookups whose ellipse holds no texel centre read the texel under the centre."""
+    lonely = np.array([k for k in indices if spans[k][3] == 0 and not plan.coarsest[k]],
+                      dtype=np.int64)
+    if lonely.size:
+        center = t0[lonely] / plan.texel_scale[lonely]
+        cells = np.floor(center).astype(np.int64)
+        out[lonely] = pyramid.gather(plan.level[lonely], cells[:, 0], cells[:, 1], wrap)
+        counts[lonely] = 1
