@@ -37,7 +37,7 @@ def content_hash(array):
     array = np.ascontiguousarray(array)
     digest = hashlib.sha256()
     digest.update(repr((array.shape, array.dtype.str)).encode())
-    digest.update(array.tobytes())
+    digest.update(memoryview(array).cast("B"))
     return digest.hexdigest()
 
 

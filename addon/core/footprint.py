@@ -140,7 +140,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     Steps (docs/math.md, "From the Jacobian to a lookup"): SVD (eq. 8); clamp the
     axes to [MIN_AXIS, MAX_AXIS] and the anisotropy by widening the minor axis
     (eq. 9); the level from the minor sigma (eq. 10) and the texel budget
-    (eq. 13); variance compensation for the box reconstruction (eq. 11), or
+    (eq. 13); Sheppard's correction for the box reconstruction (eq. 11), or
     sub-sampled cell weights when the kernel is finer than a level-0 texel.
     """
     J = sanitize(J)
@@ -172,33 +172,35 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
         p = e @ np.swapaxes(e, -1, -2)
         return _lattice_bound(p), p, np.stack([scale_u, scale_v], axis=-1)
 
-    def is_fine(lv):
-        return (lv == 0) & (minor_sigma < s_min)
+    floor_minor = s_min / settings.max_subsamples / sigma_k
+
+    def weighted_axes(lv):
+        """Axes the weights use on level ``lv``: sub-sampled cells below s_min on
+        level 0 (minor floored, support grown by half a cell diagonal), otherwise
+        Sheppard's correction (eq. 11): weights read at texel centres carry the
+        box reconstruction's 1/12 texel^2 per axis themselves."""
+        fine = (lv == 0) & (minor_sigma < s_min)
+        mnr = np.where(fine, np.minimum(np.maximum(minor, floor_minor), major), minor)
+        box_var = np.where(fine, 0.0, 1.0 / 12.0) / sigma_k**2
+        return (fine, np.sqrt(major**2 + box_var), np.sqrt(mnr**2 + box_var), mnr,
+                np.where(fine, math.sqrt(0.5), 0.0))
 
     for _ in range(top + 1):
-        count, _, _ = bound(level, major, minor, np.where(is_fine(level), math.sqrt(0.5), 0.0))
+        _, major_w, minor_w, _, grow = weighted_axes(level)
+        count, _, _ = bound(level, major_w, minor_w, grow)
         over = (count > settings.texel_budget) & (level < top)
         if not over.any():
             break
         level = level + over
 
-    fine = is_fine(level)
+    fine, major_w, minor_w, minor, grow = weighted_axes(level)
     subsamples = np.where(
         fine, np.minimum(settings.max_subsamples, np.ceil(s_min / np.maximum(minor_sigma, 1e-300))),
         1).astype(np.int64)
-    floor_minor = s_min / settings.max_subsamples / sigma_k
-    minor = np.where(fine, np.minimum(np.maximum(minor, floor_minor), major), minor)
     clamped = clamped | (fine & (minor > raw_minor * (1.0 + 1e-12)))
-
-    scale_u = width / sizes[level, 0]
-    scale_v = height / sizes[level, 1]
-    box_var = np.where(fine, 0.0, scale_u * scale_v / 12.0) / sigma_k**2
-    major_w = np.sqrt(np.maximum(major**2 - box_var, (0.5 * major) ** 2))
-    minor_w = np.sqrt(np.maximum(minor**2 - box_var, (0.5 * minor) ** 2))
     jw = compose(major_w, sign * minor_w, phi, theta)
     to_kernel = _inverse2(jw) / kernel.radius_px
 
-    grow = np.where(fine, math.sqrt(0.5), 0.0)
     count, support, texel_scale = bound(level, major_w, minor_w, grow)
     coarsest = (level == top) & (count > settings.texel_budget)
     return Plan(level=level, subsamples=subsamples, major=major, minor=minor,

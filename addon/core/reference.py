@@ -88,7 +88,8 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     counts = np.zeros(n, dtype=np.int64)
     center = t0 / plan.texel_scale
 
-    spans = [_spans(center, plan.support, k) for k in range(n)]
+    no_span = (np.array([], dtype=np.int64),) * 3 + (0,)
+    spans = [no_span if plan.coarsest[k] else _spans(center, plan.support, k) for k in range(n)]
     per_lookup = np.array([s[3] * plan.subsamples[k] ** 2 for k, s in enumerate(spans)])
     start = 0
     while start < n:
@@ -112,6 +113,11 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
         return out, {"level": plan.level, "texels": counts, "anisotropy": plan.anisotropy,
                      "subsamples": plan.subsamples, "coarsest": coarse}
     return out
+
+
+def cell_rule(sub):
+    """Sub-sample offsets in [0, 1] and their weights for integrating over one texel cell."""
+    return (np.arange(sub) + 0.5) / sub, np.full(sub, 1.0 / sub)
 
 
 def _spans(center, support, k):
@@ -147,14 +153,15 @@ def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts):
     weight = np.zeros(owner.shape[0])
     for sub in np.unique(m):
         sel = m == sub
-        offsets = (np.arange(sub) + 0.5) / sub
+        offsets, rule = cell_rule(sub)
         ox, oy = np.meshgrid(offsets, offsets, indexing="xy")
+        rule2 = np.outer(rule, rule).ravel()
         px = (col[sel, None] + ox.ravel()[None, :]) * scale[sel, 0, None] - t0[owner[sel], 0, None]
         py = (row[sel, None] + oy.ravel()[None, :]) * scale[sel, 1, None] - t0[owner[sel], 1, None]
         tk = plan.to_kernel[owner[sel]]
         x = tk[:, 0, 0, None] * px + tk[:, 0, 1, None] * py
         y = tk[:, 1, 0, None] * px + tk[:, 1, 1, None] * py
-        weight[sel] = weigh(x, y).mean(axis=1)
+        weight[sel] = weigh(x, y) @ rule2
     n = out.shape[0]
     total_w = np.bincount(owner, weights=weight, minlength=n)
     for ch in range(out.shape[1]):

@@ -1,0 +1,413 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Mip data for the OSL shader: exact area-average levels baked into one atlas EXR.
+
+The shader fetches texel centres with plain bilinear ``texture()`` calls and does
+wrapping itself (docs/mip-layout.md explains why: Blender 5.2 ignores texture()
+options and OptiX wants one constant file name per call). So every level lives in a
+single file, at a place the shader can compute from the level-0 size and the gutter
+alone, and each level is framed by a gutter filled per wrap mode so that bilinear
+fetches at the level's edges read what the wrap mode says.
+
+Conventions: arrays are float32 H x W x C (C = 1, 3 or 4), row 0 = the file's top
+row; texel (i, j) (column i, row j) has its centre at (i + 0.5, j + 0.5).
+"""
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import OpenEXR
+import OpenImageIO as oiio
+
+from . import constants, exr
+
+#: Wrap modes, as Blender's image extension modes (mirror has period 2 * size).
+WRAPS = ("repeat", "extend", "clip", "mirror")
+#: Ways to read a file's alpha channel; ``None`` lets the file say.
+ALPHA_MODES = ("straight", "premultiplied", "none")
+#: Metadata kind of a baked atlas.
+KIND = "mip-atlas"
+#: Default atlas compression; chosen by measurement (docs/mip-layout.md).
+DEFAULT_COMPRESSION = "zips"
+
+#: OIIO's built-in OCIO config names for Blender's colour-space names.
+_BUILTIN_LINEAR = "Linear Rec.709 (sRGB)"
+_BUILTIN_SRGB = "sRGB Encoded Rec.709 (sRGB)"
+_ALIASES = {
+    "srgb": _BUILTIN_SRGB,
+    "linear": _BUILTIN_LINEAR,
+    "linear rec.709": _BUILTIN_LINEAR,
+    "non-color": "Raw",
+    "raw": "Raw",
+}
+_FLOAT_TYPES = (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+
+
+class TextureError(ValueError):
+    """A source image that cannot be used as a texture; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Texture:
+    """A texture ready for filtering: scene-linear, alpha premultiplied when present."""
+
+    pixels: np.ndarray  #: float32 H x W x C, C in (1, 3, 4)
+    path: str  #: the source file, absolute
+    source_hash: str  #: SHA-256 of the source file's bytes
+    colorspace: str  #: colour space the file was read as ("Raw": not converted)
+    alpha: str  #: how the file's alpha was read: straight, premultiplied or none
+    source_channels: int  #: channel count stored in the file
+
+    @property
+    def height(self):
+        return self.pixels.shape[0]
+
+    @property
+    def width(self):
+        return self.pixels.shape[1]
+
+    @property
+    def channels(self):
+        return self.pixels.shape[2]
+
+
+def _file_hash(path):
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def _color_config(path, ocio_config):
+    if not ocio_config:
+        return oiio.ColorConfig("")
+    config = oiio.ColorConfig(os.fspath(ocio_config))
+    error = config.geterror()
+    if error or not os.path.isfile(ocio_config):
+        raise TextureError(f"{path}: OCIO config {os.fspath(ocio_config)!r} cannot be used "
+                           f"({error or 'no such file'})")
+    return config
+
+
+def _resolve_colorspace(path, name, config, builtin):
+    """The config's name for ``name`` (Blender's names accepted), or TextureError."""
+    if config.getColorSpaceIndex(name) >= 0:
+        return config.resolve(name)
+    alias = _ALIASES.get(name.lower())
+    if alias is not None and config.getColorSpaceIndex(alias) >= 0:
+        return config.resolve(alias)
+    known = ", ".join(config.getColorSpaceNames())
+    config_name = "OIIO's built-in OCIO config" if builtin else "the OCIO config"
+    raise TextureError(f"{path}: unknown colour space {name!r} in {config_name} "
+                       f"(known: {known})")
+
+
+def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
+    """Read any image OpenImageIO reads, as a scene-linear float32 texture.
+
+    ``colorspace`` names the file's colour space in the OCIO config (OIIO's built-in
+    one unless ``ocio_config`` gives a path); Blender's names "sRGB", "Linear",
+    "Linear Rec.709", "Non-Color" are accepted too. ``None`` means: integer files
+    (8/16-bit PNG, JPEG, TIFF) are sRGB, float files (EXR, HDR) are already linear.
+    Pixels are converted to Linear Rec.709 (the built-in config) or to the given
+    config's ``scene_linear`` role; "Raw"/"Non-Color" data is not converted.
+
+    ``alpha`` says how to read the file's alpha: "straight" (colour not multiplied
+    by alpha, as in PNG), "premultiplied" (as in EXR), "none" (drop the alpha
+    channel); ``None`` takes what the file declares. The file is read unassociated
+    (OIIO's ``oiio:UnassociatedAlpha`` hint: OIIO would otherwise premultiply
+    sRGB-encoded 8-bit values before the colour conversion), converted, and then
+    premultiplied in linear, which is what area averaging needs. Grey + alpha becomes
+    RGBA. Raises TextureError naming the file for anything that cannot be read.
+    """
+    path = os.path.abspath(os.fspath(path))
+    if alpha is not None and alpha not in ALPHA_MODES:
+        raise TextureError(f"{path}: alpha mode {alpha!r} is not one of {ALPHA_MODES}")
+    if not os.path.isfile(path):
+        raise TextureError(f"{path}: no such file")
+    if os.path.getsize(path) == 0:
+        raise TextureError(f"{path}: file is empty (0 bytes)")
+    source_hash = _file_hash(path)
+    hint = oiio.ImageSpec()
+    hint.attribute("oiio:UnassociatedAlpha", 1)
+    buf = oiio.ImageBuf(path, 0, 0, hint)
+    if not buf.read(subimage=0, miplevel=0, force=True, convert=oiio.FLOAT) or buf.has_error:
+        message = buf.geterror().strip().replace("\n", "; ") or "unknown error"
+        raise TextureError(f"{path}: cannot read image ({message})")
+    spec = buf.nativespec()
+    channels = spec.nchannels
+    if channels < 1 or channels > 4:
+        raise TextureError(f"{path}: {channels} channels; textures need 1 to 4")
+    has_alpha = channels in (2, 4)
+    if not has_alpha:
+        mode = "none"
+    elif alpha is not None:
+        mode = alpha
+    else:
+        mode = "straight" if buf.spec().get_int_attribute("oiio:UnassociatedAlpha", 0) else "premultiplied"
+    if channels == 2:
+        buf = oiio.ImageBufAlgo.channels(buf, (0,) if mode == "none" else (0, 0, 0, 1))
+    elif channels == 4 and mode == "none":
+        buf = oiio.ImageBufAlgo.channels(buf, (0, 1, 2))
+
+    config = _color_config(path, ocio_config)
+    if colorspace is None:
+        colorspace = "Linear" if spec.format.basetype in _FLOAT_TYPES else "sRGB"
+    source = _resolve_colorspace(path, colorspace, config, not ocio_config)
+    target = (config.resolve(_BUILTIN_LINEAR) if not ocio_config
+              else config.getColorSpaceNameByRole("scene_linear") or source)
+    is_data = source == config.getColorSpaceNameByRole("data") or source in ("Raw", "Non-Color")
+    if not is_data and not config.equivalent(source, target):
+        if mode == "premultiplied":  # else OIIO skips un-premultiplying a buffer read unassociated
+            buf.specmod().erase_attribute("oiio:UnassociatedAlpha")
+        converted = oiio.ImageBufAlgo.colorconvert(
+            buf, source, target, unpremult=mode == "premultiplied",
+            colorconfig=os.fspath(ocio_config) if ocio_config else "")
+        if converted.has_error:
+            raise TextureError(f"{path}: colour conversion {source!r} -> {target!r} failed "
+                               f"({converted.geterror().strip()})")
+        buf = converted
+    pixels = buf.get_pixels(oiio.FLOAT)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.shape[2] == 4 and mode == "straight":
+        pixels[:, :, :3] *= pixels[:, :, 3:4]
+    return Texture(pixels=pixels, path=path, source_hash=source_hash,
+                   colorspace=source, alpha=mode, source_channels=channels)
+
+
+def level_size(width, height, level):
+    """Size of ``level``: (max(1, ceil(W / 2^L)), max(1, ceil(H / 2^L)))."""
+    step = 1 << level
+    return max(1, -(-width // step)), max(1, -(-height // step))
+
+
+def level_count(width, height):
+    """Levels from the full size down to 1 x 1: 1 + ceil(log2(max(W, H)))."""
+    return 1 + (max(width, height) - 1).bit_length()
+
+
+def _halve(level):
+    """Exact area average when each axis has an even size or size 1 (cells nest).
+
+    Pairs are added with plain slices: NumPy's multi-axis mean is ~5x slower here.
+    """
+    h, w, c = level.shape
+    scale = 1.0
+    if h > 1:
+        pairs = level.reshape(h // 2, 2, w, c)
+        level = pairs[:, 0] + pairs[:, 1]
+        scale *= 0.5
+    if w > 1:
+        pairs = level.reshape(level.shape[0], w // 2, 2, c)
+        level = pairs[:, :, 0] + pairs[:, :, 1]
+        scale *= 0.5
+    level *= np.float32(scale)
+    return level
+
+
+def _prefix(values, axis):
+    """Integrals of the box reconstruction up to each texel boundary (float64)."""
+    prefix = np.cumsum(values, axis=axis, dtype=np.float64)
+    zero = np.zeros_like(prefix.take([0], axis=axis))
+    return np.concatenate([zero, prefix], axis=axis)
+
+
+def _area_reduce(values, prefix, n_out, axis):
+    """Exact area average of box-reconstructed ``values`` along ``axis`` into n_out cells.
+
+    Cell boundary b = i * n / n_out (in source texels) is split exactly in integers,
+    k = floor(b) (at most n - 1) and f = b - k, so its integral is P[k] + f * v[k].
+    """
+    n = values.shape[axis]
+    if n == n_out:
+        return values
+    i = np.arange(n_out + 1, dtype=np.int64)
+    k = np.minimum(i * n // n_out, n - 1)
+    f = (i * n - k * n_out) / n_out
+    shape = [1, 1, 1]
+    shape[axis] = n_out + 1
+    integral = prefix.take(k, axis=axis) + f.reshape(shape) * values.take(k, axis=axis)
+    return np.diff(integral, axis=axis) * (n_out / n)
+
+
+def build_levels(pixels):
+    """All mip levels of ``pixels`` (H x W x C float32), level 0 first, down to 1 x 1.
+
+    Each level-L texel is the exact average of the box-reconstructed level 0 over its
+    cell [i / W_L, (i + 1) / W_L] x [j / H_L, (j + 1) / H_L]; cells tile [0, 1]^2, so
+    the values do not depend on the wrap mode. While sizes halve exactly (even or 1)
+    a level is the 2 x 2 mean of the one before (cells nest); otherwise it is taken
+    from level 0 with per-axis prefix sums, which handles fractional coverage.
+    """
+    pixels = np.asarray(pixels, dtype=np.float32)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    height, width = pixels.shape[:2]
+    levels = [pixels]
+    row_prefix = None
+    for level in range(1, level_count(width, height)):
+        w, h = level_size(width, height, level)
+        previous = levels[-1]
+        ph, pw = previous.shape[:2]
+        if (pw == 1 or pw == 2 * w) and (ph == 1 or ph == 2 * h):
+            levels.append(_halve(previous))
+            continue
+        if row_prefix is None and w != width:
+            row_prefix = _prefix(pixels, axis=1)
+        columns = _area_reduce(pixels, row_prefix, w, axis=1)
+        cells = _area_reduce(columns, _prefix(columns, axis=0) if h != height else None, h, axis=0)
+        levels.append(cells.astype(np.float32))
+    return levels
+
+
+@dataclass(frozen=True)
+class AtlasLayout:
+    """Where each level sits in the atlas: rects are (x, y, w, h) of level texels."""
+
+    width: int
+    height: int
+    gutter: int
+    rects: tuple
+
+
+def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
+    """The atlas placement, computable by the shader from W, H and the gutter g alone.
+
+    Level 0's texel (0, 0) is at atlas pixel (g, g). Levels L >= 1 stand in a column
+    to its right, top to bottom: x = W + 3g, y_1 = g, y_(L+1) = y_L + H_L + 2g. The
+    atlas is W + W_1 + 4g wide and max(H + 2g, sum over L >= 1 of (H_L + 2g)) high
+    (a 1 x 1 texture keeps an unused column, so the formula has no special case).
+    """
+    if width < 1 or height < 1 or gutter < 0:
+        raise ValueError(f"bad atlas size {width} x {height} with gutter {gutter}")
+    g = gutter
+    rects = [(g, g, width, height)]
+    x, y = width + 3 * g, g
+    for level in range(1, level_count(width, height)):
+        w, h = level_size(width, height, level)
+        rects.append((x, y, w, h))
+        y += h + 2 * g
+    atlas_width = width + level_size(width, height, 1)[0] + 4 * g
+    atlas_height = max(height + 2 * g, y - g)
+    return AtlasLayout(atlas_width, atlas_height, g, tuple(rects))
+
+
+def wrap_indices(n, gutter, wrap):
+    """Source texel for each of the positions -gutter .. n + gutter - 1 (-1: zero)."""
+    if wrap not in WRAPS:
+        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
+    i = np.arange(-gutter, n + gutter)
+    if wrap == "repeat":
+        return i % n
+    if wrap == "extend":
+        return np.clip(i, 0, n - 1)
+    if wrap == "mirror":
+        m = i % (2 * n)
+        return np.where(m >= n, 2 * n - 1 - m, m)
+    return np.where((i >= 0) & (i < n), i, -1)
+
+
+def _place(atlas, level, rect, wrap, g):
+    """Copy a level into the atlas and fill its gutter per wrap mode."""
+    x, y, w, h = rect
+    atlas[y:y + h, x:x + w] = level
+    if g == 0 or wrap == "clip":
+        return  # the atlas is zero-initialised: clip's gutter is already transparent black
+    ix, iy = wrap_indices(w, g, wrap), wrap_indices(h, g, wrap)
+    atlas[y - g:y, x - g:x + w + g] = level[iy[:g]][:, ix]
+    atlas[y + h:y + h + g, x - g:x + w + g] = level[iy[g + h:]][:, ix]
+    atlas[y:y + h, x - g:x] = level[:, ix[:g]]
+    atlas[y:y + h, x + w:x + w + g] = level[:, ix[g + w:]]
+
+
+def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
+    """The H_a x W_a x C atlas of ``levels`` with gutters per ``wrap``; unused area 0."""
+    if wrap not in WRAPS:
+        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
+    height, width, channels = levels[0].shape
+    layout = atlas_layout(width, height, gutter)
+    if len(levels) != len(layout.rects):
+        raise ValueError(f"{len(levels)} levels given, a {width} x {height} texture has "
+                         f"{len(layout.rects)}")
+    atlas = np.zeros((layout.height, layout.width, channels), dtype=dtype)
+    for level, rect in zip(levels, layout.rects):
+        if level.shape != (rect[3], rect[2], channels):
+            raise ValueError(f"level of shape {level.shape} does not fit rect {rect}")
+        _place(atlas, level, rect, wrap, gutter)
+    return atlas
+
+
+def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
+             compression=DEFAULT_COMPRESSION, alpha=None, ocio_config=None,
+             gutter=constants.ATLAS_GUTTER, progress=None):
+    """Bake the mip atlas of the image at ``path`` into ``out_path`` (atomic write).
+
+    ``dtype`` is "half" or "float"; ``progress`` (optional) is called with the
+    fraction done, 0 to 1. Returns the metadata written. Nothing is written when the
+    source cannot be read (TextureError).
+    """
+    if wrap not in WRAPS:
+        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
+    if dtype not in ("half", "float"):
+        raise ValueError(f"dtype {dtype!r} is not 'half' or 'float'")
+    report = progress or (lambda fraction: None)
+    report(0.0)
+    if OpenEXR.global_thread_count() == 0:  # OpenEXR's default: compress on one thread
+        OpenEXR.set_global_thread_count(os.cpu_count() or 1)
+    texture = load_texture(path, colorspace, ocio_config, alpha)
+    report(0.4)
+    levels = build_levels(texture.pixels)
+    report(0.55)
+    atlas = build_atlas(levels, wrap, gutter, np.float16 if dtype == "half" else np.float32)
+    del levels
+    report(0.7)
+    layout = atlas_layout(texture.width, texture.height, gutter)
+    meta = {
+        "kind": KIND,
+        "width": texture.width,
+        "height": texture.height,
+        "channels": texture.channels,
+        "levels": len(layout.rects),
+        "gutter": gutter,
+        "wrap": wrap,
+        "colorspace": texture.colorspace,
+        "alpha": "premultiplied" if texture.channels == 4 else "none",
+        "source_alpha": texture.alpha,
+        "source": texture.path,
+        "source_hash": texture.source_hash,
+        "level_rects": [list(rect) for rect in layout.rects],
+    }
+    written = exr.write(out_path, atlas, meta, compression=compression)
+    report(1.0)
+    return written
+
+
+def level_rects(meta):
+    """The (x, y, w, h) atlas rect of each level, recomputed from the metadata."""
+    return atlas_layout(meta["width"], meta["height"], meta["gutter"]).rects
+
+
+def read_mip(path):
+    """Levels (float32 arrays, level 0 first) and metadata of a baked atlas.
+
+    Raises exr.ExrError naming the file and what is wrong: not ours, another kind or
+    version, corrupt pixels, or a layout that does not match the size it claims.
+    """
+    path = os.fspath(path)
+    atlas, meta = exr.read(path, kind=KIND)
+    for key in ("width", "height", "channels", "levels", "gutter"):
+        value = meta.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < (0 if key == "gutter" else 1):
+            raise exr.ExrError(f"{path}: metadata {key!r} = {value!r} is not a valid count")
+    if meta.get("wrap") not in WRAPS:
+        raise exr.ExrError(f"{path}: metadata wrap {meta.get('wrap')!r} is not one of {WRAPS}")
+    layout = atlas_layout(meta["width"], meta["height"], meta["gutter"])
+    if meta["levels"] != len(layout.rects) or meta.get("level_rects") != [list(r) for r in layout.rects]:
+        raise exr.ExrError(f"{path}: level rects in the metadata do not match the layout "
+                           f"of a {meta['width']} x {meta['height']} texture")
+    expected = (layout.height, layout.width, meta["channels"])
+    if atlas.shape != expected:
+        raise exr.ExrError(f"{path}: atlas is {atlas.shape}, the layout needs {expected}")
+    levels = [atlas[y:y + h, x:x + w].astype(np.float32) for x, y, w, h in layout.rects]
+    return levels, meta

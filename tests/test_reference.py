@@ -1,0 +1,103 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The reference filter: shader-mirroring mode against the exact footprint integral,
+and weight sources against analytic weights."""
+
+import numpy as np
+import pytest
+from footprints import random_footprints, real_textures
+
+from ewa_texture_filter.core import constants, exact, kernels, mip, reference, synthetic, weightmap
+from ewa_texture_filter.core import footprint as fp
+
+TEXTURES = real_textures()
+GAUSS = kernels.gaussian()
+
+
+def nmse(image, ref):
+    return float(((image - ref) ** 2).sum() / (ref**2).sum())
+
+
+@pytest.mark.parametrize("name", sorted(TEXTURES))
+def test_mirror_mode_is_within_1e_4_of_the_exact_integral(name):
+    texture = TEXTURES[name]
+    t0, J = random_footprints(np.random.default_rng(7), 1000, texture.shape[1], texture.shape[0])
+    truth = exact.exact_filter(texture, t0, J, sigma_px=constants.DEFAULT_SIGMA_PX)
+    levels = mip.build_levels(texture.astype(np.float32))
+    mirrored, stats = reference.mirror_filter(levels, t0, J, GAUSS, return_stats=True)
+    assert nmse(mirrored, truth) <= 1e-4
+    # the footprints really exercise levels, sub-sampled cells and clamps
+    assert stats["level"].max() >= 3 and (stats["subsamples"] > 1).mean() > 0.2
+
+
+def test_grazing_plane_matches_the_exact_reference_in_every_band():
+    texture = TEXTURES["brick"]
+    view = synthetic.plane_view((256, 256), (texture.shape[1], texture.shape[0]))
+    columns = np.zeros_like(view.covered)
+    columns[:, ::6] = True  # every sixth column: all bands, a sixth of the time
+    mask = view.covered & columns
+    truth = exact.exact_filter(texture, view.t0[mask], view.J[mask])
+    levels = mip.build_levels(texture.astype(np.float32))
+    mirrored = reference.mirror_filter(levels, view.t0[mask], view.J[mask], GAUSS)
+    point = texture[np.floor(view.t0[mask][:, 1]).astype(int) % 512,
+                    np.floor(view.t0[mask][:, 0]).astype(int) % 512]
+    for band in synthetic.bands(view).values():
+        inside = band[mask]
+        assert inside.sum() >= 200
+        assert nmse(mirrored[inside], truth[inside]) <= 1e-4
+        assert nmse(point[inside], truth[inside]) > 100 * nmse(mirrored[inside], truth[inside])
+
+
+def test_default_weight_source_matches_analytic_weights_within_1e_7():
+    texture = TEXTURES["grass"]
+    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    view = synthetic.plane_view((96, 96), (512, 512), pitch_deg=75, yaw_deg=30, roll_deg=15)
+    t0, J = view.t0[view.covered], view.J[view.covered]
+    table = weightmap.bake(GAUSS, "1d", constants.DEFAULT_TABLE_SIZE)
+    analytic = reference.mirror_filter(levels, t0, J, GAUSS)
+    tabled = reference.mirror_filter(levels, t0, J, GAUSS, weights=table, interp="linear")
+    assert len(t0) > 2000
+    assert nmse(tabled, analytic) <= 1e-7
+    coarse = weightmap.bake(GAUSS, "1d", 8)  # the test can fail: a crude table does
+    assert nmse(reference.mirror_filter(levels, t0, J, GAUSS, weights=coarse), analytic) > 1e-7
+
+
+def test_quarter_map_filters_exactly_like_the_2d_map():
+    texture = TEXTURES["gravel"]
+    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    t0, J = random_footprints(np.random.default_rng(3), 500, 512, 512)
+    full = reference.mirror_filter(levels, t0, J, GAUSS, weights=weightmap.bake(GAUSS, "2d", 128))
+    quarter = reference.mirror_filter(levels, t0, J, GAUSS,
+                                      weights=weightmap.bake(GAUSS, "quarter", 64))
+    assert np.abs(full - quarter).max() <= 1e-6
+
+
+@pytest.mark.parametrize("wrap", reference.WRAPS)
+def test_wrap_modes_match_the_exact_integral_across_edges(wrap):
+    texture = TEXTURES["brick"][:64, :96]
+    rng = np.random.default_rng(11)
+    t0 = np.stack([rng.choice([-3.0, 1.0, 94.0, 99.0], 300) + rng.uniform(-2, 2, 300),
+                   rng.uniform(-4, 68, 300)], axis=1)
+    J = fp.compose(rng.uniform(2, 8, 300), rng.uniform(2, 3, 300), rng.uniform(0, 6, 300),
+                   rng.uniform(0, 6, 300))
+    truth = exact.exact_filter(texture, t0, J, wrap=wrap)
+    mirrored = reference.mirror_filter(mip.build_levels(texture.astype(np.float32)), t0, J, GAUSS,
+                                       wrap=wrap)
+    assert nmse(mirrored, truth) <= 1e-4
+
+
+def test_huge_footprints_answer_with_the_texture_mean():
+    texture = TEXTURES["grass"]
+    J = np.array([[[1e7, 0.0], [0.0, 1e7]]])
+    out, stats = reference.mirror_filter(mip.build_levels(texture.astype(np.float32)),
+                                         np.array([[10.0, 20.0]]), J, GAUSS, return_stats=True)
+    assert stats["coarsest"][0] and stats["texels"][0] == 1
+    assert out[0, 0] == pytest.approx(texture.mean(), rel=1e-5)
+
+
+def test_zero_and_nan_derivatives_read_the_texel_under_the_centre():
+    texture = TEXTURES["brick"]
+    levels = mip.build_levels(texture.astype(np.float32))
+    t0 = np.array([[100.5, 200.5], [7.5, 9.5]])
+    J = np.array([np.zeros((2, 2)), np.full((2, 2), np.nan)])
+    out = reference.mirror_filter(levels, t0, J, GAUSS)
+    assert out[:, 0] == pytest.approx([texture[200, 100, 0], texture[9, 7, 0]], rel=1e-6)
