@@ -1,0 +1,51 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""How far the shader-mirroring filter is from the exact integral, per setting.
+
+Prints NMSE against ``exact.exact_filter`` on 1000 random realistic footprints per
+real texture (the footprints of tests/test_reference.py) for the cut-off, the
+level threshold s_min and the sub-sample cap, one varied at a time from the
+defaults, with the mean texels per lookup (what the shader pays).
+
+    python scripts/mirror_study.py
+"""
+
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+from footprints import random_footprints, real_textures  # noqa: E402
+
+from ewa_texture_filter.core import constants, exact, kernels, mip, reference  # noqa: E402
+from ewa_texture_filter.core import footprint as fp  # noqa: E402
+
+
+def main():
+    cases = [("defaults", {}, {})]
+    cases += [(f"cutoff {c}", {"cutoff": c}, {}) for c in (2.5, 4.0, 5.0)]
+    cases += [(f"s_min {s}", {}, {"min_minor_sigma_texels": s}) for s in (0.5, 0.7, 1.5)]
+    cases += [(f"max_subsamples {m}", {}, {"max_subsamples": m}) for m in (4, 16)]
+    data = []
+    for name, texture in real_textures().items():
+        t0, J = random_footprints(np.random.default_rng(7), 1000, texture.shape[1],
+                                  texture.shape[0])
+        truth = exact.exact_filter(texture, t0, J, sigma_px=constants.DEFAULT_SIGMA_PX)
+        data.append((name, t0, J, truth, reference.Pyramid(mip.build_levels(
+            texture.astype(np.float32)))))
+    print("| setting | " + " | ".join(d[0] for d in data) + " | mean texels |")
+    print("|---|" + "---|" * (len(data) + 1))
+    for label, kernel_args, settings_args in cases:
+        kernel = kernels.gaussian(**kernel_args)
+        settings = fp.FilterSettings(**settings_args)
+        cells, texels = [], []
+        for _, t0, J, truth, pyramid in data:
+            out, stats = reference.mirror_filter(pyramid, t0, J, kernel, settings=settings,
+                                                 return_stats=True)
+            cells.append(f"{((out - truth) ** 2).sum() / (truth ** 2).sum():.2e}")
+            texels.append(stats["texels"].mean())
+        print(f"| {label} | " + " | ".join(cells) + f" | {np.mean(texels):.0f} |")
+
+
+if __name__ == "__main__":
+    main()
