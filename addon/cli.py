@@ -11,6 +11,7 @@ import os
 import sys
 
 from .core import constants, kernels, weightmap
+from .core.wrap import WRAPS
 
 
 class CliError(Exception):
@@ -105,7 +106,7 @@ def parser():
 
     mip = commands.add_parser("bake-mip", help="bake a texture's mip atlas EXR")
     mip.add_argument("texture")
-    mip.add_argument("--wrap", default="repeat", choices=("repeat", "extend", "clip", "mirror"))
+    mip.add_argument("--wrap", default="repeat", choices=WRAPS)
     mip.add_argument("--colorspace", help="source colour space (default: sRGB for 8/16-bit "
                                           "files, linear for float files)")
     mip.add_argument("-o", "--output", required=True, metavar="FILE.exr")

@@ -19,7 +19,8 @@ from ewa_texture_filter.core.exact import (
     supersampled_filter,
 )
 
-WRAPS = ("repeat", "extend", "clip", "mirror")
+from ewa_texture_filter.core.wrap import WRAPS
+
 #: Samples per axis of the supersampled cross-check: NMSE ~1.3e-7..2.5e-7 here, 4x margin.
 SUPERSAMPLES = 256
 

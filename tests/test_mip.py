@@ -10,6 +10,7 @@ import skimage.data
 from PIL import Image
 
 from ewa_texture_filter.core import exr, mip
+from ewa_texture_filter.core.wrap import WRAPS
 
 import PyOpenColorIO as ocio  # noqa: E402  (after OIIO on purpose: both OCIO builds coexist)
 
@@ -159,7 +160,7 @@ def test_atlas_layout_formula():
 PAD_MODES = {"repeat": "wrap", "extend": "edge", "clip": "constant", "mirror": "symmetric"}
 
 
-@pytest.mark.parametrize("wrap", mip.WRAPS)
+@pytest.mark.parametrize("wrap", WRAPS)
 def test_atlas_gutters_equal_wrap_mode_lookups(wrap):
     level0 = np.random.default_rng(7).random((11, 13, 3), dtype=np.float32) + 0.5
     levels = mip.build_levels(level0)

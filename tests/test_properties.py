@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core import kernels, reference
+from ewa_texture_filter.core.wrap import WRAPS
 
 BATCH = 1000
 EXAMPLES = 120
@@ -53,7 +54,7 @@ def levels():
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(jacobian_batches(), st.sampled_from(["gaussian", "paper", "box", "blackman_harris"]),
-       st.sampled_from(reference.WRAPS))
+       st.sampled_from(WRAPS))
 def test_any_jacobian_gives_a_finite_lookup_within_budget_and_range(J, kernel_name, wrap):
     kernel = kernels.make(kernel_name)
     pyramid = levels()

@@ -8,6 +8,7 @@ from footprints import random_footprints, real_textures
 
 from ewa_texture_filter.core import constants, exact, kernels, mip, reference, synthetic, weightmap
 from ewa_texture_filter.core import footprint as fp
+from ewa_texture_filter.core.wrap import WRAPS
 
 TEXTURES = real_textures()
 GAUSS = kernels.gaussian()
@@ -71,7 +72,7 @@ def test_quarter_map_filters_exactly_like_the_2d_map():
     assert np.abs(full - quarter).max() <= 1e-6
 
 
-@pytest.mark.parametrize("wrap", reference.WRAPS)
+@pytest.mark.parametrize("wrap", WRAPS)
 def test_wrap_modes_match_the_exact_integral_across_edges(wrap):
     texture = TEXTURES["brick"][:64, :96]
     rng = np.random.default_rng(11)

@@ -28,6 +28,9 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 from scipy.special import ndtr, ndtri
 
+from .wrap import check as check_wrap
+from .wrap import wrap_index
+
 #: Half-width of the integration box in standard deviations per axis:
 #: 4 * Phi(-8.5) < 1e-16 of the mass lies outside it.
 RADIUS_SIGMAS = 8.5
@@ -37,7 +40,6 @@ MAX_CORNERS = 2**27
 MAX_FOURIER_TERMS = 2**24
 #: Fourier terms below exp(-FOURIER_CUTOFF) of the mean are dropped.
 FOURIER_CUTOFF = 40.0
-WRAP_MODES = ("repeat", "extend", "clip", "mirror")
 
 _TWO_PI = 2.0 * np.pi
 # Genz's BVND: the negative halves of the 6-, 12- and 20-point Gauss-Legendre
@@ -187,15 +189,11 @@ def _cell_range(mean, std, size, wrap):
 
 def _wrap_index(i, size, wrap):
     """Texel index for integer cell index i, and validity (False outside the texture for clip)."""
-    if wrap == "repeat":
-        return np.mod(i, size), None
-    if wrap == "mirror":
-        m = np.mod(i, 2 * size)
-        return np.where(m < size, m, 2 * size - 1 - m), None
-    if wrap == "extend":
-        return np.clip(i, 0, size - 1), None
-    valid = (i >= 0) & (i < size)
-    return np.where(valid, i, 0), valid
+    index = wrap_index(i, size, wrap)
+    if wrap != "clip":
+        return index, None
+    valid = index >= 0
+    return np.where(valid, index, 0), valid
 
 
 def _corners(lo, n, size, wrap):
@@ -376,8 +374,7 @@ def _check_inputs(texture, t0, J, sigma_px, wrap):
         raise ValueError(f"texture must be H x W x C, got shape {texture.shape}")
     if len(t0) != len(J):
         raise ValueError(f"t0 has {len(t0)} footprints but J has {len(J)}")
-    if wrap not in WRAP_MODES:
-        raise ValueError(f"wrap must be one of {WRAP_MODES}, got {wrap!r}")
+    check_wrap(wrap)
     for name, arr in (("texture", texture), ("t0", t0), ("J", J), ("sigma_px", np.asarray(sigma_px))):
         if not np.isfinite(arr).all():
             raise ValueError(f"{name} contains NaN or Inf; the exact filter needs finite input")

@@ -22,9 +22,10 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from . import constants, exr
+from .wrap import WRAPS
+from .wrap import check as check_wrap
+from .wrap import wrap_index
 
-#: Wrap modes, as Blender's image extension modes (mirror has period 2 * size).
-WRAPS = ("repeat", "extend", "clip", "mirror")
 #: Ways to read a file's alpha channel; ``None`` lets the file say.
 ALPHA_MODES = ("straight", "premultiplied", "none")
 #: Metadata kind of a baked atlas.
@@ -295,17 +296,7 @@ def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
 
 def wrap_indices(n, gutter, wrap):
     """Source texel for each of the positions -gutter .. n + gutter - 1 (-1: zero)."""
-    if wrap not in WRAPS:
-        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
-    i = np.arange(-gutter, n + gutter)
-    if wrap == "repeat":
-        return i % n
-    if wrap == "extend":
-        return np.clip(i, 0, n - 1)
-    if wrap == "mirror":
-        m = i % (2 * n)
-        return np.where(m >= n, 2 * n - 1 - m, m)
-    return np.where((i >= 0) & (i < n), i, -1)
+    return wrap_index(np.arange(-gutter, n + gutter), n, wrap)
 
 
 def _place(atlas, level, rect, wrap, g):
@@ -323,8 +314,7 @@ def _place(atlas, level, rect, wrap, g):
 
 def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
     """The H_a x W_a x C atlas of ``levels`` with gutters per ``wrap``; unused area 0."""
-    if wrap not in WRAPS:
-        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
+    check_wrap(wrap)
     height, width, channels = levels[0].shape
     layout = atlas_layout(width, height, gutter)
     if len(levels) != len(layout.rects):
@@ -347,8 +337,7 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
     fraction done, 0 to 1. Returns the metadata written. Nothing is written when the
     source cannot be read (TextureError).
     """
-    if wrap not in WRAPS:
-        raise ValueError(f"wrap mode {wrap!r} is not one of {WRAPS}")
+    check_wrap(wrap)
     if dtype not in ("half", "float"):
         raise ValueError(f"dtype {dtype!r} is not 'half' or 'float'")
     report = progress or (lambda fraction: None)

@@ -13,24 +13,11 @@ texture under the untruncated Gaussian pixel.
 import numpy as np
 
 from . import footprint
+from .wrap import check as check_wrap
+from .wrap import wrap_index
 
-WRAPS = ("repeat", "extend", "clip", "mirror")
 #: Footprint-texel pairs evaluated at once; bounds memory at a few hundred MB.
 _CHUNK_PAIRS = 2_000_000
-
-
-def wrap_index(index, size, wrap):
-    """Texel index after wrapping; -1 marks a CLIP texel outside (its value is 0)."""
-    if wrap == "repeat":
-        return np.mod(index, size)
-    if wrap == "extend":
-        return np.clip(index, 0, size - 1)
-    if wrap == "clip":
-        return np.where((index >= 0) & (index < size), index, -1)
-    if wrap == "mirror":
-        m = np.mod(index, 2 * size)
-        return np.where(m < size, m, 2 * size - 1 - m)
-    raise ValueError(f"unknown wrap mode {wrap!r}; choose one of {', '.join(WRAPS)}")
 
 
 class Pyramid:
@@ -72,8 +59,7 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     With ``return_stats`` also returns a dict of per-lookup level, texel count and
     anisotropy (the shader's debug outputs).
     """
-    if wrap not in WRAPS:
-        raise ValueError(f"unknown wrap mode {wrap!r}; choose one of {', '.join(WRAPS)}")
+    check_wrap(wrap)
     pyramid = levels if isinstance(levels, Pyramid) else Pyramid(levels)
     t0 = np.asarray(t0, dtype=np.float64).reshape(-1, 2)
     J = np.asarray(J, dtype=np.float64).reshape(-1, 2, 2)
