@@ -53,7 +53,11 @@ def osl_header():
         "#pragma once",
         "",
     ]
-    for name, value in shared_constants().items():
+    from .kernels import gaussian  # the kernels module itself reads these constants
+
+    values = dict(shared_constants(),
+                  DEFAULT_KERNEL_SIGMA_PX=round(gaussian().second_moment_px2() ** 0.5, 9))
+    for name, value in values.items():
         literal = repr(float(value)) if isinstance(value, float) else str(value)
         lines.append(f"#define EWA_{name} {literal}")
     return "\n".join(lines) + "\n"

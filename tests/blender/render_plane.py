@@ -1,0 +1,109 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Render a textured plane headless with bpy and write one EXR per requested output.
+
+Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
+process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
+JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles},
+shader {atlas, width, height, ...inputs}, outputs [names], samples, filter_width,
+out_dir. Prints a JSON line with the render times.
+"""
+
+import json
+import math
+import os
+import sys
+import time
+
+import bpy
+
+if hasattr(bpy.utils, "expose_bundled_modules"):
+    bpy.utils.expose_bundled_modules()
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, ROOT)
+
+
+def shader_source():
+    sys.path.insert(0, os.path.join(ROOT, "addon"))
+    from core import shader  # noqa: E402  (the core without the package's name)
+    return shader.source()
+
+
+def build(job):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.shading_system = True
+    scene.cycles.samples = job.get("samples", 1)
+    scene.cycles.use_denoising = False
+    scene.cycles.pixel_filter_type = "GAUSSIAN"
+    scene.cycles.filter_width = job.get("filter_width", 0.01)
+    scene.cycles.max_bounces = 0
+    scene.cycles.seed = job.get("seed", 0)
+    res = job.get("resolution", 64)
+    scene.render.resolution_x = scene.render.resolution_y = res
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+
+    plane_job = job.get("plane", {})
+    bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
+    plane = bpy.context.active_object
+    tiles = plane_job.get("uv_tiles", 1.0)
+    for loop in plane.data.uv_layers.active.data:
+        loop.uv = (loop.uv[0] * tiles, loop.uv[1] * tiles)
+
+    camera_job = job.get("camera", {})
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.location = camera_job.get("location", (0.0, 0.0, 3.0))
+    cam.rotation_euler = [math.radians(a) for a in camera_job.get("rotation_deg", (0, 0, 0))]
+
+    mat = bpy.data.materials.new("ewa")
+    if mat.node_tree is None:
+        mat.use_nodes = True
+    tree = mat.node_tree
+    tree.nodes.clear()
+    text = bpy.data.texts.new("ewa_texture.osl")
+    text.write(shader_source())
+    script = tree.nodes.new("ShaderNodeScript")
+    script.mode = "INTERNAL"
+    script.script = text
+    from cycles import osl
+
+    messages = []
+    osl.update_script_node(script, lambda kind, message: messages.append(message))
+    if "atlas" not in script.inputs:
+        raise RuntimeError(f"shader did not compile: {messages}")
+    for name, value in job.get("shader", {}).items():
+        script.inputs[name].default_value = value
+    coords = tree.nodes.new("ShaderNodeTexCoord")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(coords.outputs["UV"], script.inputs["uv"])
+    tree.links.new(emission.outputs[0], output.inputs[0])
+    plane.data.materials.append(mat)
+    return scene, tree, script, emission
+
+
+def main():
+    with open(sys.argv[1], encoding="utf-8") as handle:
+        job = json.load(handle)
+    scene, tree, script, emission = build(job)
+    times = {}
+    for name in job["outputs"]:
+        for link in list(emission.inputs["Color"].links):
+            tree.links.remove(link)
+        tree.links.new(script.outputs[name], emission.inputs["Color"])
+        scene.render.filepath = os.path.join(job["out_dir"], f"{name}.exr")
+        start = time.perf_counter()
+        bpy.ops.render.render(write_still=True)
+        times[name] = time.perf_counter() - start
+    print("RENDER-TIMES " + json.dumps(times))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,64 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The OSL shader rendered by Cycles (bpy, headless) against the NumPy reference."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from skimage import data
+
+from ewa_texture_filter.core import kernels, mip, reference
+
+RENDER = os.path.join(os.path.dirname(__file__), "blender", "render_plane.py")
+OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level"]
+
+
+def render(job, folder):
+    job = dict(job, out_dir=str(folder))
+    path = os.path.join(folder, "job.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(job, handle)
+    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return {name: oiio.ImageBuf(os.path.join(folder, f"{name}.exr")).get_pixels(oiio.FLOAT)
+            for name in job["outputs"]}
+
+
+@pytest.fixture(scope="module")
+def brick_atlas(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("atlas")
+    png = str(folder / "brick.png")
+    buf = oiio.ImageBuf(oiio.ImageSpec(512, 512, 1, oiio.UINT8))
+    buf.set_pixels(oiio.ROI(), data.brick()[:, :, None])
+    assert buf.write(png)
+    atlas = str(folder / "brick-mip.exr")
+    mip.bake_mip(png, atlas, "repeat", dtype="float")
+    return atlas, mip.read_mip(atlas)[0]
+
+
+def footprints(images):
+    mask = images["texels"][:, :, 0] > 0
+    J = np.empty((int(mask.sum()), 2, 2))
+    J[:, :, 0] = images["footprint_x"][mask][:, :2]
+    J[:, :, 1] = images["footprint_y"][mask][:, :2]
+    return mask, images["center"][mask][:, :2], J
+
+
+def test_rendered_plane_matches_the_reference_fed_the_same_footprints(brick_atlas, tmp_path):
+    atlas, levels = brick_atlas
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4},
+           "shader": {"atlas": atlas, "width": 512, "height": 512}, "outputs": OUTPUTS}
+    images = render(job, tmp_path)
+    mask, t0, J = footprints(images)
+    expected, stats = reference.mirror_filter(levels, t0, J, kernels.gaussian(), return_stats=True)
+    got = images["Color"][mask][:, :1]
+    assert mask.sum() > 1500
+    assert stats["level"].max() >= 2 and stats["anisotropy"].max() > 4
+    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+    assert np.abs(got - expected).max() <= 2e-3
+    assert np.array_equal(images["level"][mask][:, 0], stats["level"])
