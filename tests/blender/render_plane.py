@@ -4,8 +4,9 @@
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
 JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles},
-shader {atlas, width, height, ...inputs}, outputs [names], samples, filter_width,
-out_dir. Prints a JSON line with the render times.
+material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
+extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
+samples, filter_width, out_dir. Prints a JSON line with the render times.
 """
 
 import json
@@ -62,13 +63,50 @@ def build(job):
     cam.location = camera_job.get("location", (0.0, 0.0, 3.0))
     cam.rotation_euler = [math.radians(a) for a in camera_job.get("rotation_deg", (0, 0, 0))]
 
-    mat = bpy.data.materials.new("ewa")
+    mat = bpy.data.materials.new("material")
     if mat.node_tree is None:
         mat.use_nodes = True
     tree = mat.node_tree
     tree.nodes.clear()
-    text = bpy.data.texts.new("ewa_texture.osl")
-    text.write(shader_source())
+    coords = tree.nodes.new("ShaderNodeTexCoord")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(emission.outputs[0], output.inputs[0])
+    plane.data.materials.append(mat)
+    material = job.get("material", {"kind": "ewa"})
+    if material["kind"] == "ewa":
+        source = ewa_node(tree, job.get("shader", {}))
+        tree.links.new(coords.outputs["UV"], source.inputs["uv"])
+    elif material["kind"] == "image":
+        scene.cycles.shading_system = material.get("osl", False)
+        source = tree.nodes.new("ShaderNodeTexImage")
+        source.image = bpy.data.images.load(material["image"])
+        source.interpolation = material.get("interpolation", "Linear")
+        source.extension = material.get("extension", "REPEAT")
+        tree.links.new(coords.outputs["UV"], source.inputs["Vector"])
+    elif material["kind"] == "osl_texture":
+        source = script_node(tree, OSL_TEXTURE)
+        source.inputs["atlas"].default_value = material["image"]
+        tree.links.new(coords.outputs["UV"], source.inputs["uv"])
+    else:
+        source = tree.nodes.new("ShaderNodeRGB")
+        source.outputs[0].default_value = (0.5, 0.5, 0.5, 1.0)
+    return scene, tree, source, emission
+
+
+#: OSL texture() with default options (OIIO's own filter), for comparison; only the
+#: wrap is set, to repeat the tiled UVs as the other methods do.
+OSL_TEXTURE = """
+shader osl_texture(string atlas = "", point uv = point(u, v, 0), output color Color = 0)
+{
+    Color = texture(atlas, uv[0], 1.0 - uv[1], "wrap", "periodic");
+}
+"""
+
+
+def script_node(tree, text_source):
+    text = bpy.data.texts.new("shader.osl")
+    text.write(text_source)
     script = tree.nodes.new("ShaderNodeScript")
     script.mode = "INTERNAL"
     script.script = text
@@ -76,28 +114,27 @@ def build(job):
 
     messages = []
     osl.update_script_node(script, lambda kind, message: messages.append(message))
-    if "atlas" not in script.inputs:
+    if not script.outputs:
         raise RuntimeError(f"shader did not compile: {messages}")
-    for name, value in job.get("shader", {}).items():
+    return script
+
+
+def ewa_node(tree, inputs):
+    script = script_node(tree, shader_source())
+    for name, value in inputs.items():
         script.inputs[name].default_value = value
-    coords = tree.nodes.new("ShaderNodeTexCoord")
-    emission = tree.nodes.new("ShaderNodeEmission")
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(coords.outputs["UV"], script.inputs["uv"])
-    tree.links.new(emission.outputs[0], output.inputs[0])
-    plane.data.materials.append(mat)
-    return scene, tree, script, emission
+    return script
 
 
 def main():
     with open(sys.argv[1], encoding="utf-8") as handle:
         job = json.load(handle)
-    scene, tree, script, emission = build(job)
+    scene, tree, source, emission = build(job)
     times = {}
     for name in job["outputs"]:
         for link in list(emission.inputs["Color"].links):
             tree.links.remove(link)
-        tree.links.new(script.outputs[name], emission.inputs["Color"])
+        tree.links.new(source.outputs[name], emission.inputs["Color"])
         scene.render.filepath = os.path.join(job["out_dir"], f"{name}.exr")
         start = time.perf_counter()
         bpy.ops.render.render(write_still=True)

@@ -1,0 +1,135 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""BENCHMARK.md test 1 (filter accuracy) rendered by Cycles, every method side by side.
+
+For each scene and real texture: the EWA shader (1 spp, rays through pixel centres),
+the Image Texture node (Linear, SVM), the Image Texture node with OSL shading (OIIO's
+filter), OSL ``texture()`` with default options, and a supersampled Cycles reference
+(Image Texture Closest, Gaussian pixel filter of width 2, ``--reference-spp``) — all
+compared per band with the exact Gaussian-pixel integral of the same analytic scene
+(``core.exact`` on ``core.synthetic`` footprints, which match the rendered ones; the
+Cycles reference's own error shows how far sampling noise reaches).
+
+    python scripts/bench_filter_accuracy.py [--resolution 256] [--reference-spp 1024]
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import OpenImageIO as oiio
+from skimage import data
+
+from ewa_texture_filter.core import exact, mip, synthetic
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RENDER = os.path.join(ROOT, "tests", "blender", "render_plane.py")
+
+SCENES = {
+    "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
+    "tilted": {"location": [2.0, -9.0, 2.0], "rotation_deg": [76.0, 8.0, 14.0]},
+}
+TEXTURES = {"brick": data.brick, "grass": data.grass}
+
+
+def linear_exr(folder, name):
+    """The texture as a linear float EXR (the Image node and the atlas read the same values)."""
+    encoded = TEXTURES[name]().astype(np.float32) / 255.0
+    linear = np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
+    path = os.path.join(folder, f"{name}.exr")
+    buf = oiio.ImageBuf(oiio.ImageSpec(linear.shape[1], linear.shape[0], 1, oiio.FLOAT))
+    buf.set_pixels(oiio.ROI(), linear[:, :, None].astype(np.float32))
+    buf.write(path)
+    return path
+
+
+def render(job, folder):
+    os.makedirs(folder, exist_ok=True)
+    job = dict(job, out_dir=folder)
+    path = os.path.join(folder, "job.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(job, handle)
+    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(result.stdout[-2000:] + result.stderr[-2000:])
+    times = json.loads(result.stdout.split("RENDER-TIMES ")[1].splitlines()[0])
+    image = oiio.ImageBuf(os.path.join(folder, f"{job['outputs'][0]}.exr")).get_pixels(oiio.FLOAT)
+    return image[:, :, 0].astype(np.float64), times[job["outputs"][0]]
+
+
+def interior(covered):
+    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edges."""
+    inner = covered.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
+    return inner
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--resolution", type=int, default=256)
+    parser.add_argument("--reference-spp", type=int, default=1024)
+    parser.add_argument("--scenes", default=",".join(SCENES))
+    parser.add_argument("--textures", default=",".join(TEXTURES))
+    args = parser.parse_args()
+    res = args.resolution
+    plane = {"size": 20.0, "uv_tiles": 8.0}
+    rows = []
+    with tempfile.TemporaryDirectory() as work:
+        for texture in args.textures.split(","):
+            source = linear_exr(work, texture)
+            atlas = os.path.join(work, f"{texture}-mip.exr")
+            mip.bake_mip(source, atlas, "repeat", dtype="float")
+            levels, meta = mip.read_mip(atlas)
+            for scene in args.scenes.split(","):
+                camera = SCENES[scene]
+                pitch, roll, yaw = camera["rotation_deg"]
+                view = synthetic.plane_view((res, res), (meta["width"], meta["height"]),
+                                            camera=camera["location"], pitch_deg=pitch,
+                                            yaw_deg=yaw, roll_deg=roll)
+                mask = interior(view.covered)
+                truth = np.zeros((res, res))
+                truth[mask] = exact.exact_filter(levels[0].astype(np.float64), view.t0[mask],
+                                                 view.J[mask])[:, 0]
+                base = {"resolution": res, "camera": camera, "plane": plane}
+                methods = {
+                    "EWA (this filter)": dict(base, material={"kind": "ewa"}, outputs=["Color"],
+                                              shader={"atlas": atlas, "width": meta["width"],
+                                                      "height": meta["height"]}),
+                    "Image Texture, Linear, SVM": dict(
+                        base, material={"kind": "image", "image": source,
+                                        "interpolation": "Linear"}, outputs=["Color"]),
+                    "Image Texture, OSL shading": dict(
+                        base, material={"kind": "image", "image": source,
+                                        "interpolation": "Linear", "osl": True},
+                        outputs=["Color"]),
+                    "OSL texture() defaults": dict(
+                        base, material={"kind": "osl_texture", "image": source},
+                        outputs=["Color"]),
+                    f"Cycles reference ({args.reference_spp} spp)": dict(
+                        base, material={"kind": "image", "image": source,
+                                        "interpolation": "Closest"}, outputs=["Color"],
+                        samples=args.reference_spp, filter_width=2.0),
+                }
+                for name, job in methods.items():
+                    image, seconds = render(job, os.path.join(work, f"{texture}-{scene}-{len(rows)}"))
+                    errors = {band: float(((image - truth)[m & mask] ** 2).sum()
+                                          / (truth[m & mask] ** 2).sum())
+                              for band, m in synthetic.bands(view).items()}
+                    rows.append((scene, texture, name, errors, seconds))
+                    print(f"{scene} {texture} {name}: {errors} {seconds:.2f} s", file=sys.stderr)
+    bands = list(synthetic.bands(view))
+    print(f"NMSE against the exact Gaussian-pixel integral, {res}^2, interior pixels per band\n")
+    print("| scene | texture | method | " + " | ".join(bands) + " | render s |")
+    print("|---|---|---|" + "---|" * (len(bands) + 1))
+    for scene, texture, name, errors, seconds in rows:
+        cells = " | ".join(f"{errors[b]:.2e}" for b in bands)
+        print(f"| {scene} | {texture} | {name} | {cells} | {seconds:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
