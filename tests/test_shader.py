@@ -14,7 +14,7 @@ from skimage import data
 from ewa_texture_filter.core import kernels, mip, reference
 
 RENDER = os.path.join(os.path.dirname(__file__), "blender", "render_plane.py")
-OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level"]
+OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level", "fetches"]
 
 
 def render(job, folder):
@@ -28,15 +28,16 @@ def render(job, folder):
             for name in job["outputs"]}
 
 
-@pytest.fixture(scope="module")
-def brick_atlas(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("atlas")
+WRAP_CODES = {"repeat": 0, "extend": 1, "clip": 2, "mirror": 3}
+
+
+def brick_atlas(folder, wrap):
     png = str(folder / "brick.png")
     buf = oiio.ImageBuf(oiio.ImageSpec(512, 512, 1, oiio.UINT8))
     buf.set_pixels(oiio.ROI(), data.brick()[:, :, None])
     assert buf.write(png)
-    atlas = str(folder / "brick-mip.exr")
-    mip.bake_mip(png, atlas, "repeat", dtype="float")
+    atlas = str(folder / f"brick-{wrap}.exr")
+    mip.bake_mip(png, atlas, wrap, dtype="float")
     return atlas, mip.read_mip(atlas)[0]
 
 
@@ -48,17 +49,23 @@ def footprints(images):
     return mask, images["center"][mask][:, :2], J
 
 
-def test_rendered_plane_matches_the_reference_fed_the_same_footprints(brick_atlas, tmp_path):
-    atlas, levels = brick_atlas
+@pytest.mark.parametrize("wrap", sorted(WRAP_CODES))
+def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, wrap):
+    atlas, levels = brick_atlas(tmp_path, wrap)
+    # the plane's UVs run from -1.5 to 2.5: every wrap mode's seams are in view
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
-           "plane": {"size": 4, "uv_tiles": 4},
-           "shader": {"atlas": atlas, "width": 512, "height": 512}, "outputs": OUTPUTS}
+           "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": WRAP_CODES[wrap]},
+           "outputs": OUTPUTS}
     images = render(job, tmp_path)
     mask, t0, J = footprints(images)
-    expected, stats = reference.mirror_filter(levels, t0, J, kernels.gaussian(), return_stats=True)
+    expected, stats = reference.mirror_filter(levels, t0, J, kernels.gaussian(), wrap=wrap,
+                                              return_stats=True)
     got = images["Color"][mask][:, :1]
     assert mask.sum() > 1500
     assert stats["level"].max() >= 2 and stats["anisotropy"].max() > 4
     assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
     assert np.abs(got - expected).max() <= 2e-3
     assert np.array_equal(images["level"][mask][:, 0], stats["level"])
+    # neighbours share bilinear fetches: about half a fetch per texel
+    assert images["fetches"][mask][:, 0].sum() < 0.6 * images["texels"][mask][:, 0].sum()

@@ -3,7 +3,7 @@
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles},
+JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
 samples, filter_width, out_dir. Prints a JSON line with the render times.
@@ -53,8 +53,9 @@ def build(job):
     bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
     plane = bpy.context.active_object
     tiles = plane_job.get("uv_tiles", 1.0)
+    offset = plane_job.get("uv_offset", 0.0)
     for loop in plane.data.uv_layers.active.data:
-        loop.uv = (loop.uv[0] * tiles, loop.uv[1] * tiles)
+        loop.uv = (loop.uv[0] * tiles + offset, loop.uv[1] * tiles + offset)
 
     camera_job = job.get("camera", {})
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
