@@ -57,7 +57,7 @@ def render(job, folder):
         raise RuntimeError(result.stdout[-2000:] + result.stderr[-2000:])
     times = json.loads(result.stdout.split("RENDER-TIMES ")[1].splitlines()[0])
     image = oiio.ImageBuf(os.path.join(folder, f"{job['outputs'][0]}.exr")).get_pixels(oiio.FLOAT)
-    return image[:, :, 0].astype(np.float64), times[job["outputs"][0]]
+    return image[:, :, 0].astype(np.float64), times[0][1]
 
 
 def interior(covered):

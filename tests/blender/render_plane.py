@@ -6,7 +6,7 @@ process). The scene is built in code, so it reads the same on Blender 4.2 and 5.
 JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
-samples, filter_width, out_dir. Prints a JSON line with the render times.
+samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
 """
 
 import json
@@ -131,7 +131,7 @@ def main():
     with open(sys.argv[1], encoding="utf-8") as handle:
         job = json.load(handle)
     scene, tree, source, emission = build(job)
-    times = {}
+    times = []
     for name in job["outputs"]:
         for link in list(emission.inputs["Color"].links):
             tree.links.remove(link)
@@ -139,7 +139,7 @@ def main():
         scene.render.filepath = os.path.join(job["out_dir"], f"{name}.exr")
         start = time.perf_counter()
         bpy.ops.render.render(write_still=True)
-        times[name] = time.perf_counter() - start
+        times.append([name, time.perf_counter() - start])
     print("RENDER-TIMES " + json.dumps(times))
 
 

@@ -1,0 +1,108 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""BENCHMARK.md test 4 (cost): per-lookup cost and fetches per lookup, side by side.
+
+Renders the grazing plane at ``--resolution`` x ``--spp`` with a constant-colour
+shader (the baseline), the Image Texture node (SVM and OSL shading), and the EWA
+shader at several quality settings; each render time is Cycles' own (bpy's
+render call, not process start-up), the median of ``--repeats``. Per-lookup cost =
+(time - constant time) / shading points. Fetches per lookup come from the shader's
+``fetches`` output rendered at 1 spp.
+
+    python scripts/bench_cost.py [--resolution 512] [--spp 4] [--repeats 3]
+"""
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import OpenImageIO as oiio
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_filter_accuracy import RENDER, SCENES, interior, linear_exr  # noqa: E402
+
+from ewa_texture_filter.core import mip, synthetic  # noqa: E402
+
+SETTINGS = {
+    "EWA, s_min 1.0 (default)": {},
+    "EWA, s_min 0.7": {"min_minor_sigma": 0.7},
+    "EWA, s_min 0.5": {"min_minor_sigma": 0.5},
+}
+
+
+def render_time(job, folder, repeats):
+    os.makedirs(folder, exist_ok=True)
+    job = dict(job, out_dir=folder, outputs=job["outputs"] * repeats)
+    path = os.path.join(folder, "job.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(job, handle)
+    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(result.stdout[-2000:] + result.stderr[-2000:])
+    line = result.stdout.split("RENDER-TIMES ")[1].splitlines()[0]
+    return [seconds for _, seconds in json.loads(line)]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--resolution", type=int, default=512)
+    parser.add_argument("--spp", type=int, default=4)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    camera = SCENES["grazing"]
+    pitch, roll, yaw = camera["rotation_deg"]
+    with tempfile.TemporaryDirectory() as work:
+        source = linear_exr(work, "brick")
+        atlas = os.path.join(work, "brick-mip.exr")
+        mip.bake_mip(source, atlas, "repeat", dtype="float")
+        view = synthetic.plane_view((args.resolution, args.resolution), (512, 512),
+                                    camera=camera["location"], pitch_deg=pitch, yaw_deg=yaw,
+                                    roll_deg=roll)
+        lookups = int(view.covered.sum()) * args.spp
+        base = {"resolution": args.resolution, "camera": camera, "samples": args.spp,
+                "plane": {"size": 20.0, "uv_tiles": 8.0}, "outputs": ["Color"]}
+        methods = {
+            "constant colour": dict(base, material={"kind": "constant"}),
+            "Image Texture, Linear, SVM": dict(base, material={
+                "kind": "image", "image": source, "interpolation": "Linear"}),
+            "Image Texture, OSL shading": dict(base, material={
+                "kind": "image", "image": source, "interpolation": "Linear", "osl": True}),
+        }
+        shader = {"atlas": atlas, "width": 512, "height": 512}
+        for name, extra in SETTINGS.items():
+            methods[name] = dict(base, material={"kind": "ewa"}, shader=dict(shader, **extra))
+        times = {}
+        for index, (name, job) in enumerate(methods.items()):
+            times[name] = statistics.median(render_time(job, os.path.join(work, str(index)),
+                                                        args.repeats))
+            print(f"{name}: {times[name]:.3f} s", file=sys.stderr)
+        fetch_stats = {}
+        for index, (name, extra) in enumerate(SETTINGS.items()):
+            job = dict(base, samples=1, filter_width=0.01, material={"kind": "ewa"},
+                       shader=dict(shader, **extra), outputs=["fetches", "texels"])
+            folder = os.path.join(work, f"f{index}")
+            render_time(job, folder, 1)
+            mask = interior(view.covered)
+            fetched = oiio.ImageBuf(os.path.join(folder, "fetches.exr")).get_pixels()[:, :, 0][mask]
+            texels = oiio.ImageBuf(os.path.join(folder, "texels.exr")).get_pixels()[:, :, 0][mask]
+            fetch_stats[name] = (fetched.mean(), np.percentile(fetched, 99), texels.mean())
+    constant = times["constant colour"]
+    builtin = times["Image Texture, OSL shading"] - constant
+    print(f"Grazing plane, brick 512^2 tiled 8x, {args.resolution}^2 x {args.spp} spp "
+          f"({lookups} lookups), Cycles CPU on {os.cpu_count()} cores, median of {args.repeats}\n")
+    print("| method | render s | ns per lookup | x OSL Image Texture | fetches mean | p99 | texels mean |")
+    print("|---|---|---|---|---|---|---|")
+    for name, seconds in times.items():
+        per = (seconds - constant) / lookups * 1e9
+        ratio = (seconds - constant) / builtin if name != "constant colour" else float("nan")
+        stats = fetch_stats.get(name)
+        cells = " | ".join(f"{v:.1f}" for v in stats) if stats else "— | — | —"
+        print(f"| {name} | {seconds:.3f} | {per:.0f} | {ratio:.2f} | {cells} |")
+
+
+if __name__ == "__main__":
+    main()
