@@ -20,14 +20,14 @@ Acceptance: our time at most 1.5 x make_texture's. Run:
 
 import argparse
 import os
-import statistics
 import tempfile
-import time
 
 import numpy as np
 import OpenEXR
 import OpenImageIO as oiio
 import skimage.data
+
+from timing import median_time
 
 from ewa_texture_filter.core import mip
 
@@ -55,15 +55,6 @@ def make_texture(src, dst, compression):
     config.attribute("maketx:filtername", "box")
     if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, src, dst, config):
         raise RuntimeError(oiio.geterror())
-
-
-def median_time(function, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main():

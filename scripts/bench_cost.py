@@ -12,18 +12,15 @@ render call, not process start-up), the median of ``--repeats``. Per-lookup cost
 """
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 
 import numpy as np
-import OpenImageIO as oiio
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_filter_accuracy import RENDER, SCENES, interior, linear_exr  # noqa: E402
+from bench_filter_accuracy import SCENES, interior, jobs, linear_exr  # noqa: E402
 
 from ewa_texture_filter.core import mip, synthetic  # noqa: E402
 
@@ -35,16 +32,7 @@ SETTINGS = {
 
 
 def render_time(job, folder, repeats):
-    os.makedirs(folder, exist_ok=True)
-    job = dict(job, out_dir=folder, outputs=job["outputs"] * repeats)
-    path = os.path.join(folder, "job.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(job, handle)
-    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
-    if result.returncode != 0:
-        raise RuntimeError(result.stdout[-2000:] + result.stderr[-2000:])
-    line = result.stdout.split("RENDER-TIMES ")[1].splitlines()[0]
-    return [seconds for _, seconds in json.loads(line)]
+    return jobs.run(dict(job, outputs=job["outputs"] * repeats), folder)
 
 
 def main():
@@ -87,8 +75,8 @@ def main():
             folder = os.path.join(work, f"f{index}")
             render_time(job, folder, 1)
             mask = interior(view.covered)
-            fetched = oiio.ImageBuf(os.path.join(folder, "fetches.exr")).get_pixels()[:, :, 0][mask]
-            texels = oiio.ImageBuf(os.path.join(folder, "texels.exr")).get_pixels()[:, :, 0][mask]
+            fetched = jobs.image(folder, "fetches")[:, :, 0][mask]
+            texels = jobs.image(folder, "texels")[:, :, 0][mask]
             fetch_stats[name] = (fetched.mean(), np.percentile(fetched, 99), texels.mean())
     constant = times["constant colour"]
     builtin = times["Image Texture, OSL shading"] - constant

@@ -13,9 +13,7 @@ Cycles reference's own error shows how far sampling noise reaches).
 """
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import tempfile
 
@@ -23,10 +21,11 @@ import numpy as np
 import OpenImageIO as oiio
 from skimage import data
 
-from ewa_texture_filter.core import exact, mip, synthetic
+from ewa_texture_filter.core import exact, mip, synthetic  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RENDER = os.path.join(ROOT, "tests", "blender", "render_plane.py")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "tests", "blender"))
+import jobs  # noqa: E402
 
 SCENES = {
     "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
@@ -47,17 +46,8 @@ def linear_exr(folder, name):
 
 
 def render(job, folder):
-    os.makedirs(folder, exist_ok=True)
-    job = dict(job, out_dir=folder)
-    path = os.path.join(folder, "job.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(job, handle)
-    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
-    if result.returncode != 0:
-        raise RuntimeError(result.stdout[-2000:] + result.stderr[-2000:])
-    times = json.loads(result.stdout.split("RENDER-TIMES ")[1].splitlines()[0])
-    image = oiio.ImageBuf(os.path.join(folder, f"{job['outputs'][0]}.exr")).get_pixels(oiio.FLOAT)
-    return image[:, :, 0].astype(np.float64), times[0][1]
+    seconds = jobs.run(job, folder)
+    return jobs.image(folder, job["outputs"][0])[:, :, 0].astype(np.float64), seconds[0]
 
 
 def interior(covered):

@@ -11,7 +11,6 @@ docs/mip-layout.md. Run: ``python scripts/bench_mip_layout.py [--size 2048]``.
 
 import argparse
 import os
-import statistics
 import tempfile
 import time
 
@@ -19,6 +18,8 @@ import numpy as np
 import OpenEXR
 import OpenImageIO as oiio
 import skimage.data
+
+from timing import median_time
 
 from ewa_texture_filter.core import mip
 from ewa_texture_filter.core.exr import _COMPRESSION
@@ -117,15 +118,6 @@ class MultiPart:
         return ts.texture(self.path, opt, (i + 0.5) / w, (j + 0.5) / h, 0, 0, 0, 0, 3)
 
 
-def timed(function, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def lookup_cost(layout, levels, count):
     """Seconds per TextureSystem lookup, cold (fresh cache) and warm, and the largest error."""
     ts = oiio.TextureSystem(shared=False)
@@ -166,8 +158,8 @@ def main():
         for compression in args.compressions.split(","):
             for kind in (Atlas, Separate, MultiPart):
                 layout = kind(folder, levels)
-                write = timed(lambda: layout.write(compression), args.repeats)
-                read = timed(layout.read, args.repeats)
+                write = median_time(lambda: layout.write(compression), args.repeats)
+                read = median_time(layout.read, args.repeats)
                 for got, want in zip(layout.read(), half_levels):
                     assert np.array_equal(got.astype(np.float32), want), "round trip differs"
                 files = 1 if kind is not Separate else len(levels)

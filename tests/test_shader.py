@@ -1,9 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The OSL shader rendered by Cycles (bpy, headless) against the NumPy reference."""
 
-import json
 import os
-import subprocess
 import sys
 
 import numpy as np
@@ -13,19 +11,15 @@ from skimage import data
 
 from ewa_texture_filter.core import kernels, mip, reference
 
-RENDER = os.path.join(os.path.dirname(__file__), "blender", "render_plane.py")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
+import jobs  # noqa: E402
+
 OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level", "fetches"]
 
 
 def render(job, folder):
-    job = dict(job, out_dir=str(folder))
-    path = os.path.join(folder, "job.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(job, handle)
-    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    return {name: oiio.ImageBuf(os.path.join(folder, f"{name}.exr")).get_pixels(oiio.FLOAT)
-            for name in job["outputs"]}
+    jobs.run(job, folder)
+    return {name: jobs.image(folder, name) for name in job["outputs"]}
 
 
 WRAP_CODES = {"repeat": 0, "extend": 1, "clip": 2, "mirror": 3}

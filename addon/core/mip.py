@@ -13,7 +13,6 @@ row; texel (i, j) (column i, row j) has its centre at (i + 0.5, j + 0.5).
 """
 
 import hashlib
-import math
 import os
 from dataclasses import dataclass
 
