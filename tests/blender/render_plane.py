@@ -6,7 +6,7 @@ process). The scene is built in code, so it reads the same on Blender 4.2 and 5.
 JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
-samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
+shader_file (a shader variant to compile instead), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
 """
 
 import json
@@ -76,7 +76,7 @@ def build(job):
     plane.data.materials.append(mat)
     material = job.get("material", {"kind": "ewa"})
     if material["kind"] == "ewa":
-        source = ewa_node(tree, job.get("shader", {}))
+        source = ewa_node(tree, job.get("shader", {}), job.get("shader_file"))
         tree.links.new(coords.outputs["UV"], source.inputs["uv"])
     elif material["kind"] == "image":
         scene.cycles.shading_system = material.get("osl", False)
@@ -120,8 +120,14 @@ def script_node(tree, text_source):
     return script
 
 
-def ewa_node(tree, inputs):
-    script = script_node(tree, shader_source())
+def ewa_node(tree, inputs, variant=None):
+    """The EWA Script node; ``variant`` names a file with other shader text (experiments)."""
+    if variant:
+        with open(variant, encoding="utf-8") as handle:
+            text = handle.read()
+    else:
+        text = shader_source()
+    script = script_node(tree, text)
     for name, value in inputs.items():
         script.inputs[name].default_value = value
     return script
