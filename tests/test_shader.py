@@ -9,6 +9,7 @@ import OpenImageIO as oiio
 import pytest
 from skimage import data
 
+from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core import kernels, mip, reference
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
@@ -43,17 +44,20 @@ def footprints(images):
     return mask, images["center"][mask][:, :2], J
 
 
+@pytest.mark.parametrize("fold", [1, 2])
 @pytest.mark.parametrize("wrap", sorted(WRAP_CODES))
-def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, wrap):
+def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, wrap, fold):
     atlas, levels = brick_atlas(tmp_path, wrap)
     # the plane's UVs run from -1.5 to 2.5: every wrap mode's seams are in view
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
            "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
-           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": WRAP_CODES[wrap]},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": WRAP_CODES[wrap],
+                      "fold": fold},
            "outputs": OUTPUTS}
     images = render(job, tmp_path)
     mask, t0, J = footprints(images)
     expected, stats = reference.mirror_filter(levels, t0, J, kernels.gaussian(), wrap=wrap,
+                                              settings=fp.FilterSettings(fold=fold),
                                               return_stats=True)
     got = images["Color"][mask][:, :1]
     assert mask.sum() > 1500
@@ -61,5 +65,6 @@ def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, 
     assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
     assert np.abs(got - expected).max() <= 2e-3
     assert np.array_equal(images["level"][mask][:, 0], stats["level"])
-    # neighbours share bilinear fetches: about half a fetch per texel
-    assert images["fetches"][mask][:, 0].sum() < 0.6 * images["texels"][mask][:, 0].sum()
+    # neighbours share bilinear fetches: about 1/2 (pairs) or 1/4 (blocks) a fetch per texel
+    ratio = images["fetches"][mask][:, 0].sum() / images["texels"][mask][:, 0].sum()
+    assert ratio < (0.6 if fold == 1 else 0.4)

@@ -21,6 +21,8 @@ DEFAULT_MIN_MINOR_SIGMA_TEXELS = 1.0
 #: Kernels finer than a level-0 texel get cell weights from at most this many
 #: sub-samples per axis per texel; finer still, the minor axis is widened.
 MAX_SUBSAMPLES = 8
+#: Texels per bilinear fetch: 1 = exact pairs along rows, 2 = 2 x 2 blocks.
+DEFAULT_FOLD = 1
 #: Texels one lookup may weight, at the most; coarser levels are used beyond it.
 DEFAULT_TEXEL_BUDGET = 1024
 #: Largest footprint axis honoured, in level-0 texels per pixel; beyond this

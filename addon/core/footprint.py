@@ -26,6 +26,10 @@ class FilterSettings:
     min_minor_sigma_texels: float = constants.DEFAULT_MIN_MINOR_SIGMA_TEXELS
     texel_budget: int = constants.DEFAULT_TEXEL_BUDGET
     max_subsamples: int = constants.MAX_SUBSAMPLES
+    #: 1: horizontal texel pairs share one bilinear fetch (exact); 2: each aligned
+    #: 2 x 2 block is one bilinear fetch placed at the block's weighted centre
+    #: (keeps the block's weight and first moments, drops its xy cross moment).
+    fold: int = constants.DEFAULT_FOLD
 
     def __post_init__(self):
         if not (math.isfinite(self.max_anisotropy) and self.max_anisotropy >= 1.0):
@@ -35,6 +39,8 @@ class FilterSettings:
                              f"got {self.min_minor_sigma_texels!r}")
         if not (isinstance(self.texel_budget, int) and self.texel_budget >= 4):
             raise ValueError(f"texel_budget must be an integer >= 4, got {self.texel_budget!r}")
+        if self.fold not in (1, 2):
+            raise ValueError(f"fold must be 1 or 2, got {self.fold!r}")
         if not (isinstance(self.max_subsamples, int) and self.max_subsamples >= 1):
             raise ValueError(f"max_subsamples must be a positive integer, got {self.max_subsamples!r}")
 

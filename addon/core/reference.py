@@ -85,7 +85,7 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
             total += per_lookup[stop]
             stop += 1
         chunk = range(start, stop)
-        _accumulate(chunk, spans, plan, t0, pyramid, wrap, weigh, out, counts)
+        _accumulate(chunk, spans, plan, t0, pyramid, wrap, weigh, out, counts, settings.fold)
         _fill_untouched(chunk, spans, plan, t0, pyramid, wrap, out, counts)
         start = stop
 
@@ -112,7 +112,32 @@ def _spans(center, support, k):
     return rows, first, lengths, int(lengths.sum())
 
 
-def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts):
+def _fold_blocks(owner, col, row, weight, level, pyramid, wrap):
+    """2 x 2 folding (eq. 15'): each aligned block becomes one bilinear fetch at its
+    weighted centre, i.e. weights W (1 - fx | fx)(1 - fy | fy) on its four texels."""
+    bx, by = np.floor_divide(col, 2), np.floor_divide(row, 2)
+    keys = np.stack([owner, bx, by], axis=1)
+    blocks, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    total = np.bincount(inverse, weights=weight)
+    keep = total > 0.0
+    safe = np.where(keep, total, 1.0)
+    fx = np.bincount(inverse, weights=weight * (col & 1)) / safe
+    fy = np.bincount(inverse, weights=weight * (row & 1)) / safe
+    blocks, total, fx, fy = blocks[keep], total[keep], fx[keep], fy[keep]
+    block_level = np.zeros(len(keep), dtype=np.int64)
+    block_level[inverse] = level
+    block_level = block_level[keep]
+    owners, weights, values = [], [], []
+    for dx, dy in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        share = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy)
+        owners.append(blocks[:, 0])
+        weights.append(total * share)
+        values.append(pyramid.gather(block_level, 2 * blocks[:, 1] + dx, 2 * blocks[:, 2] + dy, wrap))
+    return np.concatenate(owners), np.concatenate(weights), np.concatenate(values)
+
+
+def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts, fold=1):
     """Weighted sums for a chunk of lookups, all texel pairs at once."""
     owner, col, row = [], [], []
     for k in indices:
@@ -150,9 +175,15 @@ def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts):
         weight[sel] = weigh(x, y) @ rule2
     n = out.shape[0]
     total_w = np.bincount(owner, weights=weight, minlength=n)
+    counts += np.bincount(owner, minlength=n)
+    if fold == 2:  # cells sub-sampled below a texel keep exact pairs: their weights are sharp
+        blocked = m == 1
+        folded = _fold_blocks(owner[blocked], col[blocked], row[blocked], weight[blocked],
+                              level[blocked], pyramid, wrap)
+        owner, weight, values = (np.concatenate([part[~blocked], extra]) for part, extra
+                                 in zip((owner, weight, values), folded))
     for ch in range(out.shape[1]):
         out[:, ch] += np.bincount(owner, weights=weight * values[:, ch], minlength=n)
-    counts += np.bincount(owner, minlength=n)
     touched = np.unique(owner)
     good = touched[total_w[touched] != 0.0]
     out[good] /= total_w[good, None]
