@@ -25,11 +25,11 @@ from bench_filter_accuracy import SCENES, interior, jobs, linear_exr  # noqa: E4
 from ewa_texture_filter.core import mip, synthetic  # noqa: E402
 
 SETTINGS = {
-    "EWA, s_min 1.0 (default)": {},
-    "EWA, s_min 0.7": {"min_minor_sigma": 0.7},
-    "EWA, s_min 0.5": {"min_minor_sigma": 0.5},
+    "EWA, s_min 1.0, pairs (default)": {},
+    "EWA, s_min 1.0, 2x2 blocks": {"fold": 2},
+    "EWA, s_min 0.7, 2x2 blocks": {"min_minor_sigma": 0.7, "fold": 2},
+    "EWA, s_min 0.5, 2x2 blocks": {"min_minor_sigma": 0.5, "fold": 2},
 }
-
 
 def render_time(job, folder, repeats):
     return jobs.run(dict(job, outputs=job["outputs"] * repeats), folder)
