@@ -10,7 +10,7 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import kernels, mip, reference
+from ewa_texture_filter.core import kernels, mip, reference, shader
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -68,3 +68,59 @@ def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, 
     # neighbours share bilinear fetches: about 1/2 (pairs) or 1/4 (blocks) a fetch per texel
     ratio = images["fetches"][mask][:, 0].sum() / images["texels"][mask][:, 0].sum()
     assert ratio < (0.6 if fold == 1 else 0.4)
+
+
+@pytest.mark.parametrize("option", ["periodic", "black"])
+def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
+    """Blender 5.2 and OptiX ignore texture() options: switching every fetch's wrap
+    option must not change the frame, since all fetches stay inside the atlas."""
+    atlas, _ = brick_atlas(tmp_path, "repeat")
+    source = shader.source()
+    assert source.count('"wrap", "clamp"') == 2
+    variant = tmp_path / "variant.osl"
+    variant.write_text(source.replace('"wrap", "clamp"', f'"wrap", "{option}"'))
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "fold": 2},
+           "outputs": ["Color"]}
+    base = render(job, tmp_path / "base")["Color"]
+    switched = render(dict(job, shader_file=str(variant)), tmp_path / "switched")["Color"]
+    assert base[:, :, 0].max() > 0.1
+    assert np.abs(base - switched).max() <= 1e-6
+
+
+STRESS = {
+    "uv scale 1e-6": {"plane": {"size": 4, "uv_tiles": 1e-6}},
+    "uv scale 1e6": {"plane": {"size": 4, "uv_tiles": 1e6}},
+    "plane at 89.9 degrees": {"camera": {"location": [0, -2.0, 0.004], "rotation_deg": [89.9, 0, 0]}},
+    "mirrored uvs": {"plane": {"size": 4, "uv_tiles": -4}},
+    "zero-area uv faces": {"plane": {"size": 4, "uv_tiles": 0.0, "uv_offset": 0.3}},
+    "orthographic camera": {"camera": {"location": [0, -2.2, 2], "rotation_deg": [50, 0, 20],
+                                       "type": "ORTHO", "ortho_scale": 4}},
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRESS))
+def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
+    png = str(tmp_path / "lifted.png")
+    lifted = (data.brick() * 0.8 + 25).astype(np.uint8)  # every texel well above black
+    buf = oiio.ImageBuf(oiio.ImageSpec(512, 512, 1, oiio.UINT8))
+    buf.set_pixels(oiio.ROI(), lifted[:, :, None])
+    assert buf.write(png)
+    atlas = str(tmp_path / "lifted.exr")
+    mip.bake_mip(png, atlas, "repeat", dtype="float")
+    levels, _ = mip.read_mip(atlas)
+    job = {"resolution": 48, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4},
+           "shader": {"atlas": atlas, "width": 512, "height": 512},
+           "outputs": ["Color", "texels"]}
+    images = render(dict(job, **STRESS[case]), tmp_path)
+    color, covered = images["Color"][:, :, :3], images["texels"][:, :, 0] > 0
+    assert covered.sum() > 100
+    assert np.isfinite(color).all()
+    magenta = (color[:, :, 0] > 0.9) & (color[:, :, 1] < 0.1) & (color[:, :, 2] > 0.9)
+    assert not magenta.any()
+    low, high = levels[0].min(), levels[0].max()
+    assert color[covered].min() >= low - 1e-4 and color[covered].max() <= high + 1e-4
+    if case == "uv scale 1e6":  # the footprint covers the texture many times over
+        assert color[covered][:, 0] == pytest.approx(levels[0].mean(), abs=1e-4)

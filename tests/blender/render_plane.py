@@ -3,7 +3,7 @@
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution, camera {location, rotation_deg}, plane {size, uv_tiles, uv_offset},
+JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
 shader_file (a shader variant to compile instead), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
@@ -63,6 +63,8 @@ def build(job):
     scene.camera = cam
     cam.location = camera_job.get("location", (0.0, 0.0, 3.0))
     cam.rotation_euler = [math.radians(a) for a in camera_job.get("rotation_deg", (0, 0, 0))]
+    cam.data.type = camera_job.get("type", "PERSP")
+    cam.data.ortho_scale = camera_job.get("ortho_scale", 6.0)
 
     mat = bpy.data.materials.new("material")
     if mat.node_tree is None:
