@@ -124,3 +124,22 @@ def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
     assert color[covered].min() >= low - 1e-4 and color[covered].max() <= high + 1e-4
     if case == "uv scale 1e6":  # the footprint covers the texture many times over
         assert color[covered][:, 0] == pytest.approx(levels[0].mean(), abs=1e-4)
+
+
+def test_texture_seen_in_a_flat_mirror_matches_the_direct_view(tmp_path):
+    """Reflected rays take the ray-cone footprint (eq. 17): a ceiling seen in a mirror
+    from height 0.4 is the same picture as a floor seen directly from height 1.2."""
+    atlas, _ = brick_atlas(tmp_path, "repeat")
+    direct = {"resolution": 96, "camera": {"location": [0, -10.5, 1.2], "rotation_deg": [84, 0, 0]},
+              "plane": {"size": 20, "uv_tiles": 8},
+              "shader": {"atlas": atlas, "width": 512, "height": 512}, "outputs": ["Color", "level"]}
+    mirrored = dict(direct, camera={"location": [0, -10.5, 0.4], "rotation_deg": [84, 0, 0]},
+                    mirror={"height": 0.8})
+    a, b = render(direct, tmp_path / "direct"), render(mirrored, tmp_path / "mirrored")
+    covered = a["level"][:, :, 0] >= 0
+    covered &= a["Color"][:, :, 0] > 0
+    rows = np.flatnonzero(covered.any(axis=1))
+    covered[: rows[0] + 4] = False  # leave out the horizon line
+    assert covered.sum() > 3000 and a["level"][covered].max() >= 3
+    x, y = a["Color"][covered][:, 0], b["Color"][covered][:, 0]
+    assert ((x - y) ** 2).sum() / (x**2).sum() <= 1e-3

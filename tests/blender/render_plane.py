@@ -3,7 +3,7 @@
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, plane {size, uv_tiles, uv_offset},
+JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, mirror {height}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
 shader_file (a shader variant to compile instead), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
@@ -56,6 +56,24 @@ def build(job):
     offset = plane_job.get("uv_offset", 0.0)
     for loop in plane.data.uv_layers.active.data:
         loop.uv = (loop.uv[0] * tiles + offset, loop.uv[1] * tiles + offset)
+
+    mirror_job = job.get("mirror")
+    if mirror_job:
+        # the textured plane becomes a ceiling at `height`, seen in a mirror at z = 0
+        plane.location.z = mirror_job["height"]
+        bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
+        mirror = bpy.context.active_object
+        glass = bpy.data.materials.new("mirror")
+        if glass.node_tree is None:
+            glass.use_nodes = True
+        glass.node_tree.nodes.clear()
+        glossy = glass.node_tree.nodes.new("ShaderNodeBsdfGlossy")
+        glossy.inputs["Roughness"].default_value = 0.0
+        glossy.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+        out = glass.node_tree.nodes.new("ShaderNodeOutputMaterial")
+        glass.node_tree.links.new(glossy.outputs[0], out.inputs[0])
+        mirror.data.materials.append(glass)
+        scene.cycles.max_bounces = scene.cycles.glossy_bounces = 1
 
     camera_job = job.get("camera", {})
     cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
