@@ -3,6 +3,8 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+# Blender 4.2 LTS as a module, for the cross-version shader tests (bpy is its only need).
+VENV42 := .venv-bpy42
 
 .PHONY: setup demo test osl-header clean
 
@@ -14,17 +16,23 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $@
 
+$(VENV42)/.installed:
+	$(PYTHON) -m venv $(VENV42)
+	$(VENV42)/bin/python -m pip install --quiet --upgrade pip
+	$(VENV42)/bin/python -m pip install --quiet "bpy==4.2.23"
+	touch $@
+
 setup: $(VENV)/.installed
 
 demo: setup
 	$(BIN)/python -m ewa_texture_filter demo -o out/demo
 
-test: setup
+test: setup $(VENV42)/.installed
 	$(BIN)/python -m ewa_texture_filter gen-osl-header --check
-	$(BIN)/python -m pytest -n 2 -q
+	EWA_BPY42_PYTHON=$(CURDIR)/$(VENV42)/bin/python $(BIN)/python -m pytest -n 2 -q
 
 osl-header: setup
 	$(BIN)/python -m ewa_texture_filter gen-osl-header
 
 clean:
-	rm -rf $(VENV) out build dist *.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) $(VENV42) out build dist *.egg-info .pytest_cache .hypothesis

@@ -20,7 +20,7 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_filter_accuracy import SCENES, interior, jobs, linear_exr  # noqa: E402
+from bench_filter_accuracy import PLANE, SCENES, interior, jobs, linear_exr  # noqa: E402
 
 from ewa_texture_filter.core import mip, synthetic  # noqa: E402
 
@@ -52,7 +52,7 @@ def main():
                                     roll_deg=roll)
         lookups = int(view.covered.sum()) * args.spp
         base = {"resolution": args.resolution, "camera": camera, "samples": args.spp,
-                "plane": {"size": 20.0, "uv_tiles": 8.0}, "outputs": ["Color"]}
+                "plane": PLANE, "outputs": ["Color"]}
         methods = {
             "constant colour": dict(base, material={"kind": "constant"}),
             "Image Texture, Linear, SVM": dict(base, material={

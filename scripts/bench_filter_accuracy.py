@@ -30,7 +30,21 @@ import jobs  # noqa: E402
 SCENES = {
     "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
     "tilted": {"location": [2.0, -9.0, 2.0], "rotation_deg": [76.0, 8.0, 14.0]},
+    "tunnel": {"location": [0.0, 0.5, 0.0], "rotation_deg": [90.0, 0.0, 0.0]},
 }
+PLANE = {"size": 20.0, "uv_tiles": 8.0}
+
+
+def scene_view(scene, res, texture_size):
+    """The analytic footprints of a scene and its bands, and the render-job geometry."""
+    camera = SCENES[scene]
+    if scene == "tunnel":
+        view = synthetic.tunnel_view((res, res), texture_size)
+        return view, synthetic.tunnel_bands(view), {"camera": camera, "tunnel": {}}
+    pitch, roll, yaw = camera["rotation_deg"]
+    view = synthetic.plane_view((res, res), texture_size, camera=camera["location"],
+                                pitch_deg=pitch, yaw_deg=yaw, roll_deg=roll)
+    return view, synthetic.bands(view), {"camera": camera, "plane": PLANE}
 TEXTURES = {"brick": data.brick, "grass": data.grass}
 
 
@@ -67,7 +81,6 @@ def main():
     parser.add_argument("--textures", default=",".join(TEXTURES))
     args = parser.parse_args()
     res = args.resolution
-    plane = {"size": 20.0, "uv_tiles": 8.0}
     rows = []
     with tempfile.TemporaryDirectory() as work:
         for texture in args.textures.split(","):
@@ -76,16 +89,12 @@ def main():
             mip.bake_mip(source, atlas, "repeat", dtype="float")
             levels, meta = mip.read_mip(atlas)
             for scene in args.scenes.split(","):
-                camera = SCENES[scene]
-                pitch, roll, yaw = camera["rotation_deg"]
-                view = synthetic.plane_view((res, res), (meta["width"], meta["height"]),
-                                            camera=camera["location"], pitch_deg=pitch,
-                                            yaw_deg=yaw, roll_deg=roll)
+                view, bands, geometry = scene_view(scene, res, (meta["width"], meta["height"]))
                 mask = interior(view.covered)
                 truth = np.zeros((res, res))
                 truth[mask] = exact.exact_filter(levels[0].astype(np.float64), view.t0[mask],
                                                  view.J[mask])[:, 0]
-                base = {"resolution": res, "camera": camera, "plane": plane}
+                base = dict(geometry, resolution=res)
                 methods = {
                     "EWA (this filter)": dict(base, material={"kind": "ewa"}, outputs=["Color"],
                                               shader={"atlas": atlas, "width": meta["width"],
@@ -109,10 +118,12 @@ def main():
                     image, seconds = render(job, os.path.join(work, f"{texture}-{scene}-{len(rows)}"))
                     errors = {band: float(((image - truth)[m & mask] ** 2).sum()
                                           / (truth[m & mask] ** 2).sum())
-                              for band, m in synthetic.bands(view).items()}
+                              for band, m in bands.items()}
                     rows.append((scene, texture, name, errors, seconds))
                     print(f"{scene} {texture} {name}: {errors} {seconds:.2f} s", file=sys.stderr)
-    bands = list(synthetic.bands(view))
+    bands = ["near-horizon", "middle", "near"]
+    print("Bands: plane scenes by rows below the far edge (4-20, 20-60, the rest); the tunnel "
+          "by pixels from the vanishing point (< 20, 20-60, the rest).\n")
     print(f"NMSE against the exact Gaussian-pixel integral, {res}^2, interior pixels per band\n")
     print("| scene | texture | method | " + " | ".join(bands) + " | render s |")
     print("|---|---|---|" + "---|" * (len(bands) + 1))

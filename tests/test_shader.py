@@ -143,3 +143,21 @@ def test_texture_seen_in_a_flat_mirror_matches_the_direct_view(tmp_path):
     assert covered.sum() > 3000 and a["level"][covered].max() >= 3
     x, y = a["Color"][covered][:, 0], b["Color"][covered][:, 0]
     assert ((x - y) ** 2).sum() / (x**2).sum() <= 1e-3
+
+
+def test_blender_4_2_renders_what_5_0_renders(tmp_path):
+    """The same scene built in code renders the same on 4.2 LTS (Script node compiled in
+    C++) and 5.0 (compiled through the bundled oslquery)."""
+    python42 = os.environ.get("EWA_BPY42_PYTHON")
+    if not python42:
+        pytest.skip("EWA_BPY42_PYTHON is not set (`make test` sets it)")
+    atlas, _ = brick_atlas(tmp_path, "mirror")
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": 3, "fold": 2},
+           "outputs": ["Color", "level"]}
+    jobs.run(job, tmp_path / "v42", python=python42)
+    current = render(job, tmp_path / "v50")
+    old = {name: jobs.image(tmp_path / "v42", name) for name in job["outputs"]}
+    assert old["level"][:, :, 0].max() >= 2
+    assert np.abs(old["Color"] - current["Color"]).max() <= 1e-4

@@ -3,9 +3,10 @@
 
 A textured plane z = 0 seen by a pinhole camera, as BENCHMARK.md's grazing-plane
 scene (camera at (0, -10.5, 1.2) pitched 84 degrees, a 20 x 20 plane with its UVs
-tiled 8 times, a 50 mm lens on a 36 mm sensor). Every pixel centre gets its
-texel-space position and its exact screen-space Jacobian, so filters can be
-compared without a renderer.
+tiled 8 times, a 50 mm lens on a 36 mm sensor), and the inside of a faceted tunnel
+(anisotropy in every direction). Every pixel centre gets its texel-space position
+and its exact screen-space Jacobian, so filters can be compared without a renderer;
+the Blender test scenes are built to be the same geometry.
 """
 
 import math
@@ -63,6 +64,68 @@ def plane_view(image_size=(256, 256), texture_size=(512, 512), camera=(0.0, -10.
     return PlaneView(t0=np.where(covered[..., None], t0, 0.0),
                      J=np.where(covered[..., None, None], J, 0.0),
                      covered=covered, rows_below_horizon=rows)
+
+
+def tunnel_view(image_size=(256, 256), texture_size=(512, 512), radius=1.0, length=40.0,
+                segments=256, tiles_u=4.0, tiles_v=20.0, camera_y=0.5, lens_mm=50.0,
+                sensor_mm=36.0):
+    """Footprints inside a tunnel along +y: a prism of ``segments`` flat facets whose
+    vertices sit at (radius cos a, y, radius sin a), UV u = facet index / segments x
+    tiles_u (linear across each facet), v = y / length x tiles_v; the camera on the
+    axis at y = ``camera_y`` looks down the tunnel. ``rows_below_horizon`` holds the
+    distance in pixels from the vanishing point instead (see ``tunnel_bands``).
+    """
+    width, height = image_size
+    tex_w, tex_h = texture_size
+    tan_half = sensor_mm / (2.0 * lens_mm)
+    forward, right, up = _camera_axes(90.0, 0.0, 0.0)
+    step_angle = 2.0 * math.pi / segments
+
+    def texel(px, py):
+        x = ((px + 0.5) / width - 0.5) * 2.0 * tan_half
+        y = (0.5 - (py + 0.5) / height) * 2.0 * tan_half * height / width
+        d = forward + x[..., None] * right + y[..., None] * up
+        angle = np.mod(np.arctan2(d[..., 2], d[..., 0]), 2.0 * math.pi)
+        k = np.minimum(np.floor(angle / step_angle), segments - 1)
+        ax, az = radius * np.cos(k * step_angle), radius * np.sin(k * step_angle)
+        bx, bz = radius * np.cos((k + 1) * step_angle), radius * np.sin((k + 1) * step_angle)
+        # solve s d_xz = A + t (B - A) for s, t (the camera is on the axis)
+        ex, ez = bx - ax, bz - az
+        det = d[..., 0] * (-ez) - d[..., 2] * (-ex)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (ax * (-ez) - az * (-ex)) / det
+            t = (d[..., 0] * az - d[..., 2] * ax) / det
+        y_hit = camera_y + s * d[..., 1]
+        inside = (s > 0) & (y_hit >= 0) & (y_hit <= length)
+        u = (k + t) / segments * tiles_u
+        v = y_hit / length * tiles_v
+        return np.stack([u * tex_w, (1.0 - v) * tex_h], axis=-1), inside
+
+    py, px = np.meshgrid(np.arange(height, dtype=np.float64), np.arange(width, dtype=np.float64),
+                         indexing="ij")
+    t0, covered = texel(px, py)
+    step = 1e-3
+    J = np.empty((height, width, 2, 2))
+    J[..., 0] = (texel(px + step, py)[0] - texel(px - step, py)[0]) / (2 * step)
+    J[..., 1] = (texel(px, py + step)[0] - texel(px, py - step)[0]) / (2 * step)
+    # a facet edge between the +-step samples makes a false derivative: drop those pixels
+    for shifted in (texel(px + step, py)[1], texel(px - step, py)[1], texel(px, py + step)[1],
+                    texel(px, py - step)[1]):
+        covered &= shifted
+    covered &= np.all(np.isfinite(J.reshape(height, width, 4)), axis=-1)
+    covered &= np.abs(J).reshape(height, width, 4).max(axis=-1) < 1e4
+    distance = np.hypot(px + 0.5 - width / 2, py + 0.5 - height / 2)
+    return PlaneView(t0=np.where(covered[..., None], t0, 0.0),
+                     J=np.where(covered[..., None, None], J, 0.0), covered=covered,
+                     rows_below_horizon=np.where(covered, distance, -1.0))
+
+
+def tunnel_bands(view, edges=(20, 60)):
+    """Bands of a tunnel view by distance from the vanishing point: far, middle, near."""
+    r = view.rows_below_horizon
+    return {"near-horizon": view.covered & (r < edges[0]),
+            "middle": view.covered & (r >= edges[0]) & (r < edges[1]),
+            "near": view.covered & (r >= edges[1])}
 
 
 def bands(view, edges=(4, 20, 60)):

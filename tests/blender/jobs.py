@@ -12,14 +12,16 @@ import OpenImageIO as oiio
 RENDER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "render_plane.py")
 
 
-def run(job, folder):
-    """Render ``job`` into ``folder``; returns the seconds of each render, in order."""
+def run(job, folder, python=None):
+    """Render ``job`` into ``folder`` with the bpy of ``python`` (default: this one);
+    returns the seconds of each render, in order."""
     os.makedirs(folder, exist_ok=True)
     job = dict(job, out_dir=str(folder))
     path = os.path.join(folder, "job.json")
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(job, handle)
-    result = subprocess.run([sys.executable, RENDER, path], capture_output=True, text=True)
+    result = subprocess.run([python or sys.executable, RENDER, path], capture_output=True,
+                            text=True)
     if result.returncode != 0:
         raise RuntimeError(f"render failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
     line = result.stdout.split("RENDER-TIMES ")[1].splitlines()[0]

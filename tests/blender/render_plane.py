@@ -3,7 +3,7 @@
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, mirror {height}, plane {size, uv_tiles, uv_offset},
+JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, mirror {height}, tunnel {radius, length, segments, tiles_u, tiles_v}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
 shader_file (a shader variant to compile instead), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
@@ -30,6 +30,26 @@ def shader_source():
     return shader.source()
 
 
+def tunnel(radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
+    """The faceted tunnel of ``core.synthetic.tunnel_view``, with the same UVs."""
+    step = 2.0 * math.pi / segments
+    ring = [(radius * math.cos(k * step), radius * math.sin(k * step)) for k in range(segments)]
+    verts = [(x, 0.0, z) for x, z in ring] + [(x, length, z) for x, z in ring]
+    faces = [(k, (k + 1) % segments, segments + (k + 1) % segments, segments + k)
+             for k in range(segments)]
+    mesh = bpy.data.meshes.new("tunnel")
+    mesh.from_pydata(verts, [], faces)
+    uv = mesh.uv_layers.new(name="UVMap")
+    for face in mesh.polygons:
+        k = face.index
+        corners = [(k, 0.0), (k + 1, 0.0), (k + 1, 1.0), (k, 1.0)]
+        for loop_index, (col, row) in zip(face.loop_indices, corners):
+            uv.data[loop_index].uv = (col / segments * tiles_u, row * tiles_v)
+    obj = bpy.data.objects.new("tunnel", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
 def build(job):
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
@@ -50,12 +70,16 @@ def build(job):
     scene.render.image_settings.color_depth = "32"
 
     plane_job = job.get("plane", {})
-    bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
-    plane = bpy.context.active_object
+    if "tunnel" in job:
+        plane = tunnel(**job["tunnel"])
+    else:
+        bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
+        plane = bpy.context.active_object
     tiles = plane_job.get("uv_tiles", 1.0)
     offset = plane_job.get("uv_offset", 0.0)
-    for loop in plane.data.uv_layers.active.data:
-        loop.uv = (loop.uv[0] * tiles + offset, loop.uv[1] * tiles + offset)
+    if "tunnel" not in job:
+        for loop in plane.data.uv_layers.active.data:
+            loop.uv = (loop.uv[0] * tiles + offset, loop.uv[1] * tiles + offset)
 
     mirror_job = job.get("mirror")
     if mirror_job:
