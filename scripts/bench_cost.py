@@ -20,7 +20,8 @@ import tempfile
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bench_filter_accuracy import PLANE, SCENES, interior, jobs, linear_exr  # noqa: E402
+from bench_filter_accuracy import jobs  # noqa: E402
+from scenes import PLANE, SCENES, interior, linear_exr  # noqa: E402
 
 from ewa_texture_filter.core import mip, synthetic  # noqa: E402
 

@@ -18,59 +18,17 @@ import sys
 import tempfile
 
 import numpy as np
-import OpenImageIO as oiio
-from skimage import data
 
-from ewa_texture_filter.core import exact, mip, synthetic  # noqa: E402
+from ewa_texture_filter.core import exact, mip
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "tests", "blender"))
 import jobs  # noqa: E402
-
-SCENES = {
-    "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
-    "tilted": {"location": [2.0, -9.0, 2.0], "rotation_deg": [76.0, 8.0, 14.0]},
-    "tunnel": {"location": [0.0, 0.5, 0.0], "rotation_deg": [90.0, 0.0, 0.0]},
-}
-PLANE = {"size": 20.0, "uv_tiles": 8.0}
-
-
-def scene_view(scene, res, texture_size):
-    """The analytic footprints of a scene and its bands, and the render-job geometry."""
-    camera = SCENES[scene]
-    if scene == "tunnel":
-        view = synthetic.tunnel_view((res, res), texture_size)
-        return view, synthetic.tunnel_bands(view), {"camera": camera, "tunnel": {}}
-    pitch, roll, yaw = camera["rotation_deg"]
-    view = synthetic.plane_view((res, res), texture_size, camera=camera["location"],
-                                pitch_deg=pitch, yaw_deg=yaw, roll_deg=roll)
-    return view, synthetic.bands(view), {"camera": camera, "plane": PLANE}
-TEXTURES = {"brick": data.brick, "grass": data.grass}
-
-
-def linear_exr(folder, name):
-    """The texture as a linear float EXR (the Image node and the atlas read the same values)."""
-    encoded = TEXTURES[name]().astype(np.float32) / 255.0
-    linear = np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
-    path = os.path.join(folder, f"{name}.exr")
-    buf = oiio.ImageBuf(oiio.ImageSpec(linear.shape[1], linear.shape[0], 1, oiio.FLOAT))
-    buf.set_pixels(oiio.ROI(), linear[:, :, None].astype(np.float32))
-    buf.write(path)
-    return path
-
+from scenes import SCENES, TEXTURES, interior, linear_exr, scene_view  # noqa: E402
 
 def render(job, folder):
     seconds = jobs.run(job, folder)
     return jobs.image(folder, job["outputs"][0])[:, :, 0].astype(np.float64), seconds[0]
-
-
-def interior(covered):
-    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edges."""
-    inner = covered.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
-    return inner
 
 
 def main():

@@ -10,10 +10,11 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import kernels, mip, reference, shader
+from ewa_texture_filter.core import exact, kernels, mip, reference, shader
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
+import scenes  # noqa: E402
 
 OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level", "fetches"]
 
@@ -161,3 +162,29 @@ def test_blender_4_2_renders_what_5_0_renders(tmp_path):
     old = {name: jobs.image(tmp_path / "v42", name) for name in job["outputs"]}
     assert old["level"][:, :, 0].max() >= 2
     assert np.abs(old["Color"] - current["Color"]).max() <= 1e-4
+
+
+@pytest.mark.parametrize("scene", ["grazing", "tunnel"])
+def test_filter_accuracy_against_the_exact_gaussian_pixel(tmp_path, scene):
+    """BENCHMARK test 1 on a small frame: EWA within NMSE 1e-4 of the exact integral in
+    every band, and at least 30x closer than the Image Texture node with OSL shading."""
+    source = scenes.linear_exr(str(tmp_path), "brick")
+    atlas = str(tmp_path / "brick-mip.exr")
+    mip.bake_mip(source, atlas, "repeat", dtype="float")
+    levels, _ = mip.read_mip(atlas)
+    view, bands, geometry = scenes.scene_view(scene, 128, (512, 512))
+    mask = scenes.interior(view.covered)
+    truth = np.zeros(mask.shape)
+    truth[mask] = exact.exact_filter(levels[0].astype(np.float64), view.t0[mask], view.J[mask])[:, 0]
+    ewa = render(dict(geometry, resolution=128, material={"kind": "ewa"}, outputs=["Color"],
+                      shader={"atlas": atlas, "width": 512, "height": 512}), tmp_path / "ewa")
+    builtin = render(dict(geometry, resolution=128, outputs=["Color"], material={
+        "kind": "image", "image": source, "interpolation": "Linear", "osl": True}), tmp_path / "oiio")
+    for name, band in bands.items():
+        inside = band & mask
+        assert inside.sum() > 300, name
+        ref = truth[inside]
+        ours = ((ewa["Color"][:, :, 0][inside] - ref) ** 2).sum() / (ref**2).sum()
+        theirs = ((builtin["Color"][:, :, 0][inside] - ref) ** 2).sum() / (ref**2).sum()
+        assert ours <= 1e-4, (name, ours)
+        assert theirs >= 30 * ours, (name, ours, theirs)

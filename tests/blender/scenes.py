@@ -1,0 +1,53 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The benchmark scenes: camera and geometry for render jobs, and the same scene's
+analytic footprints and bands from ``core.synthetic``."""
+
+import os
+
+import numpy as np
+import OpenImageIO as oiio
+from skimage import data
+
+from ewa_texture_filter.core import synthetic
+
+SCENES = {
+    "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
+    "tilted": {"location": [2.0, -9.0, 2.0], "rotation_deg": [76.0, 8.0, 14.0]},
+    "tunnel": {"location": [0.0, 0.5, 0.0], "rotation_deg": [90.0, 0.0, 0.0]},
+}
+PLANE = {"size": 20.0, "uv_tiles": 8.0}
+
+
+def scene_view(scene, res, texture_size):
+    """The analytic footprints of a scene and its bands, and the render-job geometry."""
+    camera = SCENES[scene]
+    if scene == "tunnel":
+        view = synthetic.tunnel_view((res, res), texture_size)
+        return view, synthetic.tunnel_bands(view), {"camera": camera, "tunnel": {}}
+    pitch, roll, yaw = camera["rotation_deg"]
+    view = synthetic.plane_view((res, res), texture_size, camera=camera["location"],
+                                pitch_deg=pitch, yaw_deg=yaw, roll_deg=roll)
+    return view, synthetic.bands(view), {"camera": camera, "plane": PLANE}
+
+
+def interior(covered):
+    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edges."""
+    inner = covered.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
+    return inner
+
+
+TEXTURES = {"brick": data.brick, "grass": data.grass}
+
+
+def linear_exr(folder, name):
+    """The texture as a linear float EXR (the Image node and the atlas read the same values)."""
+    encoded = TEXTURES[name]().astype(np.float32) / 255.0
+    linear = np.where(encoded <= 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
+    path = os.path.join(folder, f"{name}.exr")
+    buf = oiio.ImageBuf(oiio.ImageSpec(linear.shape[1], linear.shape[0], 1, oiio.FLOAT))
+    buf.set_pixels(oiio.ROI(), linear[:, :, None].astype(np.float32))
+    buf.write(path)
+    return path
