@@ -10,7 +10,7 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import exact, kernels, mip, reference, shader
+from ewa_texture_filter.core import exact, kernels, mip, reference, shader, weightmap
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -188,3 +188,33 @@ def test_filter_accuracy_against_the_exact_gaussian_pixel(tmp_path, scene):
         theirs = ((builtin["Color"][:, :, 0][inside] - ref) ** 2).sum() / (ref**2).sum()
         assert ours <= 1e-4, (name, ours)
         assert theirs >= 30 * ours, (name, ours, theirs)
+
+
+SOURCES = {  # name: (weight_source, layout code, core layout, indexing, size)
+    "table in shader": (1, 0, "1d", "r2", 256),
+    "1d map, r^2": (2, 0, "1d", "r2", 256),
+    "1d map, r": (2, 1, "1d", "r", 256),
+    "2d map": (2, 2, "2d", None, 256),
+    "quarter map": (2, 3, "quarter", None, 128),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SOURCES))
+def test_weight_sources_match_analytic_weights_and_the_reference(tmp_path, name):
+    source, code, layout, indexing, size = SOURCES[name]
+    atlas, levels = brick_atlas(tmp_path, "repeat")
+    table = weightmap.bake(kernels.gaussian(), layout, size, indexing=indexing)
+    path = str(tmp_path / "weights.exr")
+    weightmap.save(table, path)
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4},
+           "shader": {"atlas": atlas, "width": 512, "height": 512}, "outputs": OUTPUTS}
+    analytic = render(job, tmp_path / "analytic")
+    mapped = render(dict(job, shader=dict(job["shader"], weight_source=source, weight_map=path,
+                                          weight_layout=code, weight_map_size=size)),
+                    tmp_path / "mapped")
+    mask, t0, J = footprints(mapped)
+    a, b = analytic["Color"][mask][:, 0], mapped["Color"][mask][:, 0]
+    assert ((a - b) ** 2).sum() / (a**2).sum() <= 1e-6
+    expected = reference.mirror_filter(levels, t0, J, kernels.gaussian(), weights=table)[:, 0]
+    assert ((b - expected) ** 2).sum() / (expected**2).sum() <= 1e-6

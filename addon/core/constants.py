@@ -56,10 +56,15 @@ def osl_header():
         "",
     ]
     from .kernels import gaussian  # the kernels module itself reads these constants
+    from .weightmap import bake
 
     values = dict(shared_constants(),
                   DEFAULT_KERNEL_SIGMA_PX=round(gaussian().second_moment_px2() ** 0.5, 9))
     for name, value in values.items():
         literal = repr(float(value)) if isinstance(value, float) else str(value)
         lines.append(f"#define EWA_{name} {literal}")
+    # the default 1D weight table (r^2 indexing), compiled into the shader as an array
+    table = bake(gaussian(), "1d", DEFAULT_TABLE_SIZE).values
+    entries = ", ".join(f"{float(v)!r}" for v in table)
+    lines.append(f"#define EWA_GAUSSIAN_TABLE {{{entries}}}")
     return "\n".join(lines) + "\n"
