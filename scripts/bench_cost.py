@@ -8,10 +8,11 @@ render call, not process start-up), the median of ``--repeats``. Per-lookup cost
 (time - constant time) / shading points. Fetches per lookup come from the shader's
 ``fetches`` output rendered at 1 spp.
 
-    python scripts/bench_cost.py [--resolution 512] [--spp 4] [--repeats 3]
+    python scripts/bench_cost.py [--resolution 512] [--spp 4] [--repeats 3] [--weight-sources]
 """
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -23,14 +24,24 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_filter_accuracy import jobs  # noqa: E402
 from scenes import PLANE, SCENES, interior, linear_exr  # noqa: E402
 
-from ewa_texture_filter.core import mip, synthetic  # noqa: E402
+from ewa_texture_filter.core import constants, kernels, mip, synthetic, weightmap  # noqa: E402
 
-SETTINGS = {
-    "EWA, s_min 1.0, pairs (default)": {},
-    "EWA, s_min 1.0, 2x2 blocks": {"fold": 2},
-    "EWA, s_min 0.7, 2x2 blocks": {"min_minor_sigma": 0.7, "fold": 2},
-    "EWA, s_min 0.5, 2x2 blocks": {"min_minor_sigma": 0.5, "fold": 2},
+#: Weight maps read with texture() (name: layout, indexing, size, shader layout code).
+WEIGHT_MAPS = {
+    "1d map r^2 (256)": ("1d", "r2", 256, 0),
+    "1d map r (256)": ("1d", "r", 256, 1),
+    "2d map (256)": ("2d", None, 256, 2),
+    "quarter map (128)": ("quarter", None, 128, 3),
 }
+SETTINGS = {
+    "EWA Production": {},
+    "EWA Production, pairs only": {"fold": 1},
+    "EWA Fast": {"min_minor_sigma": constants.FAST_MIN_MINOR_SIGMA_TEXELS,
+                 "cutoff": constants.FAST_CUTOFF_SIGMAS,
+                 "kernel_sigma": math.sqrt(kernels.gaussian(
+                     cutoff=constants.FAST_CUTOFF_SIGMAS).second_moment_px2())},
+}
+
 
 def render_time(job, folder, repeats):
     return jobs.run(dict(job, outputs=job["outputs"] * repeats), folder)
@@ -41,6 +52,8 @@ def main():
     parser.add_argument("--resolution", type=int, default=512)
     parser.add_argument("--spp", type=int, default=4)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--weight-sources", action="store_true",
+                        help="also time every weight source at the default settings")
     args = parser.parse_args()
     camera = SCENES["grazing"]
     pitch, roll, yaw = camera["rotation_deg"]
@@ -64,6 +77,17 @@ def main():
         shader = {"atlas": atlas, "width": 512, "height": 512}
         for name, extra in SETTINGS.items():
             methods[name] = dict(base, material={"kind": "ewa"}, shader=dict(shader, **extra))
+        if args.weight_sources:
+            for name, (layout, indexing, size, code) in WEIGHT_MAPS.items():
+                path = os.path.join(work, f"weights-{code}.exr")
+                weightmap.save(weightmap.bake(kernels.gaussian(), layout, size, indexing=indexing),
+                               path)
+                methods[f"EWA default, weights: {name}"] = dict(
+                    base, material={"kind": "ewa"}, shader=dict(
+                        shader, weight_source=2, weight_map=path, weight_layout=code,
+                        weight_map_size=size))
+            methods["EWA default, weights: table in shader"] = dict(
+                base, material={"kind": "ewa"}, shader=dict(shader, weight_source=1))
         times = {}
         for index, (name, job) in enumerate(methods.items()):
             times[name] = statistics.median(render_time(job, os.path.join(work, str(index)),

@@ -21,10 +21,16 @@ DEFAULT_MIN_MINOR_SIGMA_TEXELS = 1.0
 #: Kernels finer than a level-0 texel get cell weights from at most this many
 #: sub-samples per axis per texel; finer still, the minor axis is widened.
 MAX_SUBSAMPLES = 8
-#: Texels per bilinear fetch: 1 = exact pairs along rows, 2 = 2 x 2 blocks.
-DEFAULT_FOLD = 1
+#: Texels per bilinear fetch: 1 = exact pairs along rows, 2 = 2 x 2 blocks (as
+#: accurate within 1e-6 NMSE on the test scenes, a third fewer fetches).
+DEFAULT_FOLD = 2
 #: Texels one lookup may weight, at the most; coarser levels are used beyond it.
 DEFAULT_TEXEL_BUDGET = 1024
+#: The Fast setting (the defaults above are Production): a coarser level and a
+#: shorter kernel, about a fifth of the texels; NMSE <= 1e-3 on the test scenes
+#: (docs/shader.md).
+FAST_MIN_MINOR_SIGMA_TEXELS = 0.5
+FAST_CUTOFF_SIGMAS = 2.5
 #: Largest footprint axis honoured, in level-0 texels per pixel; beyond this
 #: every texture is covered many times over and the coarsest level answers.
 MAX_AXIS_TEXELS = 1.0e8
