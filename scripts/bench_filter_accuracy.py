@@ -80,8 +80,8 @@ def main():
                     rows.append((scene, texture, name, errors, seconds))
                     print(f"{scene} {texture} {name}: {errors} {seconds:.2f} s", file=sys.stderr)
     bands = ["near-horizon", "middle", "near"]
-    print("Bands: plane scenes by rows below the far edge (4-20, 20-60, the rest); the tunnel "
-          "by pixels from the vanishing point (< 20, 20-60, the rest).\n")
+    print("Bands: pixels 4-20, 20-60 and over 60 beyond the horizon line (the plane's far "
+          "edge; the tunnel's far rim, by distance from its centre).\n")
     print(f"NMSE against the exact Gaussian-pixel integral, {res}^2, interior pixels per band\n")
     print("| scene | texture | method | " + " | ".join(bands) + " | render s |")
     print("|---|---|---|" + "---|" * (len(bands) + 1))

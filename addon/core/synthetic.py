@@ -73,7 +73,7 @@ def tunnel_view(image_size=(256, 256), texture_size=(512, 512), radius=1.0, leng
     vertices sit at (radius cos a, y, radius sin a), UV u = facet index / segments x
     tiles_u (linear across each facet), v = y / length x tiles_v; the camera on the
     axis at y = ``camera_y`` looks down the tunnel. ``rows_below_horizon`` holds the
-    distance in pixels from the vanishing point instead (see ``tunnel_bands``).
+    distance in pixels beyond the far rim, so ``bands`` applies as to a plane.
     """
     width, height = image_size
     tex_w, tex_h = texture_size
@@ -114,18 +114,13 @@ def tunnel_view(image_size=(256, 256), texture_size=(512, 512), radius=1.0, leng
         covered &= shifted
     covered &= np.all(np.isfinite(J.reshape(height, width, 4)), axis=-1)
     covered &= np.abs(J).reshape(height, width, 4).max(axis=-1) < 1e4
+    # the tunnel's far rim plays the horizon line: pixels are banded by their distance
+    # beyond it, as the plane's rows below its far edge
     distance = np.hypot(px + 0.5 - width / 2, py + 0.5 - height / 2)
+    rim = distance[covered].min() if covered.any() else 0.0
     return PlaneView(t0=np.where(covered[..., None], t0, 0.0),
                      J=np.where(covered[..., None, None], J, 0.0), covered=covered,
-                     rows_below_horizon=np.where(covered, distance, -1.0))
-
-
-def tunnel_bands(view, edges=(20, 60)):
-    """Bands of a tunnel view by distance from the vanishing point: far, middle, near."""
-    r = view.rows_below_horizon
-    return {"near-horizon": view.covered & (r < edges[0]),
-            "middle": view.covered & (r >= edges[0]) & (r < edges[1]),
-            "near": view.covered & (r >= edges[1])}
+                     rows_below_horizon=np.where(covered, distance - rim, -1.0))
 
 
 def bands(view, edges=(4, 20, 60)):

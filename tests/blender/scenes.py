@@ -23,7 +23,7 @@ def scene_view(scene, res, texture_size):
     camera = SCENES[scene]
     if scene == "tunnel":
         view = synthetic.tunnel_view((res, res), texture_size)
-        return view, synthetic.tunnel_bands(view), {"camera": camera, "tunnel": {}}
+        return view, synthetic.bands(view), {"camera": camera, "tunnel": {}}
     pitch, roll, yaw = camera["rotation_deg"]
     view = synthetic.plane_view((res, res), texture_size, camera=camera["location"],
                                 pitch_deg=pitch, yaw_deg=yaw, roll_deg=roll)
