@@ -116,9 +116,12 @@ def _fold_blocks(owner, col, row, weight, level, pyramid, wrap):
     """2 x 2 folding (eq. 15'): each aligned block becomes one bilinear fetch at its
     weighted centre, i.e. weights W (1 - fx | fx)(1 - fy | fy) on its four texels."""
     bx, by = np.floor_divide(col, 2), np.floor_divide(row, 2)
-    keys = np.stack([owner, bx, by], axis=1)
-    blocks, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
+    if owner.size == 0:
+        return owner, weight, np.zeros((0, pyramid.channels))
+    bx0, by0 = bx.min(), by.min()
+    nbx, nby = int(bx.max() - bx0) + 1, int(by.max() - by0) + 1
+    keys, inverse = np.unique((owner * nby + (by - by0)) * nbx + (bx - bx0), return_inverse=True)
+    blocks = np.stack([keys // (nbx * nby), keys % nbx + bx0, (keys // nbx) % nby + by0], axis=1)
     total = np.bincount(inverse, weights=weight)
     keep = total > 0.0
     safe = np.where(keep, total, 1.0)
