@@ -98,6 +98,7 @@ STRESS = {
     "zero-area uv faces": {"plane": {"size": 4, "uv_tiles": 0.0, "uv_offset": 0.3}},
     "orthographic camera": {"camera": {"location": [0, -2.2, 2], "rotation_deg": [50, 0, 20],
                                        "type": "ORTHO", "ortho_scale": 4}},
+    "bake pass": {"bake": {"size": 48}, "plane": {"size": 2, "uv_tiles": 2}},
 }
 
 
@@ -115,14 +116,20 @@ def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
            "plane": {"size": 4, "uv_tiles": 4},
            "shader": {"atlas": atlas, "width": 512, "height": 512},
            "outputs": ["Color", "texels"]}
-    images = render(dict(job, **STRESS[case]), tmp_path)
-    color, covered = images["Color"][:, :, :3], images["texels"][:, :, 0] > 0
+    job.update(STRESS[case])
+    if "bake" in job:
+        job["outputs"] = ["Color"]  # a bake writes the one output it bakes
+    images = render(job, tmp_path)
+    color = images["Color"][:, :, :3]
+    covered = np.ones(color.shape[:2], bool) if case == "bake pass" else images["texels"][:, :, 0] > 0
     assert covered.sum() > 100
     assert np.isfinite(color).all()
     magenta = (color[:, :, 0] > 0.9) & (color[:, :, 1] < 0.1) & (color[:, :, 2] > 0.9)
     assert not magenta.any()
     low, high = levels[0].min(), levels[0].max()
     assert color[covered].min() >= low - 1e-4 and color[covered].max() <= high + 1e-4
+    if case == "bake pass":  # baked texels follow the texture, not one flat value
+        assert color[:, :, 0].std() > 0.01
     if case == "uv scale 1e6":  # the footprint covers the texture many times over
         assert color[covered][:, 0] == pytest.approx(levels[0].mean(), abs=1e-4)
 

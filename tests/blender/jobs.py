@@ -29,5 +29,8 @@ def run(job, folder, python=None):
 
 
 def image(folder, output):
-    """One rendered output as float32 H x W x C."""
+    """One rendered (EXR) or baked (NumPy) output as float32 H x W x C."""
+    baked = os.path.join(folder, f"{output}.npy")
+    if os.path.exists(baked):
+        return np.load(baked)
     return oiio.ImageBuf(os.path.join(folder, f"{output}.exr")).get_pixels(oiio.FLOAT).astype(np.float32)

@@ -6,7 +6,7 @@ process). The scene is built in code, so it reads the same on Blender 4.2 and 5.
 JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, mirror {height}, tunnel {radius, length, segments, tiles_u, tiles_v}, plane {size, uv_tiles, uv_offset},
 material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
 extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
-shader_file (a shader variant to compile instead), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
+shader_file (a shader variant to compile instead), bake {size} (bake instead of render), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
 """
 
 import json
@@ -177,10 +177,39 @@ def ewa_node(tree, inputs, variant=None):
     return script
 
 
+def bake(job, scene, tree, source, emission):
+    """Bake the emission of the first output into a float image (derivatives then
+    describe bake texels, not camera pixels) and save its values as ``<output>.npy``."""
+    import numpy as np
+
+    size = job["bake"]["size"]
+    tree.links.new(source.outputs[job["outputs"][0]], emission.inputs["Color"])
+    image = bpy.data.images.new("bake", size, size, float_buffer=True)
+    target = tree.nodes.new("ShaderNodeTexImage")
+    target.image = image
+    for node in tree.nodes:
+        node.select = False
+    target.select = True
+    tree.nodes.active = target
+    mesh = next(o for o in scene.objects if o.type == "MESH")
+    bpy.context.view_layer.objects.active = mesh
+    mesh.select_set(True)
+    start = time.perf_counter()
+    bpy.ops.object.bake(type="EMIT")
+    seconds = time.perf_counter() - start
+    # the raw baked values, top row first (saving the image would colour-manage them)
+    pixels = np.array(image.pixels[:], dtype=np.float32).reshape(size, size, 4)[::-1]
+    np.save(os.path.join(job["out_dir"], f"{job['outputs'][0]}.npy"), pixels)
+    return [[job["outputs"][0], seconds]]
+
+
 def main():
     with open(sys.argv[1], encoding="utf-8") as handle:
         job = json.load(handle)
     scene, tree, source, emission = build(job)
+    if "bake" in job:
+        print("RENDER-TIMES " + json.dumps(bake(job, scene, tree, source, emission)))
+        return
     times = []
     for name in job["outputs"]:
         for link in list(emission.inputs["Color"].links):
