@@ -77,7 +77,7 @@ def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
     option must not change the frame, since all fetches stay inside the atlas."""
     atlas, _ = brick_atlas(tmp_path, "repeat")
     source = shader.source()
-    assert source.count('"wrap", "clamp"') == 2
+    assert source.count("texture(") == source.count('"wrap", "clamp"') >= 3  # every fetch
     variant = tmp_path / "variant.osl"
     variant.write_text(source.replace('"wrap", "clamp"', f'"wrap", "{option}"'))
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
