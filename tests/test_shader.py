@@ -2,6 +2,7 @@
 """The OSL shader rendered by Cycles (bpy, headless) against the NumPy reference."""
 
 import os
+import re
 import sys
 
 import numpy as np
@@ -77,7 +78,8 @@ def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
     option must not change the frame, since all fetches stay inside the atlas."""
     atlas, _ = brick_atlas(tmp_path, "repeat")
     source = shader.source()
-    assert source.count("texture(") == source.count('"wrap", "clamp"') >= 3  # every fetch
+    calls = re.findall(r"\btexture\((?:atlas|map),", source)
+    assert len(calls) == source.count('"wrap", "clamp"') == 3  # every fetch says clamp
     variant = tmp_path / "variant.osl"
     variant.write_text(source.replace('"wrap", "clamp"', f'"wrap", "{option}"'))
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
