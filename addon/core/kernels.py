@@ -64,10 +64,6 @@ class Kernel:
         r2 = np.asarray(r2, dtype=np.float64)
         return self._profile(np.sqrt(np.maximum(r2, 0.0)), np.zeros_like(r2))
 
-    @property
-    def non_negative(self):
-        return self.name not in ("lanczos", "mitchell")
-
     def second_moment_px2(self):
         """Per-axis variance of the normalised kernel, in pixels^2 (mean of both axes).
 

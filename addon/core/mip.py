@@ -21,6 +21,7 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from . import constants, exr
+from .footprint import level_sizes
 from .wrap import WRAPS
 from .wrap import check as check_wrap
 from .wrap import wrap_index
@@ -176,17 +177,6 @@ def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
                    colorspace=source, alpha=mode, source_channels=channels)
 
 
-def level_size(width, height, level):
-    """Size of ``level``: (max(1, ceil(W / 2^L)), max(1, ceil(H / 2^L)))."""
-    step = 1 << level
-    return max(1, -(-width // step)), max(1, -(-height // step))
-
-
-def level_count(width, height):
-    """Levels from the full size down to 1 x 1: 1 + ceil(log2(max(W, H)))."""
-    return 1 + (max(width, height) - 1).bit_length()
-
-
 def _halve(level):
     """Exact area average when each axis has an even size or size 1 (cells nest).
 
@@ -246,8 +236,7 @@ def build_levels(pixels):
     height, width = pixels.shape[:2]
     levels = [pixels]
     row_prefix = None
-    for level in range(1, level_count(width, height)):
-        w, h = level_size(width, height, level)
+    for w, h in level_sizes(width, height)[1:]:
         previous = levels[-1]
         ph, pw = previous.shape[:2]
         if (pw == 1 or pw == 2 * w) and (ph == 1 or ph == 2 * h):
@@ -284,11 +273,11 @@ def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
     g = gutter
     rects = [(g, g, width, height)]
     x, y = width + 3 * g, g
-    for level in range(1, level_count(width, height)):
-        w, h = level_size(width, height, level)
+    sizes = level_sizes(width, height)
+    for w, h in sizes[1:]:
         rects.append((x, y, w, h))
         y += h + 2 * g
-    atlas_width = width + level_size(width, height, 1)[0] + 4 * g
+    atlas_width = width + (width + 1) // 2 + 4 * g
     atlas_height = max(height + 2 * g, y - g)
     return AtlasLayout(atlas_width, atlas_height, g, tuple(rects))
 
