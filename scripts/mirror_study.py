@@ -4,7 +4,9 @@
 Prints NMSE against ``exact.exact_filter`` on 1000 random realistic footprints per
 real texture (the footprints of tests/test_reference.py) for the cut-off, the
 level threshold s_min and the sub-sample cap, one varied at a time from the
-defaults, with the mean texels per lookup (what the shader pays).
+defaults, with the mean texels per lookup (what the shader pays); then the
+Production and Fast settings per band on the analytic benchmark scenes (the shader
+equals this filter within NMSE 1e-6, tests/test_shader.py).
 
     python scripts/mirror_study.py
 """
@@ -15,7 +17,9 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "blender"))
 from footprints import random_footprints, real_textures  # noqa: E402
+from scenes import SCENES, interior, scene_view  # noqa: E402
 
 from ewa_texture_filter.core import constants, exact, kernels, mip, reference  # noqa: E402
 from ewa_texture_filter.core import footprint as fp  # noqa: E402
@@ -45,6 +49,36 @@ def main():
             cells.append(f"{((out - truth) ** 2).sum() / (truth ** 2).sum():.2e}")
             texels.append(stats["texels"].mean())
         print(f"| {label} | " + " | ".join(cells) + f" | {np.mean(texels):.0f} |")
+    settings_table(real_textures())
+
+
+def settings_table(textures, res=128):
+    """Production and Fast per band on the benchmark scenes, against the exact integral."""
+    presets = {
+        "Production": (kernels.gaussian(), fp.FilterSettings()),
+        "Fast": (kernels.gaussian(cutoff=constants.FAST_CUTOFF_SIGMAS),
+                 fp.FilterSettings(min_minor_sigma_texels=constants.FAST_MIN_MINOR_SIGMA_TEXELS)),
+    }
+    print(f"\n| scene | texture | setting | near-horizon | middle | near | mean texels |  ({res}^2)")
+    print("|---|---|---|---|---|---|---|")
+    for scene in SCENES:
+        for name in ("brick", "grass"):
+            texture = textures[name]
+            view, bands, _ = scene_view(scene, res, (texture.shape[1], texture.shape[0]))
+            mask = interior(view.covered)
+            truth = np.zeros(mask.shape)
+            truth[mask] = exact.exact_filter(texture, view.t0[mask], view.J[mask])[:, 0]
+            pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+            for label, (kernel, settings) in presets.items():
+                image = np.zeros(mask.shape)
+                values, stats = reference.mirror_filter(pyramid, view.t0[mask], view.J[mask],
+                                                        kernel, settings=settings,
+                                                        return_stats=True)
+                image[mask] = values[:, 0]
+                errors = [((image - truth)[b & mask] ** 2).sum() / (truth[b & mask] ** 2).sum()
+                          for b in bands.values()]
+                print(f"| {scene} | {name} | {label} | " + " | ".join(f"{e:.2e}" for e in errors)
+                      + f" | {stats['texels'].mean():.0f} |")
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ DEFAULT_FOLD = 2
 #: Texels one lookup may weight, at the most; coarser levels are used beyond it.
 DEFAULT_TEXEL_BUDGET = 1024
 #: The Fast setting (the defaults above are Production): a coarser level and a
-#: shorter kernel, about a fifth of the texels; NMSE <= 1e-3 on the test scenes
+#: shorter kernel, about a fifth of the texels; NMSE <= 1.2e-3 on the test scenes
 #: (docs/shader.md).
 FAST_MIN_MINOR_SIGMA_TEXELS = 0.5
 FAST_CUTOFF_SIGMAS = 2.5
