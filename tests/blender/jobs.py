@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import OpenImageIO as oiio
 
+from ewa_texture_filter.core import shader
+
 RENDER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "render_plane.py")
 
 
@@ -17,6 +19,10 @@ def run(job, folder, python=None):
     returns the seconds of each render, in order."""
     os.makedirs(folder, exist_ok=True)
     job = dict(job, out_dir=str(folder))
+    if job.get("material", {"kind": "ewa"})["kind"] == "ewa" and "shader_file" not in job:
+        job["shader_file"] = os.path.join(folder, "ewa_texture.osl")
+        with open(job["shader_file"], "w", encoding="utf-8") as handle:
+            handle.write(shader.source())
     path = os.path.join(folder, "job.json")
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(job, handle)

@@ -1,12 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Render a textured plane headless with bpy and write one EXR per requested output.
+"""Render a textured plane (or tunnel) headless with bpy; one EXR per requested output.
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution, camera {location, rotation_deg, type, ortho_scale}, mirror {height}, tunnel {radius, length, segments, tiles_u, tiles_v}, plane {size, uv_tiles, uv_offset},
-material {kind: ewa | image | osl_texture | constant, image, interpolation, osl,
-extension}, shader {atlas, width, height, ...EWA inputs}, outputs [socket names],
-shader_file (a shader variant to compile instead), bake {size} (bake instead of render), samples, filter_width, out_dir. Prints a JSON line ``RENDER-TIMES [[output, seconds], ...]``, one per render.
+JOB keys: resolution; camera {location, rotation_deg, type, ortho_scale}; plane {size,
+uv_tiles, uv_offset}; tunnel {radius, length, segments, tiles_u, tiles_v}; mirror
+{height}; material {kind: ewa | image | osl_texture | constant, image, interpolation,
+osl, extension}; shader {atlas, width, height, ...EWA inputs}; shader_file (the EWA
+shader's source, filled in by jobs.run); outputs [socket names]; bake {size} (bake
+instead of render); samples; filter_width; seed; out_dir. Prints one line
+``RENDER-TIMES [[output, seconds], ...]``.
 """
 
 import json
@@ -19,15 +22,6 @@ import bpy
 
 if hasattr(bpy.utils, "expose_bundled_modules"):
     bpy.utils.expose_bundled_modules()
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-sys.path.insert(0, ROOT)
-
-
-def shader_source():
-    sys.path.insert(0, os.path.join(ROOT, "addon"))
-    from core import shader  # noqa: E402  (the core without the package's name)
-    return shader.source()
 
 
 def tunnel(radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
@@ -120,7 +114,7 @@ def build(job):
     plane.data.materials.append(mat)
     material = job.get("material", {"kind": "ewa"})
     if material["kind"] == "ewa":
-        source = ewa_node(tree, job.get("shader", {}), job.get("shader_file"))
+        source = ewa_node(tree, job.get("shader", {}), job["shader_file"])
         tree.links.new(coords.outputs["UV"], source.inputs["uv"])
     elif material["kind"] == "image":
         scene.cycles.shading_system = material.get("osl", False)
@@ -164,14 +158,11 @@ def script_node(tree, text_source):
     return script
 
 
-def ewa_node(tree, inputs, variant=None):
-    """The EWA Script node; ``variant`` names a file with other shader text (experiments)."""
-    if variant:
-        with open(variant, encoding="utf-8") as handle:
-            text = handle.read()
-    else:
-        text = shader_source()
-    script = script_node(tree, text)
+def ewa_node(tree, inputs, shader_file):
+    """The EWA Script node compiled from ``shader_file`` (``jobs.run`` writes the
+    shader's source there, so Blender's Python needs none of the core's packages)."""
+    with open(shader_file, encoding="utf-8") as handle:
+        script = script_node(tree, handle.read())
     for name, value in inputs.items():
         script.inputs[name].default_value = value
     return script
