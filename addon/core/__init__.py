@@ -2,5 +2,13 @@
 """Pure Python + NumPy core of the EWA Texture Filter: no bpy import anywhere below.
 
 Modules: ``constants`` (numbers shared with the OSL shader), ``kernels``,
-``weightmap``, ``footprint``, ``mip``, ``reference``, ``exr``.
+``weightmap``, ``footprint``, ``mip``, ``exr``, ``wrap``, ``reference`` and ``exact``
+(the filter the shader mirrors and its ground truth), ``synthetic`` (analytic test
+scenes), ``shader`` (the OSL source as Cycles compiles it).
+
+``mip`` imports OpenImageIO: inside Blender 5.x call
+``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one
+imported (a pip build imported first breaks Script-node sockets; ../shared/NOTES.md).
+The tests never import bpy in the process that imports the core: Blender runs in
+subprocesses (tests/blender/).
 """
