@@ -12,7 +12,6 @@ render call, not process start-up), the median of ``--repeats``. Per-lookup cost
 """
 
 import argparse
-import math
 import os
 import statistics
 import sys
@@ -22,9 +21,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_filter_accuracy import jobs  # noqa: E402
+import scenes  # noqa: E402
 from scenes import PLANE, SCENES, interior, linear_exr  # noqa: E402
 
-from ewa_texture_filter.core import constants, kernels, mip, synthetic, weightmap  # noqa: E402
+from ewa_texture_filter.core import kernels, mip, synthetic, weightmap  # noqa: E402
 
 #: Weight maps read with texture() (name: layout, indexing, size, shader layout code).
 WEIGHT_MAPS = {
@@ -34,12 +34,9 @@ WEIGHT_MAPS = {
     "quarter map (128)": ("quarter", None, 128, 3),
 }
 SETTINGS = {
-    "EWA Production": {},
+    "EWA Production": scenes.SETTINGS["Production"],
     "EWA Production, pairs only": {"fold": 1},
-    "EWA Fast": {"min_minor_sigma": constants.FAST_MIN_MINOR_SIGMA_TEXELS,
-                 "cutoff": constants.FAST_CUTOFF_SIGMAS,
-                 "kernel_sigma": math.sqrt(kernels.gaussian(
-                     cutoff=constants.FAST_CUTOFF_SIGMAS).second_moment_px2())},
+    "EWA Fast": scenes.SETTINGS["Fast"],
 }
 
 

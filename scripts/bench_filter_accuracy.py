@@ -24,7 +24,7 @@ from ewa_texture_filter.core import exact, mip
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "tests", "blender"))
 import jobs  # noqa: E402
-from scenes import SCENES, TEXTURES, interior, linear_exr, scene_view  # noqa: E402
+from scenes import SCENES, SETTINGS, TEXTURES, interior, linear_exr, scene_view  # noqa: E402
 
 def render(job, folder):
     seconds = jobs.run(job, folder)
@@ -37,6 +37,8 @@ def main():
     parser.add_argument("--reference-spp", type=int, default=1024)
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--textures", default=",".join(TEXTURES))
+    parser.add_argument("--setting", default="Production", choices=sorted(SETTINGS),
+                        help="the EWA shader's setting")
     args = parser.parse_args()
     res = args.resolution
     rows = []
@@ -54,9 +56,10 @@ def main():
                                                  view.J[mask])[:, 0]
                 base = dict(geometry, resolution=res)
                 methods = {
-                    "EWA (this filter)": dict(base, material={"kind": "ewa"}, outputs=["Color"],
-                                              shader={"atlas": atlas, "width": meta["width"],
-                                                      "height": meta["height"]}),
+                    f"EWA {args.setting}": dict(base, material={"kind": "ewa"}, outputs=["Color"],
+                                              shader=dict(SETTINGS[args.setting],
+                                                          atlas=atlas, width=meta["width"],
+                                                          height=meta["height"])),
                     "Image Texture, Linear, SVM": dict(
                         base, material={"kind": "image", "image": source,
                                         "interpolation": "Linear"}, outputs=["Color"]),

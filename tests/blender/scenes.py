@@ -2,13 +2,14 @@
 """The benchmark scenes: camera and geometry for render jobs, and the same scene's
 analytic footprints and bands from ``core.synthetic``."""
 
+import math
 import os
 
 import numpy as np
 import OpenImageIO as oiio
 from skimage import data
 
-from ewa_texture_filter.core import synthetic
+from ewa_texture_filter.core import constants, kernels, synthetic
 
 SCENES = {
     "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
@@ -16,6 +17,14 @@ SCENES = {
     "tunnel": {"location": [0.0, 0.5, 0.0], "rotation_deg": [90.0, 0.0, 0.0]},
 }
 PLANE = {"size": 20.0, "uv_tiles": 8.0}
+#: EWA shader inputs of each setting (Production is the shader's defaults).
+SETTINGS = {
+    "Production": {},
+    "Fast": {"min_minor_sigma": constants.FAST_MIN_MINOR_SIGMA_TEXELS,
+             "cutoff": constants.FAST_CUTOFF_SIGMAS,
+             "kernel_sigma": math.sqrt(kernels.gaussian(
+                 cutoff=constants.FAST_CUTOFF_SIGMAS).second_moment_px2())},
+}
 
 
 def scene_view(scene, res, texture_size):
