@@ -227,3 +227,44 @@ def test_weight_sources_match_analytic_weights_and_the_reference(tmp_path, name)
     assert ((a - b) ** 2).sum() / (a**2).sum() <= 1e-6
     expected = reference.mirror_filter(levels, t0, J, kernels.gaussian(), weights=table)[:, 0]
     assert ((b - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+
+
+@pytest.mark.parametrize("wrap", ["repeat", "clip"])
+def test_alpha_of_an_opaque_texture_is_its_coverage(tmp_path, wrap):
+    """Without an alpha channel the texture is opaque: alpha 1, except what clip leaves
+    outside — the reference filter of a texture of ones says how much."""
+    atlas, levels = brick_atlas(tmp_path, wrap)
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 2, "uv_offset": -0.5},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": WRAP_CODES[wrap]},
+           "outputs": OUTPUTS + ["Alpha"]}
+    images = render(job, tmp_path)
+    mask, t0, J = footprints(images)
+    ones = [np.ones_like(level) for level in levels]
+    expected = reference.mirror_filter(ones, t0, J, kernels.gaussian(), wrap=wrap)[:, 0]
+    alpha = images["Alpha"][mask][:, 0]
+    assert np.abs(alpha - expected).max() <= 2e-3
+    if wrap == "clip":
+        assert (alpha < 0.01).sum() > 100 and (alpha > 0.99).sum() > 100
+
+
+def test_rgba_texture_filters_colour_and_alpha_like_the_reference(tmp_path):
+    rgba = np.dstack([data.astronaut(), (data.brick()[:, :, None] // 2 + 64)]).astype(np.uint8)
+    png = str(tmp_path / "rgba.png")
+    buf = oiio.ImageBuf(oiio.ImageSpec(512, 512, 4, oiio.UINT8))
+    buf.set_pixels(oiio.ROI(), rgba)
+    assert buf.write(png)
+    atlas = str(tmp_path / "rgba.exr")
+    mip.bake_mip(png, atlas, "repeat", dtype="float")
+    levels, meta = mip.read_mip(atlas)
+    assert meta["channels"] == 4
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 4},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "has_alpha": 1},
+           "outputs": OUTPUTS + ["Alpha"]}
+    images = render(job, tmp_path)
+    mask, t0, J = footprints(images)
+    expected = reference.mirror_filter(levels, t0, J, kernels.gaussian())
+    got = np.concatenate([images["Color"][mask][:, :3], images["Alpha"][mask][:, :1]], axis=1)
+    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+    assert expected[:, 3].std() > 0.01  # alpha really varies
