@@ -268,3 +268,22 @@ def test_rgba_texture_filters_colour_and_alpha_like_the_reference(tmp_path):
     got = np.concatenate([images["Color"][mask][:, :3], images["Alpha"][mask][:, :1]], axis=1)
     assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
     assert expected[:, 3].std() > 0.01  # alpha really varies
+
+
+@pytest.mark.parametrize("scene", ["grazing", "tilted", "tunnel"])
+def test_rebuilt_footprints_equal_the_analytic_scene(tmp_path, scene):
+    """The shader's screen-space Jacobian (eq. 14) is the true one: it equals the
+    analytic Jacobian of the same scene, which the exact reference integrates."""
+    atlas, _ = brick_atlas(tmp_path, "repeat")
+    view, _, geometry = scenes.scene_view(scene, 96, (512, 512))
+    images = render(dict(geometry, resolution=96, outputs=["center", "footprint_x", "footprint_y"],
+                         shader={"atlas": atlas, "width": 512, "height": 512}), tmp_path)
+    mask = scenes.interior(view.covered)
+    J = np.stack([images["footprint_x"][..., :2], images["footprint_y"][..., :2]], axis=-1)[mask]
+    scale = np.abs(view.J[mask]).max(axis=(1, 2))
+    relative = np.abs(J - view.J[mask]).max(axis=(1, 2)) / scale
+    assert mask.sum() > 2000
+    assert np.median(relative) < 1e-4
+    # planes: float32 rounding only; the faceted tunnel: 1 % of pixels differ by ~1e-2
+    assert np.percentile(relative, 99) < (2e-2 if scene == "tunnel" else 5e-4)
+    assert np.abs(images["center"][..., :2][mask] - view.t0[mask]).max() < 0.1
