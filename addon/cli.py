@@ -41,6 +41,12 @@ def _size(text):
     return value
 
 
+def _output_path(text):
+    if not text.strip():
+        raise argparse.ArgumentTypeError("the output path is empty")
+    return text
+
+
 def _bake_weights(args):
     kernel = kernels.make(args.kernel, **dict(args.param))
     table = weightmap.bake(kernel, args.layout, args.size, indexing=args.indexing)
@@ -101,7 +107,7 @@ def parser():
                       help="1d maps only: read at r or at r^2 (default r2)")
     bake.add_argument("--param", type=_param, action="append", default=[],
                       metavar="NAME=VALUE", help="kernel parameter, e.g. sigma_px=0.5")
-    bake.add_argument("-o", "--output", required=True, metavar="FILE.exr")
+    bake.add_argument("-o", "--output", type=_output_path, required=True, metavar="FILE.exr")
     bake.set_defaults(run=_bake_weights)
 
     mip = commands.add_parser("bake-mip", help="bake a texture's mip atlas EXR")
@@ -109,18 +115,19 @@ def parser():
     mip.add_argument("--wrap", default="repeat", choices=WRAPS)
     mip.add_argument("--colorspace", help="source colour space (default: sRGB for 8/16-bit "
                                           "files, linear for float files)")
-    mip.add_argument("-o", "--output", required=True, metavar="FILE.exr")
+    mip.add_argument("-o", "--output", type=_output_path, required=True, metavar="FILE.exr")
     mip.set_defaults(run=_bake_mip)
 
     demo = commands.add_parser("demo", help="bake the default maps and compare filters "
                                             "on the embedded scene and texture")
-    demo.add_argument("-o", "--output", default="out/demo", metavar="DIR")
+    demo.add_argument("-o", "--output", type=_output_path, default="out/demo", metavar="DIR")
     demo.add_argument("--resolution", type=int, default=256, metavar="PIXELS")
     demo.set_defaults(run=_demo)
 
     header = commands.add_parser("gen-osl-header", help="write osl/ewa_constants.h from "
                                                         "the shared constants")
-    header.add_argument("-o", "--output", default=os.path.join("osl", "ewa_constants.h"))
+    header.add_argument("-o", "--output", type=_output_path,
+                        default=os.path.join("osl", "ewa_constants.h"))
     header.add_argument("--check", action="store_true", help="only check it is up to date")
     header.set_defaults(run=_gen_osl_header)
     return top
@@ -128,9 +135,6 @@ def parser():
 
 def main(argv=None):
     args = parser().parse_args(argv)
-    if getattr(args, "output", None) and args.command != "demo" and not args.output.strip():
-        print("error: empty output path", file=sys.stderr)
-        return 2
     try:
         args.run(args)
     except (CliError, ValueError, OSError) as error:

@@ -42,6 +42,7 @@ def test_kernel_parameters_reach_the_map(tmp_path):
     (["--param", "sigma_px=__import__('os')"], 2, "not a number"),
     (["--param", "sigma_px=-1"], 1, "sigma_px must be a positive"),
     (["--param", "bogus=1"], 1, "bad parameters"),
+    (["-o", " "], 2, "output path is empty"),
 ])
 def test_bad_arguments_fail_in_one_line_and_write_nothing(tmp_path, args, code, message):
     out = tmp_path / "w.exr"

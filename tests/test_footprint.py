@@ -68,12 +68,16 @@ def test_texel_budget_moves_to_coarser_levels():
     assert tight.texel_bound[0] <= 16
 
 
+def random_ellipses(seed, count, scale, spread):
+    """(centre, support matrix P = E E^T) pairs of random size, shape and rotation."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        e = rng.normal(size=(2, 2)) * rng.uniform(*scale)
+        yield rng.uniform(-spread, spread, 2), e @ e.T
+
+
 def test_row_spans_hold_exactly_the_texel_centres_inside_the_ellipse():
-    rng = np.random.default_rng(4)
-    for _ in range(200):
-        e = rng.normal(size=(2, 2)) * rng.uniform(0.3, 6)
-        support = e @ e.T
-        center = rng.uniform(-3, 3, 2)
+    for center, support in random_ellipses(4, 200, (0.3, 6), 3):
         rows, first, last = fp.row_spans(center, support)
         inside = set()
         for j, i0, i1 in zip(rows, first, last):
@@ -88,11 +92,7 @@ def test_row_spans_hold_exactly_the_texel_centres_inside_the_ellipse():
 
 
 def test_lattice_bound_holds():
-    rng = np.random.default_rng(8)
-    for _ in range(300):
-        e = rng.normal(size=(2, 2)) * rng.uniform(0.1, 20)
-        support = e @ e.T
-        center = rng.uniform(-5, 5, 2)
+    for center, support in random_ellipses(8, 300, (0.1, 20), 5):
         assert fp.texel_count(center, support) <= fp._lattice_bound(support[None])[0]
 
 

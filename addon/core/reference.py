@@ -71,6 +71,7 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
 
     n = t0.shape[0]
     out = np.zeros((n, pyramid.channels))
+    totals = np.zeros(n)
     counts = np.zeros(n, dtype=np.int64)
     center = t0 / plan.texel_scale
 
@@ -84,17 +85,21 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
         while stop < n and total + per_lookup[stop] <= _CHUNK_PAIRS:
             total += per_lookup[stop]
             stop += 1
-        chunk = range(start, stop)
-        _accumulate(chunk, spans, plan, t0, pyramid, wrap, weigh, out, counts, settings.fold)
-        _fill_untouched(chunk, spans, plan, t0, pyramid, wrap, out, counts)
+        _accumulate(range(start, stop), spans, plan, t0, pyramid, wrap, weigh, out, totals,
+                    counts, settings.fold)
         start = stop
 
+    weighted = totals != 0.0
+    out[weighted] /= totals[weighted, None]
+    # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
+    # under the centre; so does the coarsest level's single texel for huge footprints.
     coarse = plan.coarsest
-    if coarse.any():
-        top = len(pyramid.sizes) - 1
-        cells = np.floor(center[coarse]).astype(np.int64)
-        out[coarse] = pyramid.gather(np.full(coarse.sum(), top), cells[:, 0], cells[:, 1], wrap)
-        counts[coarse] = 1
+    alone = ~weighted | coarse
+    if alone.any():
+        level = np.where(coarse, len(pyramid.sizes) - 1, plan.level)[alone]
+        cells = np.floor(center[alone]).astype(np.int64)
+        out[alone] = pyramid.gather(level, cells[:, 0], cells[:, 1], wrap)
+    counts[counts == 0] = 1
     if return_stats:
         return out, {"level": plan.level, "texels": counts, "anisotropy": plan.anisotropy,
                      "subsamples": plan.subsamples, "coarsest": coarse}
@@ -140,8 +145,8 @@ def _fold_blocks(owner, col, row, weight, level, pyramid, wrap):
     return np.concatenate(owners), np.concatenate(weights), np.concatenate(values)
 
 
-def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts, fold=1):
-    """Weighted sums for a chunk of lookups, all texel pairs at once."""
+def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, totals, counts, fold):
+    """Weighted sums and weight totals for a chunk of lookups, all texel pairs at once."""
     owner, col, row = [], [], []
     for k in indices:
         if plan.coarsest[k]:
@@ -177,7 +182,7 @@ def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts, fol
         y = tk[:, 1, 0, None] * px + tk[:, 1, 1, None] * py
         weight[sel] = weigh(x, y) @ rule2
     n = out.shape[0]
-    total_w = np.bincount(owner, weights=weight, minlength=n)
+    totals += np.bincount(owner, weights=weight, minlength=n)
     counts += np.bincount(owner, minlength=n)
     if fold == 2:  # cells sub-sampled below a texel keep exact pairs: their weights are sharp
         blocked = m == 1
@@ -187,22 +192,3 @@ def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, counts, fol
                                  in zip((owner, weight, values), folded))
     for ch in range(out.shape[1]):
         out[:, ch] += np.bincount(owner, weights=weight * values[:, ch], minlength=n)
-    touched = np.unique(owner)
-    good = touched[total_w[touched] != 0.0]
-    out[good] /= total_w[good, None]
-    empty = touched[total_w[touched] == 0.0]
-    if empty.size:
-        center = t0[empty] / plan.texel_scale[empty]
-        cells = np.floor(center).astype(np.int64)
-        out[empty] = pyramid.gather(plan.level[empty], cells[:, 0], cells[:, 1], wrap)
-
-
-def _fill_untouched(indices, spans, plan, t0, pyramid, wrap, out, counts):
-    """Lookups whose ellipse holds no texel centre read the texel under the centre."""
-    lonely = np.array([k for k in indices if spans[k][3] == 0 and not plan.coarsest[k]],
-                      dtype=np.int64)
-    if lonely.size:
-        center = t0[lonely] / plan.texel_scale[lonely]
-        cells = np.floor(center).astype(np.int64)
-        out[lonely] = pyramid.gather(plan.level[lonely], cells[:, 0], cells[:, 1], wrap)
-        counts[lonely] = 1
