@@ -42,6 +42,18 @@ FORMAT_VERSION = 1
 #: bilinear fetch anywhere in [-0.5, size + 0.5] reads correct neighbours.
 ATLAS_GUTTER = 2
 
+#: Codes of the shader's enumerated inputs (its "mapper" widgets).
+WRAP_REPEAT, WRAP_EXTEND, WRAP_CLIP, WRAP_MIRROR = 0, 1, 2, 3
+SOURCE_ANALYTIC, SOURCE_TABLE, SOURCE_MAP = 0, 1, 2
+LAYOUT_1D_R2, LAYOUT_1D_R, LAYOUT_2D, LAYOUT_QUARTER = 0, 1, 2, 3
+#: The same codes by the names the core and the presets use.
+WRAP_CODES = {"repeat": WRAP_REPEAT, "extend": WRAP_EXTEND, "clip": WRAP_CLIP,
+              "mirror": WRAP_MIRROR}
+SOURCE_CODES = {"analytic": SOURCE_ANALYTIC, "table": SOURCE_TABLE, "map": SOURCE_MAP}
+#: (layout, indexing) of ``core.weightmap`` -> the shader's layout code.
+LAYOUT_CODES = {("1d", "r2"): LAYOUT_1D_R2, ("1d", "r"): LAYOUT_1D_R, ("2d", None): LAYOUT_2D,
+                ("quarter", None): LAYOUT_QUARTER}
+
 
 def shared_constants():
     """The constants above as a name -> value mapping (the OSL header's content)."""
