@@ -1,0 +1,591 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Filter presets: small TOML data files naming a set of filter settings.
+
+A preset library must be safe to share, so a preset is only ever *parsed*
+(``tomllib``) and validated field by field against ``FIELDS``; nothing in it is
+executed, imported or evaluated, and a file that is not plain TOML (Python code,
+binary junk) is refused with a message naming the file and the fault. ``FIELDS`` is
+the single schema: validation here and the Blender properties (addon/properties.py)
+are both built from it.
+
+File format (``format = 1``)::
+
+    format = 1
+    name = "Fast"
+    description = "..."
+
+    [filter]            # any field below may be left out: it takes its default
+    sigma = 0.5
+    cutoff = 2.5
+    fold = "blocks"     # "pairs" | "blocks"
+    weight_source = "analytic"   # "analytic" | "table" | "map"
+
+    [weight_map]        # only, and required, when weight_source = "map"
+    kernel = "gaussian"
+    params = {}         # the kernel's own parameters; sigma_px / cutoff come from [filter]
+    layout = "2d"       # "1d" | "2d" | "quarter"
+    indexing = "r2"     # 1d only: "r2" | "r"
+    size = 256
+
+A preset named ``name`` lives in the file ``file_name(name)`` (lower case, spaces as
+underscores), so a name finds its file without reading any other file.
+"""
+
+import functools
+import math
+import os
+import re
+import stat
+import tempfile
+import tomllib
+from dataclasses import dataclass
+
+from . import constants, footprint, kernels
+
+#: Version of the preset file format this module reads and writes.
+FORMAT = 1
+SUFFIX = ".toml"
+#: Larger files are refused unread: presets are a dozen lines.
+MAX_FILE_BYTES = 64 * 1024
+MAX_NAME_LENGTH = 64
+MAX_DESCRIPTION_LENGTH = 1000
+#: Largest weight map, texels per axis (as ``weightmap.MAX_SIZE``, which this module
+#: cannot import: it pulls in the EXR writer, absent from Blender's Python).
+MAX_MAP_SIZE = 8192
+#: [filter] fold names -> the shader's fold input.
+FOLD_CODES = {"pairs": 1, "blocks": 2}
+_NAME_PUNCTUATION = set(" _-.()+")
+_TOP_KEYS = ("format", "name", "description", "filter", "weight_map")
+_PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class PresetError(ValueError):
+    """A preset file or settings value that cannot be used; the message says which and why."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One filter setting: its type, default, range or choices, and UI text.
+
+    ``kind`` is "float", "int", "enum" (``choices`` = (identifier, label,
+    description) triples) or "params" (a table of kernel parameters). Fields named
+    ``map_*`` live in a preset's [weight_map] table under the name without the
+    prefix; the others in [filter].
+    """
+
+    name: str
+    kind: str
+    default: object
+    min: float | None = None
+    max: float | None = None
+    choices: tuple = ()
+    label: str = ""
+    description: str = ""
+
+    @property
+    def section(self):
+        return "weight_map" if self.name.startswith("map_") else "filter"
+
+    @property
+    def key(self):
+        """The field's key inside its preset table."""
+        return self.name[len("map_"):] if self.section == "weight_map" else self.name
+
+    def identifiers(self):
+        return tuple(choice[0] for choice in self.choices)
+
+
+def _honoured_kernels():
+    """Kernels the shader can weight: it walks the unit disc of kernel coordinates
+    (its reach is 1), so kernels that fill the square's corners would be cut."""
+    return tuple(name for name in kernels.KERNELS if kernels.make(name).reach == 1.0)
+
+
+SHADER_KERNELS = _honoured_kernels()
+#: Kernel parameters that are [filter] fields, not [weight_map] params: one pixel
+#: model, one place to set it.
+DERIVED_PARAMS = {"gaussian": {"sigma_px": "sigma", "cutoff": "cutoff"},
+                  "paper": {"sigma_px": "sigma"},
+                  "elliptical_gaussian": {"cutoff": "cutoff"}}
+
+FIELDS = (
+    Field("sigma", "float", constants.DEFAULT_SIGMA_PX, 0.01, 8.0, label="Pixel Sigma",
+          description="Gaussian pixel sigma in screen pixels (Cycles' Gaussian filter width / 4)"),
+    Field("cutoff", "float", constants.DEFAULT_CUTOFF_SIGMAS, 1.0, 8.0, label="Cut-off",
+          description="Kernel support radius in sigmas: longer is closer to the whole "
+                      "Gaussian and weights more texels"),
+    Field("min_minor_sigma", "float", constants.DEFAULT_MIN_MINOR_SIGMA_TEXELS, 0.25, 4.0,
+          label="Quality",
+          description="Texels the kernel's minor sigma spans on the chosen mip level: "
+                      "higher is finer and slower"),
+    Field("max_anisotropy", "float", constants.DEFAULT_MAX_ANISOTROPY, 1.0, 64.0,
+          label="Max Anisotropy",
+          description="Longest over shortest footprint axis honoured; beyond it the short "
+                      "axis is widened (blur, never alias)"),
+    Field("texel_budget", "int", constants.DEFAULT_TEXEL_BUDGET, 4, 1 << 20,
+          label="Texel Budget",
+          description="Texels one lookup may weight at most; coarser mip levels beyond it"),
+    Field("max_subsamples", "int", constants.MAX_SUBSAMPLES, 1, 16, label="Cell Sub-samples",
+          description="Sub-samples per axis per texel for kernels finer than a texel"),
+    Field("fold", "enum", "pairs" if constants.DEFAULT_FOLD == 1 else "blocks",
+          choices=(("pairs", "Pairs (exact)", "Two texels of a row per bilinear fetch: exact"),
+                   ("blocks", "2x2 Blocks",
+                    "Four texels per bilinear fetch: a third fewer fetches, within 1e-6 NMSE")),
+          label="Fetch Folding", description="How many texels one bilinear fetch weights"),
+    Field("weight_source", "enum", "analytic",
+          choices=(("analytic", "Analytic", "Evaluate the Gaussian per texel"),
+                   ("table", "Table in Shader",
+                    "The default Gaussian's 1D table compiled into the shader (cut-off 3 only)"),
+                   ("map", "Weight Map File", "A kernel baked into a weight-map EXR")),
+          label="Weights", description="Where the kernel weights come from"),
+    Field("map_kernel", "enum", "gaussian",
+          choices=tuple((name, name.replace("_", " ").title(), f"kernels.{name}")
+                        for name in SHADER_KERNELS),
+          label="Map Kernel", description="Kernel baked into the weight map"),
+    Field("map_params", "params", {}, label="Kernel Parameters",
+          description="The kernel's own parameters as name = value, comma separated "
+                      "(sigma_px and cutoff are Pixel Sigma and Cut-off)"),
+    Field("map_layout", "enum", "1d",
+          choices=(("1d", "1D", "Radial kernels: one row read at the radius"),
+                   ("2d", "2D", "Any kernel: the square [-1, 1]^2"),
+                   ("quarter", "Quarter", "Kernels even in both axes: [0, 1]^2")),
+          label="Map Layout", description="How the weight map covers the kernel"),
+    Field("map_indexing", "enum", "r2",
+          choices=(("r2", "r^2", "Read at the squared radius (no square root)"),
+                   ("r", "r", "Read at the radius")),
+          label="Map Indexing", description="What a 1D map is indexed by"),
+    Field("map_size", "int", constants.DEFAULT_TABLE_SIZE, 2, MAX_MAP_SIZE, label="Map Size",
+          description="Weight-map texels per axis"),
+)
+FIELD_BY_NAME = {field.name: field for field in FIELDS}
+DEFAULTS = {field.name: field.default for field in FIELDS}
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A loaded preset: validated, complete ``settings`` and where they came from."""
+
+    name: str
+    description: str
+    settings: dict
+    path: str
+    shipped: bool
+
+
+# -- settings -------------------------------------------------------------------------
+
+def validate(settings):
+    """Complete, typed settings (missing fields take their defaults), or PresetError.
+
+    Refuses unknown fields, wrong types, values out of range and combinations the
+    shader cannot honour.
+    """
+    if not isinstance(settings, dict):
+        raise PresetError(f"settings must be a table, got {type(settings).__name__}")
+    unknown = sorted(set(settings) - set(FIELD_BY_NAME))
+    if unknown:
+        raise PresetError(f"unknown setting {unknown[0]!r}")
+    result = {name: _check_value(FIELD_BY_NAME[name], settings.get(name, default))
+              for name, default in DEFAULTS.items()}
+    if result["weight_source"] == "table" and result["cutoff"] != constants.DEFAULT_CUTOFF_SIGMAS:
+        raise PresetError(f"weight_source 'table' is the Gaussian cut off at "
+                          f"{constants.DEFAULT_CUTOFF_SIGMAS:g} sigmas compiled into the shader; "
+                          f"cutoff {result['cutoff']:g} needs 'analytic' or 'map'")
+    if result["weight_source"] == "map":
+        kernel(result)
+    return result
+
+
+def _check_value(field, value):
+    where = f"{field.section}.{field.key}" if field.section == "weight_map" else field.name
+    if field.kind == "params":
+        return _check_params(where, value)
+    if field.kind == "enum":
+        if field.name == "map_kernel" and value in kernels.KERNELS and value not in SHADER_KERNELS:
+            raise PresetError(f"{where} {value!r} fills the corners of its square, which the "
+                              f"shader does not weight (it walks the unit disc); choose one of "
+                              f"{', '.join(map(repr, field.identifiers()))}")
+        if not isinstance(value, str) or value not in field.identifiers():
+            choices = ", ".join(map(repr, field.identifiers()))
+            raise PresetError(f"{where} must be one of {choices}, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PresetError(f"{where} must be a{'n integer' if field.kind == 'int' else ' number'}, "
+                          f"got {type(value).__name__} {value!r}")
+    if field.kind == "int" and not isinstance(value, int):
+        raise PresetError(f"{where} must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise PresetError(f"{where} must be finite, got {value!r}")
+    if not field.min <= value <= field.max:
+        raise PresetError(f"{where} = {value!r} is out of range {field.min!r} .. {field.max!r}")
+    return int(value) if field.kind == "int" else float(value)
+
+
+def _check_params(where, params):
+    if not isinstance(params, dict):
+        raise PresetError(f"{where} must be a table of name = number, got {params!r}")
+    checked = {}
+    for name, value in params.items():
+        if not (isinstance(name, str) and _PARAM_NAME.match(name)):
+            raise PresetError(f"{where}: {name!r} is not a parameter name")
+        if (isinstance(value, bool) or not isinstance(value, (int, float))
+                or not math.isfinite(value)):
+            raise PresetError(f"{where}.{name} must be a finite number, got {value!r}")
+        checked[name] = value
+    return checked
+
+
+def kernel(settings):
+    """The pixel-model kernel the settings describe (``kernels.Kernel``)."""
+    if settings["weight_source"] != "map":
+        return kernels.gaussian(sigma_px=settings["sigma"], cutoff=settings["cutoff"])
+    name, layout = settings["map_kernel"], settings["map_layout"]
+    result = kernels.make(name, **_full_params(settings))
+    if not result.symmetry.allows(layout):
+        raise PresetError(f"weight_map.layout {layout!r} cannot hold the {result.symmetry.value} "
+                          f"kernel {name!r}")
+    return result
+
+
+def _full_params(settings):
+    """[weight_map] params plus the ones [filter] sets; checks them by building the kernel."""
+    name, params = settings["map_kernel"], settings["map_params"]
+    derived = DERIVED_PARAMS.get(name, {})
+    for param, source in derived.items():
+        if param in params:
+            raise PresetError(f"weight_map.params.{param} is set by [filter] {source}; "
+                              f"remove it from params")
+    full = dict(params, **{param: settings[source] for param, source in derived.items()})
+    try:
+        kernels.make(name, **full)
+    except ValueError as error:
+        raise PresetError(f"weight_map: {error}") from None
+    return full
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel_sigma(name, params):
+    return math.sqrt(kernels.make(name, **dict(params)).second_moment_px2())
+
+
+def shader_inputs(settings):
+    """Script-node input name -> value for the settings (the bake fills in the
+    atlas, its size, wrap, alpha and the weight-map file)."""
+    settings = validate(settings)
+    chosen = kernel(settings)
+    cutoff = settings["cutoff"]
+    # The shader's kernel radius is sigma * cutoff; a map kernel brings its own radius.
+    sigma = chosen.radius_px / cutoff if settings["weight_source"] == "map" else settings["sigma"]
+    layout = settings["map_layout"]
+    indexing = settings["map_indexing"] if layout == "1d" else None
+    return {
+        "sigma": sigma,
+        "cutoff": cutoff,
+        "kernel_sigma": _kernel_sigma(chosen.name, tuple(sorted(chosen.params.items()))),
+        "max_anisotropy": settings["max_anisotropy"],
+        "min_minor_sigma": settings["min_minor_sigma"],
+        "texel_budget": settings["texel_budget"],
+        "max_subsamples": settings["max_subsamples"],
+        "fold": FOLD_CODES[settings["fold"]],
+        "weight_source": constants.SOURCE_CODES[settings["weight_source"]],
+        "weight_layout": (constants.LAYOUT_CODES[(layout, indexing)]
+                          if settings["weight_source"] == "map" else constants.LAYOUT_1D_R2),
+        "weight_map_size": (settings["map_size"] if settings["weight_source"] == "map"
+                            else constants.DEFAULT_TABLE_SIZE),
+    }
+
+
+def weight_map_spec(settings):
+    """What to bake for the settings' weight map, or None when they use none."""
+    settings = validate(settings)
+    if settings["weight_source"] != "map":
+        return None
+    layout = settings["map_layout"]
+    return {"kernel": settings["map_kernel"], "params": _full_params(settings),
+            "layout": layout, "size": settings["map_size"],
+            "indexing": settings["map_indexing"] if layout == "1d" else None}
+
+
+def filter_settings(settings):
+    """The settings as ``footprint.FilterSettings``, for the NumPy reference filter."""
+    settings = validate(settings)
+    return footprint.FilterSettings(max_anisotropy=settings["max_anisotropy"],
+                                    min_minor_sigma_texels=settings["min_minor_sigma"],
+                                    texel_budget=settings["texel_budget"],
+                                    max_subsamples=settings["max_subsamples"],
+                                    fold=FOLD_CODES[settings["fold"]])
+
+
+def format_params(params):
+    """Kernel parameters as the one-line text the Blender property holds."""
+    return ", ".join(f"{name} = {value!r}" for name, value in params.items())
+
+
+def parse_params(text):
+    """Inverse of ``format_params``; numbers only, read with int()/float(), never evaluated."""
+    params = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, equals, value = (part.strip() for part in item.partition("="))
+        if not equals or not _PARAM_NAME.match(name):
+            raise PresetError(f"kernel parameters: {item!r} is not name = number")
+        try:
+            params[name] = int(value) if re.fullmatch(r"[+-]?\d+", value) else float(value)
+        except ValueError:
+            raise PresetError(f"kernel parameters: {value!r} is not a number") from None
+    return _check_params("kernel parameters", params)
+
+
+# -- names and folders ------------------------------------------------------------------
+
+def check_name(name):
+    """The name itself, or PresetError: names become file names, so no paths in them."""
+    if not isinstance(name, str):
+        raise PresetError(f"a preset name must be text, got {name!r}")
+    if "/" in name or "\\" in name or (os.altsep and os.altsep in name):
+        raise PresetError(f"preset name {name!r} contains a path separator")
+    if not name or name != name.strip():
+        raise PresetError(f"preset name {name!r} is empty or has leading or trailing spaces")
+    if len(name) > MAX_NAME_LENGTH:
+        raise PresetError(f"preset name is {len(name)} characters long; at most {MAX_NAME_LENGTH}")
+    bad = [ch for ch in name if not (ch.isalnum() or ch in _NAME_PUNCTUATION)]
+    if bad or name.startswith("."):
+        raise PresetError(f"preset name {name!r} may hold letters, digits, spaces and "
+                          f"_-.()+ only, not starting with '.'")
+    return name
+
+
+def _check_description(description):
+    if not isinstance(description, str) or len(description) > MAX_DESCRIPTION_LENGTH:
+        raise PresetError(f"description must be text of at most {MAX_DESCRIPTION_LENGTH} "
+                          f"characters")
+    try:
+        description.encode("utf-8")
+    except UnicodeEncodeError:
+        raise PresetError("description holds characters UTF-8 cannot encode") from None
+    return description
+
+
+def file_name(name):
+    """File name of the preset called ``name``."""
+    return check_name(name).lower().replace(" ", "_") + SUFFIX
+
+
+def shipped_folder():
+    """``presets/`` inside the package (installed extension) or beside it (repository)."""
+    here = os.path.dirname(os.path.dirname(os.path.realpath(__file__)))
+    for candidate in (os.path.join(here, "presets"),
+                      os.path.join(os.path.dirname(here), "presets")):
+        if os.path.isfile(os.path.join(candidate, "production" + SUFFIX)):
+            return candidate
+    raise PresetError(f"the shipped presets (presets/production{SUFFIX}) are not beside {here}")
+
+
+def is_shipped(name):
+    """True when ``name`` is (the file name of) a shipped preset."""
+    return os.path.isfile(os.path.join(shipped_folder(), file_name(name)))
+
+
+# -- files ------------------------------------------------------------------------------
+
+def load(path):
+    """Read and validate one preset file; PresetError("<path>: <fault>") if unusable."""
+    path = os.fspath(path)
+    try:
+        text = _read_text(path)
+        try:
+            document = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise PresetError(f"not valid TOML ({error}); a preset is data and is never run")
+        preset = _from_document(document, path)
+    except PresetError as error:
+        raise PresetError(f"{path}: {error}") from None
+    return preset
+
+
+def _read_text(path):
+    try:
+        info = os.stat(path)
+        if not stat.S_ISREG(info.st_mode):
+            raise PresetError("not a regular file")
+        if info.st_size > MAX_FILE_BYTES:
+            raise PresetError(f"{info.st_size} bytes; a preset is at most {MAX_FILE_BYTES}")
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_FILE_BYTES + 1)
+    except OSError as error:
+        raise PresetError(f"cannot read ({error.strerror or error})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise PresetError(f"more than {MAX_FILE_BYTES} bytes")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise PresetError(f"not UTF-8 text (byte 0x{data[error.start]:02x} at offset "
+                          f"{error.start})") from None
+
+
+def _from_document(document, path):
+    unknown = [key for key in document if key not in _TOP_KEYS]
+    if unknown:
+        raise PresetError(f"unknown key {unknown[0]!r} (a preset holds format, name, "
+                          f"description, [filter] and [weight_map])")
+    for key in ("format", "name", "filter"):
+        if key not in document:
+            raise PresetError(f"missing {key!r}")
+    version = document["format"]
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise PresetError(f"format must be an integer, got {version!r}")
+    if version != FORMAT:
+        raise PresetError(f"format {version} is not supported (this version reads format {FORMAT})")
+    name = check_name(document["name"])
+    description = _check_description(document.get("description", ""))
+    expected = file_name(name)
+    if os.path.basename(path) != expected:
+        raise PresetError(f"holds the preset {name!r}, whose file name is {expected}")
+    settings = {}
+    for section in ("filter", "weight_map"):
+        table = document.get(section)
+        if table is None:
+            continue
+        if not isinstance(table, dict):
+            raise PresetError(f"{section} must be a table ([{section}])")
+        fields = {field.key: field for field in FIELDS if field.section == section}
+        for key, value in table.items():
+            if key not in fields:
+                raise PresetError(f"unknown key {key!r} in [{section}]")
+            settings[fields[key].name] = value
+    source = settings.get("weight_source", DEFAULTS["weight_source"])
+    if source == "map" and "weight_map" not in document:
+        raise PresetError("weight_source 'map' needs a [weight_map] table")
+    if source != "map" and "weight_map" in document:
+        raise PresetError(f"[weight_map] is given but weight_source is {source!r}, not 'map'")
+    if "map_indexing" in settings and settings.get("map_layout", DEFAULTS["map_layout"]) != "1d":
+        raise PresetError("weight_map.indexing applies to the 1d layout only")
+    settings = validate(settings)
+    return Preset(name, description, settings, path, _in_shipped_folder(path))
+
+
+def _in_shipped_folder(path):
+    try:
+        return os.path.samefile(os.path.dirname(os.path.abspath(path)), shipped_folder())
+    except (OSError, PresetError):
+        return False
+
+
+def load_all(user_dir=None, errors=None):
+    """Shipped presets, then the user's, by name.
+
+    A file that cannot be used raises PresetError, unless ``errors`` is a list: then
+    its message is appended and the file skipped (a menu must still open).
+    """
+    found = {}
+    shipped = shipped_folder()
+    for folder, is_user in ((shipped, False), (user_dir, True)):
+        if folder is None or (is_user and not os.path.isdir(folder)):
+            continue
+        try:
+            entries = sorted(os.listdir(folder))
+        except OSError as error:
+            raise PresetError(f"{folder}: cannot list ({error.strerror or error})") from None
+        for entry in entries:
+            if not entry.endswith(SUFFIX) or entry.startswith("."):
+                continue
+            path = os.path.join(folder, entry)
+            try:
+                preset = load(path)
+                if is_user and os.path.isfile(os.path.join(shipped, entry)):
+                    raise PresetError(f"{path}: the name {preset.name!r} belongs to a "
+                                      f"shipped preset")
+            except PresetError as error:
+                if errors is None:
+                    raise
+                errors.append(str(error))
+                continue
+            found[preset.name] = preset
+    return found
+
+
+def find(name, user_dir=None):
+    """The preset called ``name``: shipped first, then in ``user_dir``."""
+    entry = file_name(name)
+    for folder in (shipped_folder(), user_dir):
+        if folder is not None and os.path.isfile(os.path.join(folder, entry)):
+            return load(os.path.join(folder, entry))
+    raise PresetError(f"no preset named {name!r}"
+                      + (f" (user presets: {user_dir})" if user_dir else ""))
+
+
+def save(settings, name, folder, description=""):
+    """Write ``settings`` as the user preset ``name`` in ``folder``, atomically; returns the path.
+
+    The text is parsed back and compared before it replaces anything, so a file this
+    writes always loads to the same settings.
+    """
+    if is_shipped(name):
+        raise PresetError(f"{name!r} is a shipped preset; save under another name")
+    _check_description(description)
+    settings = validate(settings)
+    path = os.path.join(os.fspath(folder), file_name(name))
+    text = _to_toml(settings, name, description)
+    if _from_document(tomllib.loads(text), path).settings != settings:
+        raise PresetError(f"{path}: the settings do not read back as written")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        handle = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=".",
+                                             suffix=".tmp", delete=False)
+        try:
+            with handle:
+                handle.write(text)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(handle.name, path)
+        except BaseException:
+            os.unlink(handle.name)
+            raise
+    except OSError as error:
+        raise PresetError(f"{path}: cannot write ({error.strerror or error})") from None
+    return path
+
+
+def remove(name, folder):
+    """Delete the user preset ``name`` from ``folder``; shipped presets stay."""
+    if is_shipped(name):
+        raise PresetError(f"{name!r} is a shipped preset and cannot be removed")
+    path = os.path.join(os.fspath(folder), file_name(name))
+    if not os.path.isfile(path):
+        raise PresetError(f"{path}: no such user preset")
+    try:
+        os.remove(path)
+    except OSError as error:
+        raise PresetError(f"{path}: cannot remove ({error.strerror or error})") from None
+
+
+def _to_toml(settings, name, description):
+    """The preset file's text: flat tables, written here (tomllib only reads)."""
+    lines = ["# EWA Texture Filter preset: data only, read as TOML and never run.",
+             f"format = {FORMAT}", f"name = {_toml_value(check_name(name))}",
+             f"description = {_toml_value(description)}", "", "[filter]"]
+    lines += [f"{field.key} = {_toml_value(settings[field.name])}"
+              for field in FIELDS if field.section == "filter"]
+    if settings["weight_source"] == "map":
+        lines += ["", "[weight_map]"]
+        lines += [f"{field.key} = {_toml_value(settings[field.name])}" for field in FIELDS
+                  if field.section == "weight_map"
+                  and (field.name != "map_indexing" or settings["map_layout"] == "1d")]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value):
+    if isinstance(value, str):
+        escaped = []
+        for ch in value:
+            if ch in '"\\':
+                escaped.append("\\" + ch)
+            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+                escaped.append(f"\\u{ord(ch):04x}")
+            else:
+                escaped.append(ch)
+        return '"' + "".join(escaped) + '"'
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{key} = {_toml_value(item)}" for key, item in value.items()) + "}"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)

@@ -1,0 +1,96 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The scene's filter settings as Blender properties, generated from ``presets.FIELDS``.
+
+One schema drives the panel, the presets and the shader inputs, so a setting cannot
+exist in one place and be missing or differently bounded in another. Register
+``CLASSES`` first, then call ``register()`` (it adds ``Scene.ewa_texture_filter``).
+"""
+
+import os
+import struct
+
+import bpy
+
+from .core import presets
+
+#: Folder name of the user presets inside Blender's user config folder.
+USER_FOLDER = os.path.join("ewa_texture_filter", "presets")
+
+
+def _property(field):
+    common = {"name": field.label, "description": field.description}
+    if field.kind == "float":
+        return bpy.props.FloatProperty(default=field.default, min=field.min, max=field.max,
+                                       precision=3, **common)
+    if field.kind == "int":
+        return bpy.props.IntProperty(default=field.default, min=field.min, max=field.max, **common)
+    if field.kind == "enum":
+        return bpy.props.EnumProperty(items=field.choices, default=field.default, **common)
+    return bpy.props.StringProperty(default=presets.format_params(field.default), **common)
+
+
+EWA_PG_settings = type("EWA_PG_settings", (bpy.types.PropertyGroup,), {
+    "__module__": __name__,
+    "__doc__": "EWA texture filter settings of the scene (see core/presets.py, FIELDS)",
+    "__annotations__": dict(
+        {field.name: _property(field) for field in presets.FIELDS},
+        preset=bpy.props.StringProperty(name="Preset",
+                                        description="Name of the preset last applied"),
+    ),
+})
+
+CLASSES = (EWA_PG_settings,)
+
+
+def register():
+    bpy.types.Scene.ewa_texture_filter = bpy.props.PointerProperty(type=EWA_PG_settings)
+
+
+def unregister():
+    del bpy.types.Scene.ewa_texture_filter
+
+
+def user_presets_folder(create=False):
+    """Where user presets live: Blender's user config folder (BLENDER_USER_RESOURCES)."""
+    return bpy.utils.user_resource("CONFIG", path=USER_FOLDER, create=create)
+
+
+def _shortest_float32(value):
+    """The shortest decimal that is the same float32: Blender stores floats in single
+    precision, and 0.3 should be saved as 0.3, not 0.30000001192092896."""
+    single = struct.unpack("f", struct.pack("f", value))[0]
+    for digits in range(1, 10):
+        candidate = float(f"{single:.{digits}g}")
+        if struct.unpack("f", struct.pack("f", candidate))[0] == single:
+            return candidate
+    return single
+
+
+def settings_dict(scene):
+    """The scene's settings, validated (PresetError names the faulty setting)."""
+    group = scene.ewa_texture_filter
+    raw = {}
+    for field in presets.FIELDS:
+        value = getattr(group, field.name)
+        if field.kind == "float":
+            value = _shortest_float32(value)
+        elif field.kind == "params":
+            value = presets.parse_params(value)
+        raw[field.name] = value
+    return presets.validate(raw)
+
+
+def apply_preset(scene, preset):
+    """Set every setting of the scene from ``preset`` (a ``presets.Preset`` or a name,
+    looked up among the shipped and user presets); all or nothing."""
+    if isinstance(preset, str):
+        preset = presets.find(preset, user_presets_folder())
+    settings = presets.validate(preset.settings)
+    group = scene.ewa_texture_filter
+    for field in presets.FIELDS:
+        value = settings[field.name]
+        if field.kind == "params":
+            value = presets.format_params(value)
+        setattr(group, field.name, value)
+    group.preset = preset.name
+    return preset

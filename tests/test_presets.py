@@ -1,0 +1,358 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Presets are data: the shipped ones load and mean what they say; malformed or hostile
+files are refused with the file and the fault named; saving is atomic and round-trips."""
+
+import math
+import os
+import re
+import sys
+
+import numpy as np
+import pytest
+
+from ewa_texture_filter.core import constants, exact, kernels, mip, presets, reference, shader
+from ewa_texture_filter.core import weightmap
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
+import scenes  # noqa: E402
+from footprints import real_textures  # noqa: E402
+
+SHIPPED = ("Fast", "Production", "Reference", "Paper")
+
+
+def shader_parameters():
+    """name -> (default value, metadata text) of the shader's inputs, defaults resolved
+    through the generated constants header."""
+    defines = dict(re.findall(r"#define (EWA_\w+) (\S+)\n", constants.osl_header()))
+    source = shader.source()
+    body = source[source.index("shader ewa_texture("):source.index("output color Color")]
+    params = {}
+    for kind, name, default, meta in re.findall(
+            r"(int|float|string|point) (\w+) = ([^\[]+?) \[\[(.*?)\]\]", body, re.S):
+        value = defines.get(default, default)
+        params[name] = (int(value) if kind == "int" else float(value) if kind == "float" else
+                        value, meta)
+    return params
+
+
+def bound(meta, which):
+    found = re.search(rf"(?:int|float) {which} = ([\d.]+)", meta)
+    return float(found.group(1)) if found else None
+
+
+# -- shipped presets -------------------------------------------------------------------
+
+def test_every_shipped_preset_loads_and_feeds_the_shader():
+    found = presets.load_all()
+    assert set(SHIPPED) <= set(found)
+    names = shader_parameters()
+    for name, preset in found.items():
+        assert preset.shipped and os.path.basename(preset.path) == presets.file_name(name)
+        assert preset.description
+        inputs = presets.shader_inputs(preset.settings)
+        assert set(inputs) <= set(names), name
+        assert presets.find(name).settings == preset.settings
+
+
+def test_production_is_the_shader_defaults():
+    defaults = {name: value for name, (value, _) in shader_parameters().items()}
+    inputs = presets.shader_inputs(presets.find("Production").settings)
+    for name, value in inputs.items():
+        assert value == pytest.approx(defaults[name], rel=1e-9, abs=0), name
+    assert presets.find("Production").settings == presets.validate({})
+
+
+def test_fast_is_the_benchmarks_fast_setting():
+    fast = presets.shader_inputs(presets.find("Fast").settings)
+    production = presets.shader_inputs(presets.find("Production").settings)
+    expected = dict(production, **scenes.SETTINGS["Fast"])
+    assert fast == pytest.approx(expected, rel=1e-12)
+    assert fast["cutoff"] == constants.FAST_CUTOFF_SIGMAS
+    assert fast["min_minor_sigma"] == constants.FAST_MIN_MINOR_SIGMA_TEXELS
+
+
+def test_reference_is_exact_and_slow():
+    settings = presets.find("Reference").settings
+    assert settings["fold"] == "pairs" and settings["weight_source"] == "analytic"
+    assert 2.0 <= settings["min_minor_sigma"] <= 4.0 and settings["cutoff"] == 4.0
+    assert settings["max_anisotropy"] == 64.0
+    assert settings["texel_budget"] > presets.find("Production").settings["texel_budget"]
+
+
+def test_paper_is_the_seed_papers_2d_gaussian_weight_map():
+    settings = presets.find("Paper").settings
+    spec = presets.weight_map_spec(settings)
+    assert spec == {"kernel": "gaussian", "params": {"sigma_px": 0.5, "cutoff": 3.0},
+                    "layout": "2d", "size": 256, "indexing": None}
+    inputs = presets.shader_inputs(settings)
+    assert inputs["weight_source"] == constants.SOURCE_MAP
+    assert inputs["weight_layout"] == constants.LAYOUT_2D and inputs["weight_map_size"] == 256
+    # what the cache bakes from the spec is the map the paper describes
+    baked = weightmap.bake(kernels.make(spec["kernel"], **spec["params"]), spec["layout"],
+                           spec["size"], spec["indexing"])
+    assert baked.values.shape == (256, 256)
+
+
+def test_reference_is_closer_to_the_exact_integral_than_production():
+    """The grazing benchmark scene (128^2, every other row and column, brick) through the
+    NumPy filter the shader mirrors, per band, against the exact Gaussian-pixel integral."""
+    texture = real_textures()["brick"]
+    view, bands, _ = scenes.scene_view("grazing", 128, (texture.shape[1], texture.shape[0]))
+    mask = np.zeros_like(view.covered)
+    mask[::2, ::2] = scenes.interior(view.covered)[::2, ::2]
+    truth = exact.exact_filter(texture, view.t0[mask], view.J[mask])[:, 0]
+    pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    errors = {}
+    for name in ("Production", "Reference"):
+        settings = presets.find(name).settings
+        image = np.zeros(mask.shape)
+        image[mask] = reference.mirror_filter(pyramid, view.t0[mask], view.J[mask],
+                                              presets.kernel(settings),
+                                              settings=presets.filter_settings(settings))[:, 0]
+        errors[name] = []
+        for band in bands.values():
+            inside = band[mask]
+            assert inside.sum() > 300
+            diff = image[mask][inside] - truth[inside]
+            errors[name].append((diff**2).sum() / (truth[inside] ** 2).sum())
+    for production, ref in zip(errors["Production"], errors["Reference"]):
+        assert ref * 5 <= production, errors
+
+
+# -- schema against the shader ---------------------------------------------------------------
+
+def test_fields_have_the_shaders_ranges():
+    params = shader_parameters()
+    for field in presets.FIELDS:
+        if field.kind not in ("float", "int") or field.name not in params:
+            continue
+        meta = params[field.name][1]
+        for which, ours in (("min", field.min), ("max", field.max)):
+            theirs = bound(meta, which)
+            if theirs is not None:
+                assert ours == theirs, (field.name, which)
+    assert presets.FIELD_BY_NAME["map_size"].min == bound(params["weight_map_size"][1], "min")
+    assert presets.MAX_MAP_SIZE == weightmap.MAX_SIZE
+
+
+def test_fold_codes_are_the_shaders_options():
+    options = re.search(r'options = "([^"]+)"', shader_parameters()["fold"][1]).group(1)
+    codes = sorted(int(option.split(":")[1]) for option in options.split("|"))
+    assert sorted(presets.FOLD_CODES.values()) == codes
+    assert presets.FIELD_BY_NAME["fold"].identifiers() == tuple(presets.FOLD_CODES)
+
+
+def test_map_kernels_get_their_own_radius_and_deviation():
+    """The shader's radius is sigma * cutoff and its level choice uses kernel_sigma: for a
+    map both must be the baked kernel's, not the default Gaussian's."""
+    cases = [("gaussian", {}, "2d"), ("paper", {}, "1d"),
+             ("blackman_harris", {"width_px": 1.25}, "quarter"),
+             ("elliptical_gaussian", {"sigma_x_px": 0.7, "sigma_y_px": 0.4, "angle_deg": 30.0},
+              "2d")]
+    assert sorted(name for name, _, _ in cases) == sorted(presets.SHADER_KERNELS)
+    for name, params, layout in cases:
+        settings = dict(weight_source="map", map_kernel=name, map_params=params,
+                        map_layout=layout, sigma=0.6, cutoff=3.5)
+        inputs = presets.shader_inputs(settings)
+        spec = presets.weight_map_spec(settings)
+        kernel = kernels.make(spec["kernel"], **spec["params"])
+        assert inputs["sigma"] * inputs["cutoff"] == pytest.approx(kernel.radius_px, rel=1e-12)
+        assert inputs["kernel_sigma"] == pytest.approx(math.sqrt(kernel.second_moment_px2()),
+                                                       rel=1e-12)
+    gaussian = presets.shader_inputs(dict(weight_source="map", map_kernel="gaussian",
+                                          map_layout="2d", sigma=0.6, cutoff=3.5))
+    assert gaussian["sigma"] == pytest.approx(0.6) and gaussian["cutoff"] == 3.5
+
+
+def test_analytic_kernel_sigma_follows_sigma_and_cutoff():
+    inputs = presets.shader_inputs({"sigma": 0.8, "cutoff": 2.0})
+    expected = math.sqrt(kernels.gaussian(sigma_px=0.8, cutoff=2.0).second_moment_px2())
+    assert inputs["kernel_sigma"] == pytest.approx(expected, rel=1e-12)
+    assert presets.weight_map_spec({"sigma": 0.8}) is None
+
+
+@pytest.mark.parametrize("settings, fault", [
+    ({"weight_source": "table", "cutoff": 2.5}, "compiled into the shader"),
+    ({"weight_source": "map", "map_kernel": "box"}, "corners"),
+    ({"weight_source": "map", "map_kernel": "elliptical_gaussian", "map_layout": "1d"},
+     "cannot hold the general kernel"),
+    ({"weight_source": "map", "map_params": {"sigma_px": 0.4}}, "set by [filter] sigma"),
+    ({"weight_source": "map", "map_kernel": "blackman_harris", "map_params": {"lobes": 2}},
+     "bad parameters"),
+    ({"weight_source": "map", "map_kernel": "blackman_harris", "map_params": {"width_px": -1}},
+     "positive"),
+    ({"colour": 1}, "unknown setting 'colour'"),
+    ({"fold": 2}, "fold must be one of 'pairs', 'blocks'"),
+    ({"texel_budget": 3}, "out of range"),
+])
+def test_combinations_the_shader_cannot_honour_are_refused(settings, fault):
+    with pytest.raises(presets.PresetError, match=re.escape(fault)):
+        presets.validate(settings)
+
+
+def test_table_is_accepted_with_its_own_cutoff():
+    inputs = presets.shader_inputs({"weight_source": "table"})
+    assert inputs["weight_source"] == constants.SOURCE_TABLE and inputs["cutoff"] == 3.0
+
+
+# -- malformed and hostile files ----------------------------------------------------------------
+
+GOOD = 'format = 1\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
+MALFORMED = {
+    "bad toml": ('format = 1\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
+    "python code": ('import os\nos.system("touch {marker}")\n', "never run"),
+    "python def": ('def evil():\n    pass\nevil()\n', "not valid TOML"),
+    "unknown key": (GOOD + "colour = 1\n", "unknown key 'colour' in [filter]"),
+    "unknown table": (GOOD + "[extra]\nx = 1\n", "unknown key 'extra'"),
+    "wrong type": (GOOD.replace("0.5", '"0.5"'), "sigma must be a number, got str"),
+    "float for int": (GOOD + "texel_budget = 10.5\n", "texel_budget must be an integer"),
+    "bool for int": (GOOD + "max_subsamples = true\n", "max_subsamples must be an integer"),
+    "out of range": (GOOD + "cutoff = 9.0\n", "cutoff = 9.0 is out of range 1.0 .. 8.0"),
+    "not finite": (GOOD.replace("0.5", "nan"), "sigma must be finite"),
+    "bad enum": (GOOD + 'weight_source = "exec"\n', "weight_source must be one of"),
+    "version": (GOOD.replace("format = 1", "format = 2"), "format 2 is not supported"),
+    "no version": (GOOD.replace("format = 1\n", ""), "missing 'format'"),
+    "path in name": (GOOD.replace('"Bad"', '"../Bad"'), "path separator"),
+    "odd name": (GOOD.replace('"Bad"', '"Bad;rm"'), "letters, digits"),
+    "name not file": (GOOD.replace('"Bad"', '"Other"'), "whose file name is other.toml"),
+    "map without table": (GOOD + 'weight_source = "map"\n', "needs a [weight_map] table"),
+    "table without map": (GOOD + '[weight_map]\nsize = 64\n', "weight_source is 'analytic'"),
+    "indexing on 2d": (GOOD + 'weight_source = "map"\n[weight_map]\nlayout = "2d"\n'
+                       'indexing = "r"\n', "indexing applies to the 1d layout only"),
+    "param code": (GOOD + 'weight_source = "map"\n[weight_map]\nkernel = "paper"\n'
+                   'params = { sigma = "__import__(\'os\')" }\n', "must be a finite number"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_malformed_files_are_refused_naming_file_and_fault(tmp_path, case):
+    marker = tmp_path / "ran"
+    text, fault = MALFORMED[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace("{marker}", str(marker)), encoding="utf-8")
+    before = sorted(os.listdir(tmp_path))
+    with pytest.raises(presets.PresetError) as caught:
+        presets.load(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: ") and fault in message, message
+    assert "\n" not in message
+    assert sorted(os.listdir(tmp_path)) == before and not marker.exists()
+
+
+def test_too_big_non_utf8_and_special_files_are_refused_unparsed(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text(GOOD.replace("Bad", "Big") + "#" * presets.MAX_FILE_BYTES, encoding="utf-8")
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b'format = 1\nname = "Bin"\n\xff\xfe')
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)  # opening it would block: it must be refused before any read
+    for path, fault in ((big, f"a preset is at most {presets.MAX_FILE_BYTES}"),
+                        (binary, "not UTF-8 text (byte 0xff at offset 24)"),
+                        (fifo, "not a regular file"), (tmp_path / "none.toml", "cannot read")):
+        expected = re.escape(f"{path}: ") + ".*" + re.escape(fault)
+        with pytest.raises(presets.PresetError, match=expected):
+            presets.load(path)
+
+
+def test_code_in_a_string_stays_text(tmp_path):
+    marker = tmp_path / "ran"
+    path = tmp_path / "inert.toml"
+    code = f"__import__('os').system('touch {marker}')"
+    path.write_text(f'format = 1\nname = "Inert"\ndescription = "{code}"\n[filter]\n',
+                    encoding="utf-8")
+    preset = presets.load(path)
+    assert preset.description == code and not marker.exists()
+    assert preset.settings == presets.validate({}) and not preset.shipped
+
+
+def test_a_bad_user_file_is_listed_as_a_fault_and_the_rest_still_load(tmp_path):
+    presets.save({"cutoff": 3.5}, "Mine", tmp_path)
+    (tmp_path / "evil.toml").write_text('import os\n', encoding="utf-8")
+    with open(os.path.join(presets.shipped_folder(), "fast.toml"), encoding="utf-8") as handle:
+        (tmp_path / "fast.toml").write_text(handle.read(), encoding="utf-8")
+    faults = []
+    found = presets.load_all(tmp_path, errors=faults)
+    assert set(found) == set(presets.load_all()) | {"Mine"}
+    assert not found["Mine"].shipped and found["Fast"].shipped
+    assert len(faults) == 2
+    assert faults[0].startswith(f"{tmp_path / 'evil.toml'}: not valid TOML")
+    assert faults[1] == f"{tmp_path / 'fast.toml'}: the name 'Fast' belongs to a shipped preset"
+    with pytest.raises(presets.PresetError, match="evil.toml: not valid TOML"):
+        presets.load_all(tmp_path)
+    with pytest.raises(presets.PresetError, match="evil.toml: not valid TOML"):
+        presets.find("evil", tmp_path)
+    with pytest.raises(presets.PresetError, match="no preset named 'Nothing'"):
+        presets.find("Nothing", tmp_path)
+
+
+# -- saving, round trip, removing ------------------------------------------------------------
+
+def test_save_then_load_round_trips(tmp_path):
+    settings = presets.validate({
+        "sigma": 0.3, "cutoff": 2.75, "min_minor_sigma": 1.5, "max_anisotropy": 24.0,
+        "texel_budget": 4096, "max_subsamples": 4, "fold": "pairs", "weight_source": "map",
+        "map_kernel": "blackman_harris", "map_params": {"width_px": 1.25},
+        "map_layout": "1d", "map_indexing": "r", "map_size": 128})
+    description = 'Quotes " and \\ backslashes,\nnew lines, tabs\t and ünïcödé'
+    path = presets.save(settings, "My Grazing (v2)", tmp_path, description=description)
+    assert os.path.basename(path) == "my_grazing_(v2).toml"
+    assert sorted(os.listdir(tmp_path)) == ["my_grazing_(v2).toml"]
+    preset = presets.load(path)
+    assert (preset.name, preset.description, preset.settings) == (
+        "My Grazing (v2)", description, settings)
+    assert presets.find("My Grazing (v2)", tmp_path).settings == settings
+    # saving again replaces the file
+    presets.save(dict(settings, texel_budget=64), "My Grazing (v2)", tmp_path)
+    assert presets.load(path).settings["texel_budget"] == 64
+
+
+def test_refused_saves_write_nothing(tmp_path):
+    path = presets.save({}, "Kept", tmp_path)
+    original = open(path, "rb").read()
+    for settings, name, fault in (({}, "Fast", "shipped preset"),
+                                  ({}, "a/b", "path separator"),
+                                  ({}, "", "empty"),
+                                  ({"cutoff": 0.5}, "Kept", "out of range"),
+                                  ({"weight_source": "table", "cutoff": 2.0}, "Kept", "table")):
+        with pytest.raises(presets.PresetError, match=re.escape(fault)):
+            presets.save(settings, name, tmp_path)
+    assert sorted(os.listdir(tmp_path)) == ["kept.toml"]
+    assert open(path, "rb").read() == original
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    path = presets.save({"cutoff": 3.5}, "Kept", tmp_path)
+    original = open(path, "rb").read()
+
+    def refuse(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(presets.PresetError, match=r"kept\.toml: cannot write \(No space left"):
+        presets.save({"cutoff": 2.0}, "Kept", tmp_path)
+    assert sorted(os.listdir(tmp_path)) == ["kept.toml"]
+    assert open(path, "rb").read() == original
+
+
+def test_remove_deletes_user_presets_only(tmp_path):
+    path = presets.save({}, "Gone", tmp_path)
+    presets.remove("Gone", tmp_path)
+    assert not os.path.exists(path)
+    with pytest.raises(presets.PresetError, match="no such user preset"):
+        presets.remove("Gone", tmp_path)
+    with pytest.raises(presets.PresetError, match="shipped preset and cannot be removed"):
+        presets.remove("Production", presets.shipped_folder())
+    assert os.path.isfile(os.path.join(presets.shipped_folder(), "production.toml"))
+    with pytest.raises(presets.PresetError, match="path separator"):
+        presets.remove("../production", tmp_path)
+
+
+def test_kernel_parameters_text_round_trips_and_is_never_evaluated():
+    params = {"sigma_x_px": 0.7, "sigma_y_px": 0.25, "angle_deg": 30}
+    assert presets.parse_params(presets.format_params(params)) == params
+    assert presets.parse_params("") == {}
+    for text, fault in (("x = __import__('os')", "is not a number"), ("x", "not name = number"),
+                        ("1x = 2", "not name = number"), ("x = inf", "finite")):
+        with pytest.raises(presets.PresetError, match=re.escape(fault)):
+            presets.parse_params(text)
