@@ -10,6 +10,7 @@ interrupted write never leaves a half-written file under the final name.
 import hashlib
 import json
 import os
+import struct
 import tempfile
 
 import numpy as np
@@ -66,7 +67,7 @@ def write(path, pixels, meta, compression="zip"):
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=".tmp-", suffix=".exr", dir=folder)
+    handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr", dir=folder)
     os.close(handle)
     try:
         OpenEXR.File(header, channels).write(temporary)
@@ -78,36 +79,33 @@ def write(path, pixels, meta, compression="zip"):
     return full_meta
 
 
+def temporary_prefix(path):
+    """Name start of the temporary files written for ``path`` (hidden, and naming the
+    target, so that a cleaner can tell whose leftover a killed writer's file is)."""
+    return f".{os.path.basename(os.fspath(path))}.tmp-"
+
+
 def read(path, kind=None):
     """Read pixels (H x W x C, as stored) and metadata; refuse what is not ours.
 
-    Raises ExrError naming the file and what is wrong: unreadable, no metadata,
-    another kind, another format version, or pixels that do not match their hash.
+    Raises ExrError naming the file and what is wrong: unreadable or truncated, no
+    metadata, another kind, another format version, or pixels that do not match their
+    hash.
     """
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ExrError(f"{path}: no such file")
-    try:
-        exr = OpenEXR.File(path)
-        header = exr.header()
-        channels = exr.channels()
-    except Exception as error:  # OpenEXR raises a bare RuntimeError or others
-        raise ExrError(f"{path}: not a readable EXR file ({error})") from None
-    raw = header.get(META_KEY)
-    if raw is None:
-        raise ExrError(f"{path}: missing '{META_KEY}' metadata: not written by EWA Texture Filter")
-    try:
-        meta = json.loads(raw)
-    except (TypeError, ValueError):
-        raise ExrError(f"{path}: '{META_KEY}' metadata is not valid JSON") from None
-    if not isinstance(meta, dict):
-        raise ExrError(f"{path}: '{META_KEY}' metadata is not a JSON object")
+    meta = read_meta(path)  # names a truncated file as such, before OpenEXR reads it
     version = meta.get("format_version")
     if version != constants.FORMAT_VERSION:
         raise ExrError(f"{path}: format version {version!r} is not supported "
                        f"(this build reads version {constants.FORMAT_VERSION})")
     if kind is not None and meta.get("kind") != kind:
         raise ExrError(f"{path}: holds {meta.get('kind')!r} data, expected {kind!r}")
+    try:
+        channels = OpenEXR.File(path).channels()
+    except Exception as error:  # OpenEXR raises a bare RuntimeError or others
+        raise ExrError(f"{path}: not a readable EXR file ({error})") from None
     if len(channels) != 1:
         raise ExrError(f"{path}: expected one channel group, found {sorted(channels)}")
     pixels = next(iter(channels.values())).pixels
@@ -116,3 +114,109 @@ def read(path, kind=None):
     if content_hash(pixels) != meta.get("content_hash"):
         raise ExrError(f"{path}: pixels do not match their content hash (file changed or corrupt)")
     return pixels, meta
+
+
+#: Magic number and version flags of the EXR format (openexr.com, "OpenEXR File Layout").
+_MAGIC = b"\x76\x2f\x31\x01"
+_FLAG_TILED, _FLAG_LONG_NAMES, _FLAG_DEEP, _FLAG_MULTIPART = 0x200, 0x400, 0x800, 0x1000
+#: Scanlines per chunk of each compression code: NONE, RLE, ZIPS, ZIP, PIZ, PXR24, B44,
+#: B44A, DWAA, DWAB.
+_LINES_PER_CHUNK = (1, 1, 1, 16, 32, 16, 32, 32, 32, 256)
+#: A header this project writes is a few kB; a longer one is not ours.
+_MAX_HEADER_BYTES = 1 << 20
+
+
+def read_meta(path, check_complete=True):
+    """The ``ewa:meta`` dictionary of an EXR from its header alone: no pixel is decoded.
+
+    With ``check_complete`` the file must also be whole: its chunk offset table points
+    inside the file and the last chunk ends exactly at its end, so a truncated copy or
+    one with bytes appended is refused. (A flipped byte inside a chunk is not seen here;
+    ``read`` finds it through the content hash.) Format version and kind are not
+    checked: callers decide what they accept. Raises ExrError naming the file and fault.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            attributes, header_end = _read_header(path, handle)
+            if check_complete:
+                _check_chunks(path, handle, attributes, header_end, size)
+    except OSError as error:
+        raise ExrError(f"{path}: cannot read ({error.strerror})") from None
+    raw = attributes.get(META_KEY)
+    if raw is None:
+        raise ExrError(f"{path}: missing '{META_KEY}' metadata: not written by EWA Texture Filter")
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        raise ExrError(f"{path}: '{META_KEY}' metadata is not valid JSON") from None
+    if not isinstance(meta, dict):
+        raise ExrError(f"{path}: '{META_KEY}' metadata is not a JSON object")
+    return meta
+
+
+def _read_header(path, handle):
+    """Attributes (name -> raw value bytes) of a single-part scanline EXR, and where
+    the header ends. Reads 64 kB, more only for a longer header."""
+    start = handle.read(8)
+    if len(start) < 8 or start[:4] != _MAGIC:
+        raise ExrError(f"{path}: not a readable EXR file (no EXR magic number)")
+    flags = struct.unpack("<I", start[4:])[0]
+    if flags & (_FLAG_TILED | _FLAG_DEEP | _FLAG_MULTIPART):
+        raise ExrError(f"{path}: a tiled, deep or multi-part EXR, not one this project writes")
+    data = handle.read(1 << 16)
+    while True:
+        parsed = _parse_attributes(data)
+        if parsed is not None:
+            return parsed[0], 8 + parsed[1]
+        more = handle.read(len(data)) if len(data) < _MAX_HEADER_BYTES else b""
+        if not more:
+            raise ExrError(f"{path}: EXR header is truncated or corrupt")
+        data += more
+
+
+def _parse_attributes(data):
+    """(attributes, header length) from the bytes after the version field, or None
+    when ``data`` ends before the header does."""
+    attributes, position = {}, 0
+    while True:
+        end = data.find(b"\0", position)
+        if end < 0:
+            return None
+        name = data[position:end]
+        if not name:
+            return attributes, end + 1
+        kind_end = data.find(b"\0", end + 1)
+        if kind_end < 0 or kind_end + 5 > len(data):
+            return None
+        length = struct.unpack_from("<i", data, kind_end + 1)[0]
+        position = kind_end + 5 + max(length, 0)
+        if position > len(data):
+            return None
+        attributes[name.decode("latin-1")] = data[kind_end + 5:position]
+
+
+def _check_chunks(path, handle, attributes, header_end, size):
+    """Refuse a file whose chunks (after the header's line offset table) do not end
+    exactly where the file does."""
+    try:
+        compression = attributes["compression"][0]
+        x_min, y_min, x_max, y_max = struct.unpack("<4i", attributes["dataWindow"])
+        lines = _LINES_PER_CHUNK[compression]
+    except (KeyError, IndexError, struct.error):
+        raise ExrError(f"{path}: EXR header lacks a usable compression or data window") from None
+    chunks = -(-(y_max - y_min + 1) // lines)
+    handle.seek(header_end)
+    table = handle.read(8 * chunks)
+    if chunks < 1 or len(table) < 8 * chunks:
+        raise ExrError(f"{path}: file is truncated (chunk table incomplete)")
+    offsets = struct.unpack(f"<{chunks}Q", table)
+    last = max(offsets)
+    if min(offsets) < header_end + 8 * chunks or last + 8 > size:
+        raise ExrError(f"{path}: file is truncated or corrupt (chunk offsets beyond its end)")
+    handle.seek(last + 4)
+    length = struct.unpack("<i", handle.read(4))[0]
+    if last + 8 + length != size:
+        raise ExrError(f"{path}: file is truncated or has extra bytes (its last chunk ends "
+                       f"at byte {last + 8 + length}, the file has {size})")

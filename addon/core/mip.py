@@ -44,6 +44,11 @@ _ALIASES = {
     "raw": "Raw",
 }
 _FLOAT_TYPES = (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+#: Largest texture side accepted: beyond it a header is more likely corrupt than real
+#: (the atlas of a 65536^2 RGB texture is already 77 GB).
+MAX_TEXTURE_SIZE = 65536
+#: Bytes of float32 pixels read, converted and reduced at a time (see ``strip_rows``).
+STRIP_BYTES = 16 << 20
 
 
 class TextureError(ValueError):
@@ -103,6 +108,130 @@ def _resolve_colorspace(path, name, config, builtin):
                        f"(known: {known})")
 
 
+class _SourceImage:
+    """An open source image, read as scene-linear float32 strips of rows, top first.
+
+    Reading strip by strip keeps one strip of float pixels in flight instead of the
+    whole image two or three times over (OIIO buffer, converted copy, NumPy copy):
+    a 16384^2 RGB bake needs the atlas and level 1, not 12 bytes per texel channel.
+    Use as a context manager; ``load_texture`` documents the conversions.
+    """
+
+    def __init__(self, path, colorspace=None, ocio_config=None, alpha=None):
+        path = os.path.abspath(os.fspath(path))
+        if alpha is not None and alpha not in ALPHA_MODES:
+            raise TextureError(f"{path}: alpha mode {alpha!r} is not one of {ALPHA_MODES}")
+        if not os.path.isfile(path):
+            raise TextureError(f"{path}: no such file")
+        if os.path.getsize(path) == 0:
+            raise TextureError(f"{path}: file is empty (0 bytes)")
+        self.path = path
+        self.source_hash = _file_hash(path)
+        hint = oiio.ImageSpec()
+        hint.attribute("oiio:UnassociatedAlpha", 1)
+        self._input = oiio.ImageInput.open(path, hint)
+        if self._input is None:
+            raise TextureError(f"{path}: cannot read image ({_one_line(oiio.geterror())})")
+        try:
+            self._configure(colorspace, ocio_config, alpha)
+        except BaseException:
+            self.close()
+            raise
+
+    def _configure(self, colorspace, ocio_config, alpha):
+        path, spec = self.path, self._input.spec()
+        self._spec = spec
+        self.width, self.height = spec.width, spec.height
+        if spec.deep or spec.depth > 1:
+            raise TextureError(f"{path}: deep or volume images are not textures")
+        if max(self.width, self.height) > MAX_TEXTURE_SIZE:
+            raise TextureError(f"{path}: {self.width} x {self.height} texels; textures may be "
+                               f"at most {MAX_TEXTURE_SIZE} on a side")
+        channels = spec.nchannels
+        if channels < 1 or channels > 4:
+            raise TextureError(f"{path}: {channels} channels; textures need 1 to 4")
+        self.source_channels = channels
+        if channels not in (2, 4):
+            mode = "none"
+        elif alpha is not None:
+            mode = alpha
+        else:
+            mode = "straight" if spec.get_int_attribute("oiio:UnassociatedAlpha", 0) else "premultiplied"
+        self.alpha = mode
+        self._select = None
+        if channels == 2:
+            self._select = [0] if mode == "none" else [0, 0, 0, 1]
+        elif channels == 4 and mode == "none":
+            self._select = [0, 1, 2]
+        self.channels = len(self._select) if self._select else channels
+
+        config = _color_config(path, ocio_config)
+        if colorspace is None:
+            colorspace = "Linear" if spec.format.basetype in _FLOAT_TYPES else "sRGB"
+        source = _resolve_colorspace(path, colorspace, config, not ocio_config)
+        target = (config.resolve(_BUILTIN_LINEAR) if not ocio_config
+                  else config.getColorSpaceNameByRole("scene_linear") or source)
+        is_data = source == config.getColorSpaceNameByRole("data") or source in ("Raw", "Non-Color")
+        self.colorspace = source
+        self._conversion = None
+        if not is_data and not config.equivalent(source, target):
+            self._conversion = (source, target, os.fspath(ocio_config) if ocio_config else "")
+
+    def strips(self):
+        """Yield (first row, float32 rows x W x C) over the whole image, top first."""
+        spec, step = self._spec, strip_rows(self.width, max(self.channels, self.source_channels))
+        for y0 in range(0, self.height, step):
+            y1 = min(y0 + step, self.height)
+            rows = self._input.read_scanlines(0, 0, spec.y + y0, spec.y + y1, spec.z, 0,
+                                              self.source_channels, oiio.FLOAT)
+            if rows is None or self._input.has_error:
+                message = _one_line(self._input.geterror()) or "unknown error"
+                raise TextureError(f"{self.path}: cannot read image ({message})")
+            rows = rows.reshape(y1 - y0, self.width, self.source_channels)
+            if self._select is not None:
+                rows = rows[:, :, self._select]
+            if self._conversion is not None:
+                rows = self._convert(rows)
+            if self.channels == 4 and self.alpha == "straight":
+                rows[:, :, :3] *= rows[:, :, 3:4]
+            yield y0, np.ascontiguousarray(rows, dtype=np.float32)
+
+    def _convert(self, rows):
+        """Colour-convert one strip with OCIO inside OIIO (a fresh buffer carries no
+        unassociated flag, so "premultiplied" input is un-premultiplied around it)."""
+        source, target, config = self._conversion
+        buf = oiio.ImageBuf(oiio.ImageSpec(self.width, rows.shape[0], self.channels, oiio.FLOAT))
+        buf.set_pixels(oiio.ROI.All, np.ascontiguousarray(rows))
+        if not oiio.ImageBufAlgo.colorconvert(buf, buf, source, target,
+                                              unpremult=self.alpha == "premultiplied",
+                                              colorconfig=config) or buf.has_error:
+            raise TextureError(f"{self.path}: colour conversion {source!r} -> {target!r} failed "
+                               f"({_one_line(buf.geterror())})")
+        return buf.get_pixels(oiio.FLOAT).reshape(rows.shape)
+
+    def close(self):
+        if self._input is not None:
+            self._input.close()
+            self._input = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _one_line(message):
+    return message.strip().replace("\n", "; ")
+
+
+def strip_rows(width, channels):
+    """Rows per strip: about ``STRIP_BYTES`` of float32, and even, so that 2 x 2
+    halving never splits a pair of rows between strips."""
+    rows = STRIP_BYTES // (4 * width * channels)
+    return max(2, rows - rows % 2)
+
+
 def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
     """Read any image OpenImageIO reads, as a scene-linear float32 texture.
 
@@ -121,60 +250,13 @@ def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
     premultiplied in linear, which is what area averaging needs. Grey + alpha becomes
     RGBA. Raises TextureError naming the file for anything that cannot be read.
     """
-    path = os.path.abspath(os.fspath(path))
-    if alpha is not None and alpha not in ALPHA_MODES:
-        raise TextureError(f"{path}: alpha mode {alpha!r} is not one of {ALPHA_MODES}")
-    if not os.path.isfile(path):
-        raise TextureError(f"{path}: no such file")
-    if os.path.getsize(path) == 0:
-        raise TextureError(f"{path}: file is empty (0 bytes)")
-    source_hash = _file_hash(path)
-    hint = oiio.ImageSpec()
-    hint.attribute("oiio:UnassociatedAlpha", 1)
-    buf = oiio.ImageBuf(path, 0, 0, hint)
-    if not buf.read(subimage=0, miplevel=0, force=True, convert=oiio.FLOAT) or buf.has_error:
-        message = buf.geterror().strip().replace("\n", "; ") or "unknown error"
-        raise TextureError(f"{path}: cannot read image ({message})")
-    spec = buf.nativespec()
-    channels = spec.nchannels
-    if channels < 1 or channels > 4:
-        raise TextureError(f"{path}: {channels} channels; textures need 1 to 4")
-    has_alpha = channels in (2, 4)
-    if not has_alpha:
-        mode = "none"
-    elif alpha is not None:
-        mode = alpha
-    else:
-        mode = "straight" if buf.spec().get_int_attribute("oiio:UnassociatedAlpha", 0) else "premultiplied"
-    if channels == 2:
-        buf = oiio.ImageBufAlgo.channels(buf, (0,) if mode == "none" else (0, 0, 0, 1))
-    elif channels == 4 and mode == "none":
-        buf = oiio.ImageBufAlgo.channels(buf, (0, 1, 2))
-
-    config = _color_config(path, ocio_config)
-    if colorspace is None:
-        colorspace = "Linear" if spec.format.basetype in _FLOAT_TYPES else "sRGB"
-    source = _resolve_colorspace(path, colorspace, config, not ocio_config)
-    target = (config.resolve(_BUILTIN_LINEAR) if not ocio_config
-              else config.getColorSpaceNameByRole("scene_linear") or source)
-    is_data = source == config.getColorSpaceNameByRole("data") or source in ("Raw", "Non-Color")
-    if not is_data and not config.equivalent(source, target):
-        if mode == "premultiplied":  # else OIIO skips un-premultiplying a buffer read unassociated
-            buf.specmod().erase_attribute("oiio:UnassociatedAlpha")
-        converted = oiio.ImageBufAlgo.colorconvert(
-            buf, source, target, unpremult=mode == "premultiplied",
-            colorconfig=os.fspath(ocio_config) if ocio_config else "")
-        if converted.has_error:
-            raise TextureError(f"{path}: colour conversion {source!r} -> {target!r} failed "
-                               f"({converted.geterror().strip()})")
-        buf = converted
-    pixels = buf.get_pixels(oiio.FLOAT)
-    if pixels.ndim == 2:
-        pixels = pixels[:, :, None]
-    if pixels.shape[2] == 4 and mode == "straight":
-        pixels[:, :, :3] *= pixels[:, :, 3:4]
-    return Texture(pixels=pixels, path=path, source_hash=source_hash,
-                   colorspace=source, alpha=mode, source_channels=channels)
+    with _SourceImage(path, colorspace, ocio_config, alpha) as source:
+        pixels = np.empty((source.height, source.width, source.channels), dtype=np.float32)
+        for y0, rows in source.strips():
+            pixels[y0:y0 + rows.shape[0]] = rows
+    return Texture(pixels=pixels, path=source.path, source_hash=source.source_hash,
+                   colorspace=source.colorspace, alpha=source.alpha,
+                   source_channels=source.source_channels)
 
 
 def _halve(level):
@@ -221,33 +303,104 @@ def _area_reduce(values, prefix, n_out, axis):
     return np.diff(integral, axis=axis) * (n_out / n)
 
 
+def _nests(previous, size):
+    """True when each cell of a level is a union of whole cells of the previous one:
+    both sizes halve exactly or stay 1."""
+    (pw, ph), (w, h) = previous, size
+    return (pw == 1 or pw == 2 * w) and (ph == 1 or ph == 2 * h)
+
+
+def _row_shares(first, count, height, h):
+    """The cells of an h-row level that level-0 rows first .. first + count - 1 fall in.
+
+    In units of 1 / h of a source row, row j spans [j h, (j + 1) h] and cell i spans
+    [i H, (i + 1) H] (H = ``height``), so a row's share of a cell is an exact integer;
+    a cell is at least one row tall, so a row lies in at most two cells. Returns
+    (cells, weights), both (count, 2): the cell of each row and the next one, with
+    weights share / H (the cell's average); the second weight is 0 when the row lies
+    in one cell.
+    """
+    j = np.arange(first, first + count, dtype=np.int64)
+    i = j * h // height
+    inside = np.minimum((j + 1) * h, (i + 1) * height) - j * h
+    cells = np.stack([i, np.minimum(i + 1, h - 1)], axis=1)
+    return cells, np.stack([inside, h - inside], axis=1) / height
+
+
+class _LevelBuilder:
+    """Levels 1 and up of a texture whose level 0 arrives in strips of rows, top first.
+
+    Level 0 is never needed whole: level 1 is built strip by strip (2 x 2 means, or
+    exact area sums), and so is every level whose cells do not nest in the previous
+    level's (those come from level 0 directly, as float64 sums of column-reduced
+    rows); the nesting levels follow from level 1 at the end. A row's contributions
+    are added in row order whatever the strips, so the result does not depend on
+    how level 0 was cut.
+    """
+
+    def __init__(self, width, height, channels):
+        self.sizes = level_sizes(width, height)
+        self.width, self.height = width, height
+        self._first = None
+        self._sums = {}
+        for number, (previous, (w, h)) in enumerate(zip(self.sizes, self.sizes[1:]), start=1):
+            if not _nests(previous, (w, h)):
+                self._sums[number] = np.zeros((h, w, channels), dtype=np.float64)
+            elif number == 1:
+                self._first = np.empty((h, w, channels), dtype=np.float32)
+
+    def add(self, first_row, rows):
+        """Take level-0 rows ``first_row`` .. (float32, n x W x C); strips must come in
+        order, each but the last an even number of rows."""
+        if self._first is not None:
+            start = first_row // 2 if self.height > 1 else 0
+            halved = _halve(rows)
+            self._first[start:start + halved.shape[0]] = halved
+        prefix = None
+        for number, sums in self._sums.items():
+            w, h = self.sizes[number]
+            if w != self.width and prefix is None:
+                prefix = _prefix(rows, axis=1)
+            columns = _area_reduce(rows, prefix, w, axis=1)
+            cells, weights = _row_shares(first_row, rows.shape[0], self.height, h)
+            share = weights.ravel() > 0.0
+            parts = (columns[:, None] * weights[:, :, None, None]).reshape((-1,) + sums.shape[1:])
+            np.add.at(sums, cells.ravel()[share], parts[share])
+
+    def finish(self):
+        """Levels 1 .. 1 x 1 as float32 arrays (the builder is spent afterwards)."""
+        levels = []
+        for number in range(1, len(self.sizes)):
+            if number in self._sums:
+                levels.append(self._sums.pop(number).astype(np.float32))
+            elif number == 1:
+                levels.append(self._first)
+                self._first = None
+            else:
+                levels.append(_halve(levels[-1]))
+        return levels
+
+
 def build_levels(pixels):
     """All mip levels of ``pixels`` (H x W x C float32), level 0 first, down to 1 x 1.
 
     Each level-L texel is the exact average of the box-reconstructed level 0 over its
     cell [i / W_L, (i + 1) / W_L] x [j / H_L, (j + 1) / H_L]; cells tile [0, 1]^2, so
     the values do not depend on the wrap mode. While sizes halve exactly (even or 1)
-    a level is the 2 x 2 mean of the one before (cells nest); otherwise it is taken
-    from level 0 with per-axis prefix sums, which handles fractional coverage.
+    a level is the 2 x 2 mean of the one before (cells nest); otherwise it is summed
+    from level 0 with the fractional coverage of border texels taken exactly (column
+    prefix sums per row, integer row shares). ``bake_mip`` computes the same levels
+    from strips of the file without holding level 0.
     """
     pixels = np.asarray(pixels, dtype=np.float32)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
-    height, width = pixels.shape[:2]
-    levels = [pixels]
-    row_prefix = None
-    for w, h in level_sizes(width, height)[1:]:
-        previous = levels[-1]
-        ph, pw = previous.shape[:2]
-        if (pw == 1 or pw == 2 * w) and (ph == 1 or ph == 2 * h):
-            levels.append(_halve(previous))
-            continue
-        if row_prefix is None and w != width:
-            row_prefix = _prefix(pixels, axis=1)
-        columns = _area_reduce(pixels, row_prefix, w, axis=1)
-        cells = _area_reduce(columns, _prefix(columns, axis=0) if h != height else None, h, axis=0)
-        levels.append(cells.astype(np.float32))
-    return levels
+    height, width, channels = pixels.shape
+    builder = _LevelBuilder(width, height, channels)
+    step = strip_rows(width, channels)
+    for first_row in range(0, height, step):
+        builder.add(first_row, pixels[first_row:first_row + step])
+    return [pixels] + builder.finish()
 
 
 @dataclass(frozen=True)
@@ -291,8 +444,15 @@ def _place(atlas, level, rect, wrap, g):
     """Copy a level into the atlas and fill its gutter per wrap mode."""
     x, y, w, h = rect
     atlas[y:y + h, x:x + w] = level
+    _frame(atlas, rect, wrap, g)
+
+
+def _frame(atlas, rect, wrap, g):
+    """Fill the gutter around the level at ``rect`` from the level's own atlas texels."""
     if g == 0 or wrap == "clip":
         return  # the atlas is zero-initialised: clip's gutter is already transparent black
+    x, y, w, h = rect
+    level = atlas[y:y + h, x:x + w]
     ix, iy = wrap_indices(w, g, wrap), wrap_indices(h, g, wrap)
     atlas[y - g:y, x - g:x + w + g] = level[iy[:g]][:, ix]
     atlas[y + h:y + h + g, x - g:x + w + g] = level[iy[g + h:]][:, ix]
@@ -318,12 +478,18 @@ def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
 
 def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
              compression=DEFAULT_COMPRESSION, alpha=None, ocio_config=None,
-             gutter=constants.ATLAS_GUTTER, progress=None):
+             gutter=constants.ATLAS_GUTTER, progress=None, extra_meta=None):
     """Bake the mip atlas of the image at ``path`` into ``out_path`` (atomic write).
 
     ``dtype`` is "half" or "float"; ``progress`` (optional) is called with the
-    fraction done, 0 to 1. Returns the metadata written. Nothing is written when the
-    source cannot be read (TextureError).
+    fraction done, 0 to 1 (an exception raised by it stops the bake, and nothing is
+    written). ``extra_meta`` adds JSON-serialisable entries to the metadata (the cache
+    stores its key there); it may not override the bake's own. Returns the metadata
+    written. Nothing is written when the source cannot be read (TextureError).
+
+    Level 0 streams from the file into the atlas in strips of rows; the working
+    memory beyond the atlas is level 1 and below in float32 (a third of level 0's
+    float32 size; twice that as float64 sums for odd sizes) plus a few strips.
     """
     check_wrap(wrap)
     if dtype not in ("half", "float"):
@@ -332,29 +498,39 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
     report(0.0)
     if OpenEXR.global_thread_count() == 0:  # OpenEXR's default: compress on one thread
         OpenEXR.set_global_thread_count(os.cpu_count() or 1)
-    texture = load_texture(path, colorspace, ocio_config, alpha)
-    report(0.4)
-    levels = build_levels(texture.pixels)
-    report(0.55)
-    atlas = build_atlas(levels, wrap, gutter, np.float16 if dtype == "half" else np.float32)
-    del levels
+    with _SourceImage(path, colorspace, ocio_config, alpha) as source:
+        layout = atlas_layout(source.width, source.height, gutter)
+        meta = {
+            "kind": KIND,
+            "width": source.width,
+            "height": source.height,
+            "channels": source.channels,
+            "levels": len(layout.rects),
+            "gutter": gutter,
+            "wrap": wrap,
+            "colorspace": source.colorspace,
+            "alpha": "premultiplied" if source.channels == 4 else "none",
+            "source_alpha": source.alpha,
+            "source": source.path,
+            "source_hash": source.source_hash,
+            "level_rects": [list(rect) for rect in layout.rects],
+        }
+        clash = sorted(set(extra_meta or ()) & set(meta))
+        if clash:
+            raise ValueError(f"extra metadata may not override {', '.join(clash)}")
+        meta.update(extra_meta or {})
+        atlas = np.zeros((layout.height, layout.width, source.channels),
+                         dtype=np.float16 if dtype == "half" else np.float32)
+        builder = _LevelBuilder(source.width, source.height, source.channels)
+        x, y, width, height = layout.rects[0]
+        for first_row, rows in source.strips():
+            atlas[y + first_row:y + first_row + rows.shape[0], x:x + width] = rows
+            builder.add(first_row, rows)
+            report(0.6 * (first_row + rows.shape[0]) / height)
+    _frame(atlas, layout.rects[0], wrap, gutter)
+    for level, rect in zip(builder.finish(), layout.rects[1:]):
+        _place(atlas, level, rect, wrap, gutter)
     report(0.7)
-    layout = atlas_layout(texture.width, texture.height, gutter)
-    meta = {
-        "kind": KIND,
-        "width": texture.width,
-        "height": texture.height,
-        "channels": texture.channels,
-        "levels": len(layout.rects),
-        "gutter": gutter,
-        "wrap": wrap,
-        "colorspace": texture.colorspace,
-        "alpha": "premultiplied" if texture.channels == 4 else "none",
-        "source_alpha": texture.alpha,
-        "source": texture.path,
-        "source_hash": texture.source_hash,
-        "level_rects": [list(rect) for rect in layout.rects],
-    }
     written = exr.write(out_path, atlas, meta, compression=compression)
     report(1.0)
     return written

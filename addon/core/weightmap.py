@@ -28,6 +28,8 @@ from . import exr, kernels
 
 LAYOUTS = ("2d", "quarter", "1d")
 INDEXINGS = ("r", "r2")
+#: Indexing of a 1d map when none is asked for.
+DEFAULT_INDEXING = "r2"
 KIND = "weight-map"
 MAX_SIZE = 8192
 
@@ -119,7 +121,7 @@ def bake(kernel, layout, size, indexing=None):
     if layout not in LAYOUTS:
         raise ValueError(f"unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
     if layout == "1d":
-        indexing = indexing or "r2"
+        indexing = indexing or DEFAULT_INDEXING
         if indexing not in INDEXINGS:
             raise ValueError(f"unknown 1d indexing {indexing!r}; choose 'r' or 'r2'")
     elif indexing is not None:
@@ -141,12 +143,19 @@ def bake(kernel, layout, size, indexing=None):
     return WeightMap(values.astype(np.float32), layout, indexing, kernel.describe())
 
 
-def save(weight_map, path):
-    """Write a weight map EXR (float32, single channel) with its metadata, atomically."""
+def save(weight_map, path, extra_meta=None):
+    """Write a weight map EXR (float32, single channel) with its metadata, atomically.
+
+    ``extra_meta`` adds entries to the metadata (the cache stores its key there); it
+    may not override the map's own.
+    """
     pixels = weight_map.values if weight_map.layout != "1d" else weight_map.values[None, :]
     meta = {"kind": KIND, "layout": weight_map.layout, "indexing": weight_map.indexing,
             "size": weight_map.size, "kernel": weight_map.kernel}
-    return exr.write(path, pixels.astype(np.float32), meta)
+    clash = sorted(set(extra_meta or ()) & set(meta))
+    if clash:
+        raise ValueError(f"extra metadata may not override {', '.join(clash)}")
+    return exr.write(path, pixels.astype(np.float32), dict(meta, **(extra_meta or {})))
 
 
 def load(path):

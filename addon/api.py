@@ -1,0 +1,142 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Public Python API for scripts and pipelines (inside Blender or the ``bpy`` module).
+
+    from ewa_texture_filter import api          # bl_ext.user_default.ewa_texture_filter
+    api.convert_scene(bpy.context.scene, preset="Production")
+    api.bake_scene(bpy.context.scene)
+    bpy.ops.render.render(write_still=True)
+    api.revert_scene(bpy.context.scene)
+
+Every function takes a scene and works headless; failures raise EWAError with a
+one-line message.
+"""
+
+import os
+
+import bpy
+
+from . import bake, convert, nodes, properties, scan
+from .core import cache, presets
+
+#: Scene ID property remembering the shading system before EWA switched OSL on.
+PREVIOUS_OSL = "ewa_previous_shading_system"
+
+
+class EWAError(Exception):
+    """A one-line reason why an EWA operation could not be done."""
+
+
+def _say(report, message):
+    if report is not None:
+        report(message)
+
+
+def render_warnings(scene):
+    """Why the scene's EWA nodes would not render as intended (engine, device)."""
+    if scene.render.engine != "CYCLES":
+        return [f"render engine is {scene.render.engine}: EWA nodes need Cycles "
+                "(revert to get Image Texture nodes back)"]
+    if scene.cycles.device == "GPU":
+        device = bpy.context.preferences.addons["cycles"].preferences.compute_device_type
+        if device != "OPTIX":
+            return [f"Cycles renders on the GPU with {device}: OSL runs only on the CPU or "
+                    "OptiX (set Device to CPU, or revert)"]
+    return []
+
+
+def enable_osl(scene):
+    """Switch Cycles to OSL shading, remembering the previous setting for revert."""
+    if scene.render.engine == "CYCLES" and not scene.cycles.shading_system:
+        scene[PREVIOUS_OSL] = 0
+        scene.cycles.shading_system = True
+
+
+def use_preset(scene, name):
+    """Make the named preset (shipped or the user's) the scene's settings."""
+    try:
+        preset = presets.find(name, properties.user_presets_folder())
+    except presets.PresetError as error:
+        raise EWAError(str(error)) from None
+    properties.apply_preset(scene, preset)
+
+
+def convert_scene(scene, preset=None, report=print):
+    """Replace every flat Image Texture node of the rendered materials by an EWA node.
+
+    Returns ``[(material name, EWA node name), ...]``; nodes that cannot be converted
+    (box/sphere/tube projection, movies, UDIMs, no image) are reported and kept.
+    """
+    if preset is not None:
+        use_preset(scene, preset)
+    converted = []
+    for material in scan.rendered_materials(scene):
+        if material.node_tree is None:
+            continue
+        for node in convert.convert_tree(material.node_tree,
+                                         report=lambda m, n=material.name: _say(report, f"{n}: {m}")):
+            converted.append((material.name, node.name))
+    if converted:
+        enable_osl(scene)
+        for warning in render_warnings(scene):
+            _say(report, f"warning: {warning}")
+    return converted
+
+
+def revert_scene(scene, report=print):
+    """Turn every EWA node of the rendered materials back into an Image Texture node;
+    restores the shading system once no EWA node is left. Returns how many."""
+    count = sum(convert.revert_tree(material.node_tree)
+                for material in scan.rendered_materials(scene) if material.node_tree is not None)
+    if not scan.ewa_trees(scene) and PREVIOUS_OSL in scene.keys():
+        scene.cycles.shading_system = bool(scene[PREVIOUS_OSL])
+        del scene[PREVIOUS_OSL]
+    _say(report, f"reverted {count} EWA node(s)")
+    return count
+
+
+def bake_scene(scene, progress=None, report=print):
+    """Bake the mip atlases and weight maps the scene's EWA nodes need (cached ones are
+    reused) and point the nodes at them. Raises EWAError if any texture failed."""
+    try:
+        result = bake.bake_scene(scene, progress=progress)
+    except (bake.BakeError, cache.CacheError, presets.PresetError) as error:
+        raise EWAError(str(error)) from None
+    if result.failed:
+        name, message = result.failed[0]
+        more = f" (and {len(result.failed) - 1} more)" if len(result.failed) > 1 else ""
+        raise EWAError(f"cannot bake {name}: {message}{more}")
+    _say(report, f"baked {len(result.baked)}, cached {len(result.cached)} file(s) in {result.folder}")
+    return result
+
+
+def scene_info(scene):
+    """What a bake of ``scene`` would do: its EWA textures and whether each is cached."""
+    shown, folder = bake.asset_folder()
+    cached = {asset["key"]: asset["path"] for asset in cache.list_assets(folder)
+              if asset["key"] and asset["complete"]} if os.path.isdir(folder) else {}
+    textures = []
+    config = bake.blender_colour_config()
+    for group in scan.ewa_trees(scene):
+        image = nodes.bound_image(group)
+        entry = {"group": group.name, "image": image.name if image else None,
+                 "extension": nodes.bound_extension(group), "source": None,
+                 "cached": False, "atlas": None, "problem": None}
+        if image is None:
+            entry["problem"] = "no image"
+        else:
+            try:
+                source = bake.image_source(image, folder) if image.packed_file is None else None
+                entry["source"] = source
+                if source is not None:
+                    space = ("Non-Color" if image.colorspace_settings.is_data
+                             else image.colorspace_settings.name)
+                    key = cache.texture_key(source, space, bake.ALPHA_MODES[image.alpha_mode],
+                                            entry["extension"].lower(), config)
+                    entry["atlas"] = cached.get(key)
+                    entry["cached"] = entry["atlas"] is not None
+            except Exception as error:  # reported per texture, as a bake would
+                entry["problem"] = str(error).splitlines()[0]
+        textures.append(entry)
+    return {"folder": folder, "shown_folder": shown, "ewa_nodes": len(textures),
+            "textures": textures, "settings": properties.settings_dict(scene),
+            "warnings": render_warnings(scene) if textures else []}

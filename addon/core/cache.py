@@ -1,0 +1,391 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Baked assets cached by content: each distinct texture or weight map is baked once.
+
+An asset's key is a SHA-256 over everything that changes its baked bytes -- for a
+texture the source file's *content* (never its path, so a folder moved with its .blend,
+or opened on a render-farm node, still finds its assets), colour space, alpha mode,
+wrap, OCIO config, format version, gutter, pixel type and compression. The file is
+``<stem>-<first 16 hex digits of the key>.exr`` and carries the whole key in its
+``ewa:meta``. "Cached" means a complete file of that name whose header says the same
+key (``exr.read_meta``: the header and chunk table only, no pixel decoded); anything
+else under the name -- a truncated copy, a foreign or older file -- is baked over.
+
+Bakes are atomic (temporary file + rename, ``exr.write``) and serialised per asset by
+an OS lock on ``.<name>.lock`` beside it: a second process wanting the same asset
+waits, then finds the first one's file. The OS drops the lock of a killed process, so
+a lock file left behind never blocks anyone.
+"""
+
+import contextlib
+import hashlib
+import json
+import os
+import re
+import time
+from dataclasses import dataclass
+
+from . import constants, exr, kernels, mip, weightmap
+from .wrap import check as check_wrap
+
+try:
+    import fcntl
+except ImportError:  # Windows
+    fcntl = None
+    import msvcrt
+
+#: Pixel type and compression of cached atlases (both are part of the key).
+ATLAS_DTYPE = "half"
+ATLAS_COMPRESSION = mip.DEFAULT_COMPRESSION
+#: Compression ``weightmap.save`` uses (part of a weight map's key).
+WEIGHT_MAP_COMPRESSION = "zip"
+#: Longest wait for another process's bake of the same asset.
+LOCK_TIMEOUT_SECONDS = 1800.0
+#: How often a waiting process retries the lock.
+LOCK_POLL_SECONDS = 0.05
+#: Metadata entry holding the key.
+KEY_FIELD = "cache_key"
+#: Kinds of file this module writes.
+KINDS = (mip.KIND, weightmap.KIND)
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_LOCK_SUFFIX = ".lock"
+
+
+class CacheError(ValueError):
+    """An asset that cannot be found, baked or stored; the message names the path."""
+
+
+@dataclass(frozen=True)
+class Asset:
+    """A baked file: where it is, its metadata, whether this call baked it, and how long
+    the call took (seconds)."""
+
+    path: str
+    meta: dict
+    baked: bool
+    seconds: float
+
+
+def _digest(fields):
+    return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
+
+
+def _file_hash(path, what):
+    try:
+        with open(path, "rb") as handle:
+            return hashlib.file_digest(handle, "sha256").hexdigest()
+    except FileNotFoundError:
+        raise CacheError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise CacheError(f"{path}: {what} is a folder, not a file") from None
+    except OSError as error:
+        raise CacheError(f"{path}: cannot read the {what} ({error.strerror})") from None
+
+
+def _ocio_identity(ocio_config):
+    """What identifies the colour configuration: the given config file's content; with
+    none given, the file $OCIO names (OIIO reads it then), or OIIO's built-in config
+    (which OIIO also falls back to when $OCIO's file cannot be read)."""
+    if ocio_config:
+        return "sha256:" + _file_hash(os.path.abspath(os.fspath(ocio_config)), "OCIO config")
+    environment = os.environ.get("OCIO")
+    if environment and os.path.isfile(environment):
+        return "sha256:" + _file_hash(os.path.abspath(environment), "OCIO config")
+    return "oiio-builtin"
+
+
+def _check_settings(wrap, alpha):
+    check_wrap(wrap)
+    if alpha is not None and alpha not in mip.ALPHA_MODES:
+        raise ValueError(f"alpha mode {alpha!r} is not one of {mip.ALPHA_MODES}")
+
+
+def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+    """SHA-256 (hex) of everything that decides a texture's baked atlas bytes."""
+    _check_settings(wrap, alpha)
+    source_path = os.path.abspath(os.fspath(source_path))
+    return _texture_key(_file_hash(source_path, "texture file"), colorspace, alpha, wrap,
+                        ocio_config)
+
+
+def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
+    return _digest({
+        "kind": mip.KIND,
+        "source_sha256": source_hash,
+        "colorspace": colorspace,
+        "alpha": alpha,
+        "wrap": wrap,
+        "ocio": _ocio_identity(ocio_config),
+        "format_version": constants.FORMAT_VERSION,
+        "gutter": constants.ATLAS_GUTTER,
+        "dtype": ATLAS_DTYPE,
+        "compression": ATLAS_COMPRESSION,
+    })
+
+
+def _asset_name(stem, key):
+    stem = _UNSAFE.sub("_", stem).strip("._") or "texture"
+    return f"{stem[:64]}-{key[:16]}.exr"
+
+
+def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
+                 progress=None):
+    """The cached mip atlas of a texture, baked into ``folder`` first if need be.
+
+    Arguments as ``mip.bake_mip``; ``progress(fraction)`` is passed to the bake (a cache
+    hit reports 1.0) and may raise to cancel it, leaving nothing behind. A read-only
+    folder serves what it holds. Raises CacheError (folder, lock, missing source) or
+    mip.TextureError (a file that is not a usable image), one line naming the path.
+    """
+    started = time.perf_counter()
+    source_path = os.path.abspath(os.fspath(source_path))
+    _check_settings(wrap, alpha)
+    source_hash = _file_hash(source_path, "texture file")
+    key = _texture_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    stem = os.path.splitext(os.path.basename(source_path))[0]
+
+    def bake(target):
+        meta = mip.bake_mip(source_path, target, wrap, colorspace=colorspace, dtype=ATLAS_DTYPE,
+                            compression=ATLAS_COMPRESSION, alpha=alpha, ocio_config=ocio_config,
+                            progress=progress, extra_meta={KEY_FIELD: key})
+        if meta["source_hash"] != source_hash:
+            _remove(target)
+            raise CacheError(f"{source_path}: the file changed while it was being baked; "
+                             "bake again")
+        return meta
+
+    return _ensure(folder, _asset_name(stem, key), mip.KIND, key, bake, progress, started)
+
+
+def weight_map_key(spec):
+    """SHA-256 (hex) of a weight map spec's baked bytes, and the spec made complete:
+    (key, kernel, layout, size, indexing)."""
+    if not isinstance(spec, dict) or not {"kernel", "layout", "size"} <= set(spec):
+        raise ValueError(f"a weight map spec needs kernel, layout and size, got {spec!r}")
+    params = spec.get("params") or {}
+    if not isinstance(params, dict):
+        raise ValueError(f"weight map params must be a mapping, got {params!r}")
+    kernel = kernels.make(spec["kernel"], **params)
+    layout, size, indexing = spec["layout"], spec["size"], spec.get("indexing")
+    if layout == "1d" and indexing is None:
+        indexing = weightmap.DEFAULT_INDEXING
+    key = _digest({
+        "kind": weightmap.KIND,
+        "kernel": kernel.describe(),
+        "layout": layout,
+        "size": size,
+        "indexing": indexing,
+        "format_version": constants.FORMAT_VERSION,
+        "compression": WEIGHT_MAP_COMPRESSION,
+    })
+    return key, kernel, layout, size, indexing
+
+
+def ensure_weight_map(folder, spec, progress=None):
+    """The cached weight map of ``spec`` (kernel, params, layout, size, indexing, as
+    ``presets.weight_map_spec`` gives it), baked into ``folder`` first if need be."""
+    started = time.perf_counter()
+    key, kernel, layout, size, indexing = weight_map_key(spec)
+    name = f"weights-{kernel.name}-{layout}{'-' + indexing if indexing else ''}-{size}"
+
+    def bake(target):
+        (progress or (lambda fraction: None))(0.0)
+        table = weightmap.bake(kernel, layout, size, indexing)
+        return weightmap.save(table, target, extra_meta={KEY_FIELD: key})
+
+    return _ensure(folder, _asset_name(name, key), weightmap.KIND, key, bake, progress, started)
+
+
+def _ensure(folder, name, kind, key, bake, progress, started):
+    """The shared cache protocol: look, lock, look again, bake."""
+    folder = os.path.abspath(os.fspath(folder))
+    target = os.path.join(folder, name)
+    report = progress or (lambda fraction: None)
+    meta = _cached_meta(target, kind, key)
+    if meta is None:
+        _make_folder(folder)
+        with _locked(target):
+            meta = _cached_meta(target, kind, key)  # another process may have baked it
+            if meta is None:
+                try:
+                    meta = bake(target)
+                except OSError as error:
+                    raise CacheError(f"{target}: cannot write the baked file "
+                                     f"({error.strerror or error})") from None
+                return Asset(target, meta, True, time.perf_counter() - started)
+    report(1.0)
+    return Asset(target, meta, False, time.perf_counter() - started)
+
+
+def _cached_meta(path, kind, key):
+    """The metadata of a complete file at ``path`` holding ``kind`` under ``key``, or None."""
+    try:
+        meta = exr.read_meta(path)
+    except exr.ExrError:
+        return None
+    if meta.get(KEY_FIELD) != key or meta.get("kind") != kind:
+        return None
+    return meta
+
+
+def _make_folder(folder):
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise CacheError(f"{folder}: the cache folder is a file, not a folder")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as error:
+        raise CacheError(f"{folder}: cannot create the cache folder ({error.strerror})") from None
+
+
+def _lock_path(target):
+    return os.path.join(os.path.dirname(target), f".{os.path.basename(target)}{_LOCK_SUFFIX}")
+
+
+def _try_lock(handle):
+    """Take the OS lock on an open file without waiting; True when taken."""
+    try:
+        if fcntl is not None:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:
+            msvcrt.locking(handle, msvcrt.LK_NBLCK, 1)
+    except (BlockingIOError, PermissionError):
+        return False
+    except OSError as error:
+        if fcntl is None:  # msvcrt reports a held lock as a plain OSError (EDEADLOCK)
+            return False
+        raise
+    return True
+
+
+def _unlock(handle):
+    if fcntl is not None:
+        fcntl.flock(handle, fcntl.LOCK_UN)
+    else:
+        os.lseek(handle, 0, os.SEEK_SET)  # msvcrt locks bytes from the current position
+        msvcrt.locking(handle, msvcrt.LK_UNLCK, 1)
+
+
+def _open_lock(lock_path):
+    folder = os.path.dirname(lock_path)
+    try:
+        return os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as error:
+        raise CacheError(f"{folder}: cannot write in the cache folder ({error.strerror})") from None
+
+
+def _is_current(handle, lock_path):
+    """True when the locked file is still the one at ``lock_path`` (its holder removes
+    it when done, and a waiter may have locked the removed one)."""
+    try:
+        return os.path.samestat(os.fstat(handle), os.stat(lock_path))
+    except FileNotFoundError:
+        return False
+
+
+@contextlib.contextmanager
+def _locked(target, timeout=None):
+    """Hold the lock of ``target``'s asset: one baker at a time, across processes.
+
+    Waits up to ``timeout`` seconds (default ``LOCK_TIMEOUT_SECONDS``) for another
+    holder, then raises CacheError.
+    """
+    timeout = LOCK_TIMEOUT_SECONDS if timeout is None else timeout
+    lock_path = _lock_path(target)
+    deadline = time.monotonic() + timeout
+    while True:
+        handle = _open_lock(lock_path)
+        if _try_lock(handle):
+            if _is_current(handle, lock_path):
+                break
+            _unlock(handle)
+        os.close(handle)
+        if time.monotonic() > deadline:
+            raise CacheError(f"{target}: another process has been baking it for over "
+                             f"{timeout:g} s (lock {lock_path})")
+        time.sleep(LOCK_POLL_SECONDS)
+    try:
+        os.ftruncate(handle, 0)
+        os.write(handle, f"{os.getpid()}\n".encode())  # for a person wondering who holds it
+        yield
+    finally:
+        with contextlib.suppress(OSError):  # Windows cannot remove an open file: left for clean()
+            os.unlink(lock_path)
+        _unlock(handle)
+        os.close(handle)
+
+
+def _remove(path):
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
+
+
+def list_assets(folder):
+    """Every file of this project in ``folder`` (top level, by its ``ewa:meta``), by name.
+
+    Each entry: path, name, kind, key (None for files not written by the cache), bytes,
+    complete (False for a truncated copy) and the whole meta.
+    """
+    folder = os.path.abspath(os.fspath(folder))
+    if not os.path.isdir(folder):
+        return []
+    assets = []
+    for entry in sorted(os.scandir(folder), key=lambda e: e.name):
+        if entry.name.startswith(".") or not entry.name.endswith(".exr") or not entry.is_file():
+            continue
+        try:
+            meta, complete = exr.read_meta(entry.path), True
+        except exr.ExrError:
+            try:
+                meta, complete = exr.read_meta(entry.path, check_complete=False), False
+            except exr.ExrError:
+                continue
+        if "kind" not in meta or "format_version" not in meta:
+            continue
+        assets.append({"path": entry.path, "name": entry.name, "kind": meta["kind"],
+                       "key": meta.get(KEY_FIELD), "bytes": entry.stat().st_size,
+                       "complete": complete, "meta": meta})
+    return assets
+
+
+def clean(folder, keep=()):
+    """Remove this project's files from ``folder`` except ``keep`` (paths, absolute or
+    relative to the folder, or Assets); returns the paths removed.
+
+    Only files identified as ours are touched: EXRs whose ``ewa:meta`` says so, and
+    the lock and temporary files of a bake no process is running. Anything else in the
+    folder stays.
+    """
+    folder = os.path.abspath(os.fspath(folder))
+    kept = {os.path.normcase(os.path.abspath(os.path.join(
+        folder, os.fspath(item.path if isinstance(item, Asset) else item)))) for item in keep}
+    removed = []
+    for asset in list_assets(folder):
+        if os.path.normcase(asset["path"]) not in kept:
+            _remove(asset["path"])
+            removed.append(asset["path"])
+    if os.path.isdir(folder):
+        removed += _clean_leftovers(folder)
+    return removed
+
+
+def _clean_leftovers(folder):
+    """Lock files, and temporary files of killed bakes, whose asset no one is baking."""
+    removed = []
+    for entry in sorted(os.scandir(folder), key=lambda e: e.name):
+        name = entry.name
+        if not name.startswith(".") or not entry.is_file():
+            continue
+        if name.endswith(_LOCK_SUFFIX):
+            target = name[1:-len(_LOCK_SUFFIX)]
+        elif ".tmp-" in name and name.endswith(".exr"):
+            target = name[1:name.rindex(".tmp-")]  # exr.temporary_prefix's pattern
+        else:
+            continue
+        try:
+            with _locked(os.path.join(folder, target), timeout=0.0):
+                if entry.path != _lock_path(os.path.join(folder, target)):
+                    _remove(entry.path)
+        except CacheError:
+            continue  # a bake is running: its files are not leftovers
+        removed.append(entry.path)
+    return removed

@@ -1,0 +1,166 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "EWA Image Texture" node group: an OSL Script node behind artist-facing sockets.
+
+Each group node gets its own group tree (like a single-user datablock), because the
+texture it filters is a property of the tree: the Script node inside reads one baked
+atlas, and shader groups have no string sockets to pass a file name through. The
+tree carries the binding as plain ID properties (``ewa_image``, ``ewa_extension``,
+``ewa_straight_alpha``), so a .blend opened without the add-on still has everything
+Cycles needs: the shader is an internal text, the atlas path a ``//`` path.
+"""
+
+import bpy
+
+from .core import shader
+
+GROUP_NAME = "EWA Image Texture"
+SCRIPT_NODE_NAME = "EWA Script"
+TEXT_NAME = shader.SHADER_NAME
+#: ID property marking our group trees; its value is the binding's format version.
+MARKER = "ewa_texture_filter"
+EXTENSIONS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
+
+
+class ShaderCompileError(RuntimeError):
+    """Cycles could not build the Script node's sockets from the shader."""
+
+
+def shader_text():
+    """The internal text holding the shader, created or refreshed from this add-on's source.
+
+    A Script node keeps the bytecode compiled from its text, so when the text changes
+    (a file made with another version of the add-on) every EWA Script node is rebuilt.
+    """
+    source = shader.source()
+    text = bpy.data.texts.get(TEXT_NAME)
+    if text is None:
+        text = bpy.data.texts.new(TEXT_NAME)
+        text.write(source)
+    elif text.as_string() != source:
+        text.clear()
+        text.write(source)
+        for tree in bpy.data.node_groups:
+            if MARKER in tree.keys() and SCRIPT_NODE_NAME in tree.nodes:
+                compile_script(tree.nodes[SCRIPT_NODE_NAME])
+    return text
+
+
+def compile_script(script):
+    """Build the Script node's sockets from its text (works headless, NOTES.md)."""
+    from cycles import osl
+
+    messages = []
+    osl.update_script_node(script, lambda kind, message: messages.append(message))
+    if not script.outputs:
+        raise ShaderCompileError(f"{TEXT_NAME} did not compile: {'; '.join(messages) or 'no sockets'}")
+
+
+def is_ewa_tree(tree):
+    return tree is not None and tree.bl_idname == "ShaderNodeTree" and MARKER in tree.keys()
+
+
+def is_ewa_node(node):
+    return node.bl_idname == "ShaderNodeGroup" and is_ewa_tree(node.node_tree)
+
+
+def any_ewa_trees():
+    """Cheap test used by the render handler: does this file hold any EWA group at all?"""
+    return any(MARKER in tree.keys() for tree in bpy.data.node_groups)
+
+
+def script_node(tree):
+    node = tree.nodes.get(SCRIPT_NODE_NAME)
+    if node is None or node.bl_idname != "ShaderNodeScript":
+        raise ShaderCompileError(f"node group {tree.name!r} has no {SCRIPT_NODE_NAME!r} node")
+    return node
+
+
+def _new_socket(tree, name, in_out, socket_type, description):
+    socket = tree.interface.new_socket(name, in_out=in_out, socket_type=socket_type)
+    socket.description = description
+    return socket
+
+
+def new_group():
+    """A fresh group tree: Vector in; Color and Alpha out; the Script node between."""
+    tree = bpy.data.node_groups.new(GROUP_NAME, "ShaderNodeTree")
+    tree[MARKER] = 1
+    vector = _new_socket(tree, "Vector", "INPUT", "NodeSocketVector",
+                         "Texture coordinates (UV); connect a UV Map or Texture Coordinate node")
+    vector.hide_value = True
+    _new_socket(tree, "Color", "OUTPUT", "NodeSocketColor", "EWA-filtered colour")
+    _new_socket(tree, "Alpha", "OUTPUT", "NodeSocketFloat", "EWA-filtered alpha")
+    group_in = tree.nodes.new("NodeGroupInput")
+    group_out = tree.nodes.new("NodeGroupOutput")
+    script = tree.nodes.new("ShaderNodeScript")
+    script.name = script.label = SCRIPT_NODE_NAME
+    script.mode = "INTERNAL"
+    script.script = shader_text()
+    compile_script(script)
+    group_in.location, script.location, group_out.location = (-300, 0), (0, 0), (300, 0)
+    script.width = 220
+    tree.links.new(group_in.outputs["Vector"], script.inputs["uv"])
+    tree.links.new(script.outputs["Color"], group_out.inputs["Color"])
+    tree.links.new(script.outputs["Alpha"], group_out.inputs["Alpha"])
+    tree["ewa_extension"] = "REPEAT"
+    tree["ewa_straight_alpha"] = 0
+    return tree
+
+
+def bind(tree, image, extension="REPEAT", straight_alpha=False):
+    """Say which image the group filters and how it extends beyond [0, 1]."""
+    if extension not in EXTENSIONS:
+        raise ValueError(f"extension {extension!r} is not one of {EXTENSIONS}")
+    if image is None:
+        tree.pop("ewa_image", None)
+    else:
+        tree["ewa_image"] = image
+    tree["ewa_extension"] = extension
+    tree["ewa_straight_alpha"] = int(bool(straight_alpha))
+
+
+def bound_image(tree):
+    image = tree.get("ewa_image")
+    return image if isinstance(image, bpy.types.Image) else None
+
+
+def bound_extension(tree):
+    extension = tree.get("ewa_extension", "REPEAT")
+    return extension if extension in EXTENSIONS else "REPEAT"
+
+
+def set_inputs(tree, values):
+    """Set Script-node inputs by name, touching only those that change (no needless
+    depsgraph updates); unknown names are a programming error."""
+    script = script_node(tree)
+    for name, value in values.items():
+        socket = script.inputs.get(name)
+        if socket is None:
+            raise KeyError(f"the EWA shader has no input {name!r}")
+        current = socket.default_value
+        if isinstance(value, str) or not hasattr(current, "__len__"):
+            if current != value:
+                socket.default_value = value
+        elif tuple(current) != tuple(value):
+            socket.default_value = value
+
+
+def input_values(tree, names):
+    script = script_node(tree)
+    return {name: script.inputs[name].default_value for name in names}
+
+
+def add_ewa_node(node_tree, image=None, location=(0.0, 0.0), extension="REPEAT"):
+    """Add an EWA group node (with a UV Map node feeding it) to ``node_tree``."""
+    group = new_group()
+    bind(group, image, extension)
+    node = node_tree.nodes.new("ShaderNodeGroup")
+    node.node_tree = group
+    node.location = location
+    node.width = 240
+    if image is not None:
+        node.label = f"EWA {image.name}"
+    uv = node_tree.nodes.new("ShaderNodeUVMap")
+    uv.location = (location[0] - 200, location[1] - 40)
+    node_tree.links.new(uv.outputs["UV"], node.inputs["Vector"])
+    return node

@@ -1,0 +1,334 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Add-on cases run in a fresh bpy process: ``python addon_case.py CASE ARGS.json``.
+
+The repository's add-on is registered by hand (``ewa_texture_filter.register()``),
+the case runs, and one line ``CASE-RESULT {json}`` is printed for the test to read.
+Scenes are built in code so every Blender version reads them.
+"""
+
+import json
+import os
+import sys
+import time
+
+import bpy
+
+if hasattr(bpy.utils, "expose_bundled_modules"):
+    bpy.utils.expose_bundled_modules()
+
+import ewa_texture_filter  # noqa: E402  (after the bundled modules are exposed)
+from ewa_texture_filter import api, convert, nodes, scan  # noqa: E402
+
+
+def new_material(name):
+    material = bpy.data.materials.new(name)
+    if material.node_tree is None:
+        material.use_nodes = True
+    material.node_tree.nodes.clear()
+    return material
+
+
+def image_material(name, image_path, extension="REPEAT", interpolation="Linear",
+                   alpha_linked=False, mapping=False, projection="FLAT", nested=False,
+                   framed=False):
+    """An emission material fed by one Image Texture node, in the many ways files have them."""
+    material = new_material(name)
+    tree = material.node_tree
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    tree.links.new(emission.outputs[0], out.inputs[0])
+    host = tree
+    if nested:  # the Image Texture lives inside a user node group
+        group = bpy.data.node_groups.new(f"{name} group", "ShaderNodeTree")
+        group.interface.new_socket("Color", in_out="OUTPUT", socket_type="NodeSocketColor")
+        group_out = group.nodes.new("NodeGroupOutput")
+        group_node = tree.nodes.new("ShaderNodeGroup")
+        group_node.node_tree = group
+        tree.links.new(group_node.outputs["Color"], emission.inputs["Color"])
+        host = group
+    image_node = host.nodes.new("ShaderNodeTexImage")
+    image_node.name = f"{name} image"
+    image_node.image = bpy.data.images.load(image_path, check_existing=True)
+    image_node.extension = extension
+    image_node.interpolation = interpolation
+    image_node.projection = projection
+    image_node.location = (-300, 120)
+    if nested:
+        host.links.new(image_node.outputs["Color"], group_out.inputs["Color"])
+    else:
+        tree.links.new(image_node.outputs["Color"], emission.inputs["Color"])
+    if alpha_linked:
+        mix = tree.nodes.new("ShaderNodeMixShader")
+        transparent = tree.nodes.new("ShaderNodeBsdfTransparent")
+        tree.links.new(image_node.outputs["Alpha"], mix.inputs["Fac"])
+        tree.links.new(transparent.outputs[0], mix.inputs[1])
+        tree.links.new(emission.outputs[0], mix.inputs[2])
+        tree.links.new(mix.outputs[0], out.inputs[0])
+    if mapping:
+        coords = host.nodes.new("ShaderNodeTexCoord")
+        mapper = host.nodes.new("ShaderNodeMapping")
+        mapper.inputs["Scale"].default_value = (2.0, 2.0, 1.0)
+        host.links.new(coords.outputs["UV"], mapper.inputs["Vector"])
+        host.links.new(mapper.outputs["Vector"], image_node.inputs["Vector"])
+    if framed:
+        frame = host.nodes.new("NodeFrame")
+        image_node.parent = frame
+    return material
+
+
+def quad(name, x, material):
+    bpy.ops.mesh.primitive_plane_add(size=1.8, location=(x, 0.0, 0.0))
+    obj = bpy.context.active_object
+    obj.name = name
+    obj.data.materials.append(material)
+    return obj
+
+
+def gallery(args):
+    """Quads side by side under an orthographic camera, one material each."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = args.get("samples", 1)
+    scene.cycles.use_denoising = False
+    scene.cycles.max_bounces = 0
+    scene.render.resolution_x = 64 * len(args["materials"])
+    scene.render.resolution_y = 64
+    scene.render.film_transparent = False
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 2.0 * len(args["materials"])
+    cam.location = (len(args["materials"]) - 1.0, 0.0, 5.0)
+    for k, spec in enumerate(args["materials"]):
+        quad(f"quad{k}", 2.0 * k, image_material(f"mat{k}", **spec))
+    # saved in the test's folder, so baked files go to its own //ewa_textures
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(os.getcwd(), "scene.blend"))
+    return scene
+
+
+def dump_tree(tree, seen=None):
+    """Every node (type, settings, inputs) and link of ``tree`` and its user groups."""
+    seen = set() if seen is None else seen
+    if tree.name in seen:
+        return {}
+    seen.add(tree.name)
+    out = {"nodes": {}, "links": sorted(
+        (l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier)
+        for l in tree.links)}
+    skip = {"rna_type", "select", "dimensions", "internal_links", "inputs", "outputs",
+            "is_active_output", "type", "show_texture"}
+    for node in tree.nodes:
+        props = {}
+        for prop in node.bl_rna.properties:
+            if prop.identifier in skip:
+                continue
+            value = getattr(node, prop.identifier)
+            if hasattr(value, "name") and hasattr(value, "bl_rna"):
+                value = value.name
+            elif hasattr(value, "__len__") and not isinstance(value, str):
+                try:
+                    value = [round(v, 4) if isinstance(v, float) else v for v in value]
+                except TypeError:
+                    continue
+            elif isinstance(value, float):
+                value = round(value, 4)
+            elif hasattr(value, "bl_rna"):
+                continue
+            props[prop.identifier] = value
+        props["inputs"] = [
+            [s.identifier, _socket_value(s)] for s in node.inputs]
+        out["nodes"][node.name] = props
+        if node.bl_idname == "ShaderNodeGroup" and node.node_tree is not None:
+            out.setdefault("groups", {})[node.node_tree.name] = dump_tree(node.node_tree, seen)
+    return out
+
+
+def _socket_value(socket):
+    value = getattr(socket, "default_value", None)
+    if value is None:
+        return None
+    if hasattr(value, "__len__"):
+        return [round(v, 4) for v in value]
+    return round(value, 4) if isinstance(value, float) else value
+
+
+def case_roundtrip(args):
+    scene = gallery(args)
+    before = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
+    messages = []
+    converted = api.convert_scene(scene, report=messages.append)
+    after_convert = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
+    groups = [g.name for g in scan.ewa_trees(scene)]
+    osl = scene.cycles.shading_system
+    reverted = api.revert_scene(scene, report=None)
+    after = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
+    return {"converted": converted, "messages": messages, "groups": groups, "osl": osl,
+            "osl_after_revert": scene.cycles.shading_system, "reverted": reverted,
+            "same": before == after, "changed_by_convert": before != after_convert,
+            "before": before, "after": after,
+            "ewa_groups_left": [g.name for g in bpy.data.node_groups if nodes.is_ewa_tree(g)]}
+
+
+def render_to(scene, path):
+    scene.render.filepath = path
+    start = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - start
+
+
+def case_render(args):
+    """Render the gallery with Image Texture nodes, convert, bake, render with EWA."""
+    scene = gallery(args)
+    seconds = {"image": render_to(scene, args["out"] + "/image.exr")}
+    api.convert_scene(scene, preset=args.get("preset"), report=None)
+    start = time.perf_counter()
+    report = api.bake_scene(scene, report=None)
+    seconds["bake"] = time.perf_counter() - start
+    seconds["ewa"] = render_to(scene, args["out"] + "/ewa.exr")
+    return {"seconds": seconds, "baked": report.baked, "osl": scene.cycles.shading_system}
+
+
+def case_bake_twice(args):
+    """Bake, bake again unchanged, then again after one image file was replaced."""
+    import shutil
+
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    timings, reports = [], []
+    for step in range(3):
+        if step == 2:
+            shutil.copyfile(args["replacement"], args["materials"][0]["image_path"])
+            for image in bpy.data.images:
+                image.reload()
+        start = time.perf_counter()
+        report = api.bake_scene(scene, report=None)
+        timings.append(time.perf_counter() - start)
+        reports.append({"baked": report.baked, "cached": report.cached})
+    return {"timings": timings, "reports": reports}
+
+
+def case_handler(args):
+    """Render without baking first: the render_pre handler must bake and switch OSL on."""
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    scene.cycles.shading_system = False
+    before = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    render_to(scene, args["out"] + "/ewa.exr")
+    after = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    return {"before": before, "after": after, "osl": scene.cycles.shading_system}
+
+
+def case_missing(args):
+    """A texture file that disappeared: bake must name it, the handler must refuse."""
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    os.remove(args["materials"][0]["image_path"])
+    result = {}
+    try:
+        api.bake_scene(scene, report=None)
+        result["bake_error"] = None
+    except api.EWAError as error:
+        result["bake_error"] = str(error)
+    return result
+
+
+def case_overhead(args):
+    """Render a scene without EWA nodes with the add-on registered or not (the test
+    decides by ``register``); returns the render seconds, three times."""
+    scene = gallery(args)
+    for material in bpy.data.materials:
+        material.node_tree.nodes.clear()
+        out = material.node_tree.nodes.new("ShaderNodeOutputMaterial")
+        emission = material.node_tree.nodes.new("ShaderNodeEmission")
+        material.node_tree.links.new(emission.outputs[0], out.inputs[0])
+    return {"seconds": [render_to(scene, f"{args['out']}/plain{k}.exr") for k in range(3)]}
+
+
+def case_operators(args):
+    """The operators run headless on the scene (their logic is the api's)."""
+    scene = gallery(args)
+    results = {"convert": list(bpy.ops.ewa_texture_filter.convert(scope="SCENE"))}
+    results["groups"] = len(scan.ewa_trees(scene))
+    results["bake"] = list(bpy.ops.ewa_texture_filter.bake())
+    results["atlases"] = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    results["clean"] = list(bpy.ops.ewa_texture_filter.clean_cache())
+    results["revert"] = list(bpy.ops.ewa_texture_filter.revert(scope="SCENE"))
+    results["groups_after"] = len(scan.ewa_trees(scene))
+    return results
+
+
+class FakeLayout:
+    """Stands in for a UILayout in background mode (no UI): records every call and
+    checks what Blender would check — known icons, operators and properties."""
+
+    def __init__(self, calls):
+        self.calls = calls
+        self.enabled = True
+
+    def _check_icon(self, icon):
+        icons = bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items.keys()
+        if icon not in icons:
+            raise ValueError(f"unknown icon {icon!r}")
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.calls.append([name, [str(a) for a in args], {k: str(v) for k, v in kwargs.items()}])
+            self._check_icon(kwargs.get("icon", "NONE"))
+            if name in ("row", "column", "box", "split"):
+                return FakeLayout(self.calls)
+            if name == "operator":
+                module, _, op = args[0].partition(".")
+                if not hasattr(getattr(bpy.ops, module), op):
+                    raise ValueError(f"unknown operator {args[0]}")
+                import types
+                return types.SimpleNamespace()
+            if name in ("prop", "template_ID"):
+                data, prop = args[0], args[1]
+                if prop not in data.bl_rna.properties:
+                    raise ValueError(f"{data!r} has no property {prop!r}")
+            return None
+        return call
+
+
+def case_ui(args):
+    """Draw the sidebar panel and the Add-menu entry into stand-in layouts."""
+    import types
+    from ewa_texture_filter import operators, panels
+
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    material = bpy.data.materials["mat0"]
+    node = next(n for n in material.node_tree.nodes if nodes.is_ewa_node(n))
+    calls = []
+    for weight_source in ("analytic", "map"):
+        scene.ewa_texture_filter.weight_source = weight_source
+        context = types.SimpleNamespace(scene=scene, active_node=node, preferences=bpy.context.preferences,
+                                        space_data=types.SimpleNamespace(tree_type="ShaderNodeTree"))
+        panels.EWA_PT_texture_filter.draw(types.SimpleNamespace(layout=FakeLayout(calls)), context)
+    operators.draw_add_menu(types.SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
+    menu = bpy.types.NODE_MT_category_shader_texture
+    return {"calls": calls, "in_menu": operators.draw_add_menu in menu._dyn_ui_initialize()}
+
+
+CASES = {name[5:]: fn for name, fn in globals().items() if name.startswith("case_")}
+
+
+def main():
+    case = sys.argv[1]
+    with open(sys.argv[2], encoding="utf-8") as handle:
+        args = json.load(handle)
+    if args.get("register", True):
+        ewa_texture_filter.register()
+    result = CASES[case](args)
+    if args.get("register", True):
+        ewa_texture_filter.unregister()
+    print("CASE-RESULT " + json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

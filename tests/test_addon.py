@@ -1,0 +1,135 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The add-on in Blender 5.0.1 (and 4.2 where said): convert and revert, bake and its
+cache, the render handler. Each case runs in its own bpy process (tests/blender/addon_case.py)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
+
+
+def run_case(case, args, folder, python=None):
+    path = os.path.join(folder, f"{case}.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(args, handle)
+    result = subprocess.run([python or sys.executable, CASE, case, path], capture_output=True,
+                            text=True, cwd=folder)
+    if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
+        raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
+
+
+def write_png(path, seed, size=(64, 64), alpha=False):
+    """A small, busy 8-bit texture (noise over a checker) so filtering shows."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    y, x = np.mgrid[0:h, 0:w]
+    checker = ((x // 8 + y // 8) % 2)[:, :, None] * 0.5 + 0.25
+    channels = 4 if alpha else 3
+    pixels = np.clip(checker + 0.2 * rng.standard_normal((h, w, channels)), 0, 1)
+    if alpha:
+        pixels[:, :, 3] = np.where(x < w // 2, 1.0, 0.5)
+    buf = oiio.ImageBuf(oiio.ImageSpec(w, h, channels, oiio.UINT8))
+    buf.set_pixels(oiio.ROI(), (pixels * 255).round().astype(np.uint8))
+    assert buf.write(str(path)), buf.geterror()
+    return str(path)
+
+
+def gallery(tmp_path):
+    """Five materials covering what conversion must keep, and one it must skip."""
+    textures = [write_png(tmp_path / f"tex{k}.png", k, alpha=k == 2) for k in range(5)]
+    return [
+        {"image_path": textures[0], "extension": "REPEAT", "interpolation": "Closest"},
+        {"image_path": textures[1], "extension": "MIRROR", "mapping": True},
+        {"image_path": textures[2], "extension": "CLIP", "alpha_linked": True, "framed": True},
+        {"image_path": textures[3], "extension": "EXTEND", "interpolation": "Cubic", "nested": True},
+        {"image_path": textures[4], "projection": "BOX"},
+    ]
+
+
+def test_convert_then_revert_gives_back_the_original_graph(tmp_path):
+    result = run_case("roundtrip", {"materials": gallery(tmp_path)}, tmp_path)
+    assert [m for m, _ in result["converted"]] == ["mat0", "mat1", "mat2", "mat3"]
+    assert any("mat4" in m and "box projection" in m for m in result["messages"])
+    assert len(result["groups"]) == 4 and result["osl"]
+    assert result["changed_by_convert"]
+    assert result["reverted"] == 4
+    assert result["before"] == result["after"]
+    assert result["ewa_groups_left"] == []
+    assert result["osl_after_revert"] is False  # the home file renders with SVM
+
+
+def read_exr(path):
+    return oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)
+
+
+def test_converted_multi_material_scene_renders_without_pink_or_black(tmp_path):
+    materials = gallery(tmp_path)[:4]
+    run_case("render", {"materials": materials, "out": str(tmp_path), "samples": 4}, tmp_path)
+    image, ewa = read_exr(tmp_path / "image.exr"), read_exr(tmp_path / "ewa.exr")
+    assert np.isfinite(ewa).all()
+    magenta = (ewa[..., 0] > 0.8) & (ewa[..., 1] < 0.2) & (ewa[..., 2] > 0.8)
+    assert not magenta.any()
+    for k in range(len(materials)):  # each quad: same mean colour as the built-in filter's
+        quad = (slice(12, 52), slice(64 * k + 12, 64 * k + 52))
+        mean_image = image[quad][..., :3].mean(axis=(0, 1))
+        mean_ewa = ewa[quad][..., :3].mean(axis=(0, 1))
+        assert mean_ewa.min() > 0.05, f"material {k} renders black"
+        np.testing.assert_allclose(mean_ewa, mean_image, atol=0.06, err_msg=f"material {k}")
+
+
+def test_second_bake_bakes_nothing_and_a_changed_image_rebakes_only_itself(tmp_path):
+    materials = gallery(tmp_path)[:3]
+    replacement = write_png(tmp_path / "replacement.png", 99)
+    result = run_case("bake_twice", {"materials": materials, "replacement": replacement}, tmp_path)
+    first, second, third = result["reports"]
+    assert len(first["baked"]) == 3 and first["cached"] == []
+    assert second["baked"] == [] and sorted(second["cached"]) == sorted(first["baked"])
+    assert len(third["baked"]) == 1 and "tex0" in os.path.basename(third["baked"][0])
+    assert len(third["cached"]) == 2
+
+
+def test_render_handler_bakes_what_is_missing_and_switches_osl_on(tmp_path):
+    materials = gallery(tmp_path)[:2]
+    result = run_case("handler", {"materials": materials, "out": str(tmp_path)}, tmp_path)
+    assert result["before"] == ["", ""]
+    assert all(path.endswith(".exr") for path in result["after"])
+    assert result["osl"]
+    ewa = read_exr(tmp_path / "ewa.exr")
+    assert ewa[..., :3].mean() > 0.1
+
+
+def test_bake_names_a_missing_texture_file(tmp_path):
+    materials = gallery(tmp_path)[:2]
+    result = run_case("missing", {"materials": materials}, tmp_path)
+    assert result["bake_error"] is not None
+    assert "tex0.png" in result["bake_error"]
+    assert "\n" not in result["bake_error"]
+
+
+def test_operators_run_headless_on_a_scene(tmp_path):
+    result = run_case("operators", {"materials": gallery(tmp_path)[:2]}, tmp_path)
+    assert result["convert"] == ["FINISHED"] and result["groups"] == 2
+    assert result["bake"] == ["FINISHED"]
+    assert all(path.endswith(".exr") for path in result["atlases"])
+    assert result["clean"] == ["FINISHED"]
+    assert result["revert"] == ["FINISHED"] and result["groups_after"] == 0
+
+
+def test_sidebar_panel_and_add_menu_draw(tmp_path):
+    result = run_case("ui", {"materials": gallery(tmp_path)[:1]}, tmp_path)
+    operators = [call[1][0] for call in result["calls"] if call[0] == "operator"]
+    for idname in ("ewa_texture_filter.add_texture", "ewa_texture_filter.convert",
+                   "ewa_texture_filter.revert", "ewa_texture_filter.bake",
+                   "ewa_texture_filter.clean_cache"):
+        assert idname in operators
+    props = [call[1][1] for call in result["calls"] if call[0] == "prop"]
+    assert "ewa_extension_mode" in props
+    assert props.count("map_kernel") == 1  # weight-map fields only when weights come from a map
+    assert result["in_menu"]
