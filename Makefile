@@ -5,8 +5,11 @@ VENV := .venv
 BIN := $(VENV)/bin
 # Blender 4.2 LTS as a module, for the cross-version shader tests (bpy is its only need).
 VENV42 := .venv-bpy42
+# Blender platforms whose wheels `make extension` ships, e.g. "linux-x64 windows-x64
+# macos-arm64 macos-x64" (one zip each); empty: this machine's, one zip.
+PLATFORMS ?=
 
-.PHONY: setup demo test osl-header clean
+.PHONY: setup demo test osl-header extension clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,9 +30,12 @@ setup: $(VENV)/.installed
 demo: setup
 	$(BIN)/python -m ewa_texture_filter demo -o out/demo
 
-test: setup $(VENV42)/.installed
+test: setup $(VENV42)/.installed extension
 	$(BIN)/python -m ewa_texture_filter gen-osl-header --check
 	EWA_BPY42_PYTHON=$(CURDIR)/$(VENV42)/bin/python $(BIN)/python -m pytest -n 2 -q
+
+extension: setup
+	$(BIN)/python scripts/build_extension.py $(if $(strip $(PLATFORMS)),--platforms $(PLATFORMS))
 
 osl-header: setup
 	$(BIN)/python -m ewa_texture_filter gen-osl-header
