@@ -15,7 +15,7 @@ import os
 
 import bpy
 
-from . import bake, convert, nodes, properties, scan
+from . import bake, convert, nodes, preferences, properties, scan
 from .core import cache, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
@@ -51,6 +51,18 @@ def enable_osl(scene):
         scene.cycles.shading_system = True
 
 
+def prepare_scene(scene, report=None):
+    """What a scene needs once it has EWA nodes: OSL shading, and the preferences'
+    default preset if the scene has none yet."""
+    enable_osl(scene)
+    if not scene.ewa_texture_filter.preset:
+        name = preferences.get().default_preset
+        try:
+            use_preset(scene, name)
+        except EWAError as error:
+            _say(report, f"warning: default preset {name!r} not applied: {error}")
+
+
 def use_preset(scene, name):
     """Make the named preset (shipped or the user's) the scene's settings."""
     try:
@@ -76,7 +88,7 @@ def convert_scene(scene, preset=None, report=print):
                                          report=lambda m, n=material.name: _say(report, f"{n}: {m}")):
             converted.append((material.name, node.name))
     if converted:
-        enable_osl(scene)
+        prepare_scene(scene, report)
         for warning in render_warnings(scene):
             _say(report, f"warning: {warning}")
     return converted

@@ -48,7 +48,7 @@ class EWA_OT_add_texture(bpy.types.Operator):
         node = nodes.add_ewa_node(tree, location=tuple(context.space_data.cursor_location))
         node.select = True
         tree.nodes.active = node
-        api.enable_osl(context.scene)
+        api.prepare_scene(context.scene, report=lambda m: self.report({"WARNING"}, m))
         return {"FINISHED"}
 
 
@@ -88,7 +88,7 @@ class EWA_OT_convert(_ScopedOperator, bpy.types.Operator):
             made = convert.convert_tree(tree, only_selected=self.scope == "SELECTED",
                                         report=skipped.append)
             if made:
-                api.enable_osl(context.scene)
+                api.prepare_scene(context.scene, report=skipped.append)
         for message in skipped:
             self.report({"WARNING"}, message)
         for warning in api.render_warnings(context.scene) if made else ():

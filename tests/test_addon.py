@@ -11,15 +11,32 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+from conftest import bpy42_python
+
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
 
-def run_case(case, args, folder, python=None):
+@pytest.fixture(params=["5.0", "4.2"])
+def blender(request):
+    """Keyword arguments of run_case for each Blender: 5.0.1 runs the repository's add-on,
+    4.2 LTS the built extension (its Python has none of the core's packages)."""
+    if request.param == "5.0":
+        return {}
+    return {"python": bpy42_python(), "extension_zip": request.getfixturevalue("package")}
+
+
+def run_case(case, args, folder, python=None, extension_zip=None):
+    """Run ``case`` in a fresh bpy: this interpreter's with the repository's add-on, or
+    ``python``'s with ``extension_zip`` installed into a temporary user folder."""
     path = os.path.join(folder, f"{case}.json")
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(args, handle)
+    env = dict(os.environ)
+    if extension_zip is not None:
+        env.update(EWA_EXTENSION_ZIP=extension_zip,
+                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
     result = subprocess.run([python or sys.executable, CASE, case, path], capture_output=True,
-                            text=True, cwd=folder)
+                            text=True, cwd=folder, env=env)
     if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
         raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
     return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
@@ -53,11 +70,12 @@ def gallery(tmp_path):
     ]
 
 
-def test_convert_then_revert_gives_back_the_original_graph(tmp_path):
-    result = run_case("roundtrip", {"materials": gallery(tmp_path)}, tmp_path)
+def test_convert_then_revert_gives_back_the_original_graph(tmp_path, blender):
+    result = run_case("roundtrip", {"materials": gallery(tmp_path)}, tmp_path, **blender)
     assert [m for m, _ in result["converted"]] == ["mat0", "mat1", "mat2", "mat3"]
     assert any("mat4" in m and "box projection" in m for m in result["messages"])
     assert len(result["groups"]) == 4 and result["osl"]
+    assert result["preset"] == "Production"  # the preferences' default, for a first conversion
     assert result["changed_by_convert"]
     assert result["reverted"] == 4
     assert result["before"] == result["after"]
@@ -69,9 +87,10 @@ def read_exr(path):
     return oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)
 
 
-def test_converted_multi_material_scene_renders_without_pink_or_black(tmp_path):
+def test_converted_multi_material_scene_renders_without_pink_or_black(tmp_path, blender):
     materials = gallery(tmp_path)[:4]
-    run_case("render", {"materials": materials, "out": str(tmp_path), "samples": 4}, tmp_path)
+    run_case("render", {"materials": materials, "out": str(tmp_path), "samples": 4}, tmp_path,
+             **blender)
     image, ewa = read_exr(tmp_path / "image.exr"), read_exr(tmp_path / "ewa.exr")
     assert np.isfinite(ewa).all()
     magenta = (ewa[..., 0] > 0.8) & (ewa[..., 1] < 0.2) & (ewa[..., 2] > 0.8)
@@ -84,10 +103,11 @@ def test_converted_multi_material_scene_renders_without_pink_or_black(tmp_path):
         np.testing.assert_allclose(mean_ewa, mean_image, atol=0.06, err_msg=f"material {k}")
 
 
-def test_second_bake_bakes_nothing_and_a_changed_image_rebakes_only_itself(tmp_path):
+def test_second_bake_bakes_nothing_and_a_changed_image_rebakes_only_itself(tmp_path, blender):
     materials = gallery(tmp_path)[:3]
     replacement = write_png(tmp_path / "replacement.png", 99)
-    result = run_case("bake_twice", {"materials": materials, "replacement": replacement}, tmp_path)
+    result = run_case("bake_twice", {"materials": materials, "replacement": replacement}, tmp_path,
+                      **blender)
     first, second, third = result["reports"]
     assert len(first["baked"]) == 3 and first["cached"] == []
     assert second["baked"] == [] and sorted(second["cached"]) == sorted(first["baked"])
@@ -95,9 +115,10 @@ def test_second_bake_bakes_nothing_and_a_changed_image_rebakes_only_itself(tmp_p
     assert len(third["cached"]) == 2
 
 
-def test_render_handler_bakes_what_is_missing_and_switches_osl_on(tmp_path):
+def test_render_handler_bakes_what_is_missing_and_switches_osl_on(tmp_path, blender):
     materials = gallery(tmp_path)[:2]
-    result = run_case("handler", {"materials": materials, "out": str(tmp_path)}, tmp_path)
+    result = run_case("handler", {"materials": materials, "out": str(tmp_path)}, tmp_path,
+                      **blender)
     assert result["before"] == ["", ""]
     assert all(path.endswith(".exr") for path in result["after"])
     assert result["osl"]

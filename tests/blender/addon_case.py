@@ -6,6 +6,7 @@ the case runs, and one line ``CASE-RESULT {json}`` is printed for the test to re
 Scenes are built in code so every Blender version reads them.
 """
 
+import importlib
 import json
 import os
 import sys
@@ -16,8 +17,20 @@ import bpy
 if hasattr(bpy.utils, "expose_bundled_modules"):
     bpy.utils.expose_bundled_modules()
 
-import ewa_texture_filter  # noqa: E402  (after the bundled modules are exposed)
-from ewa_texture_filter import api, convert, nodes, scan  # noqa: E402
+if os.environ.get("EWA_EXTENSION_ZIP"):
+    # the add-on as users install it (Blender 4.2 has none of the core's packages
+    # but through the zip's wheels); BLENDER_USER_RESOURCES is the caller's folder
+    bpy.ops.extensions.package_install_files(filepath=os.environ["EWA_EXTENSION_ZIP"],
+                                             repo="user_default", enable_on_install=True)
+    ewa_texture_filter = importlib.import_module("bl_ext.user_default.ewa_texture_filter")
+    INSTALLED = True
+else:
+    import ewa_texture_filter  # noqa: E402  (after the bundled modules are exposed)
+    INSTALLED = False
+api = importlib.import_module(".api", ewa_texture_filter.__name__)
+convert = importlib.import_module(".convert", ewa_texture_filter.__name__)
+nodes = importlib.import_module(".nodes", ewa_texture_filter.__name__)
+scan = importlib.import_module(".scan", ewa_texture_filter.__name__)
 
 
 def new_material(name):
@@ -165,9 +178,11 @@ def case_roundtrip(args):
     after_convert = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
     groups = [g.name for g in scan.ewa_trees(scene)]
     osl = scene.cycles.shading_system
+    preset = scene.ewa_texture_filter.preset
     reverted = api.revert_scene(scene, report=None)
     after = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
     return {"converted": converted, "messages": messages, "groups": groups, "osl": osl,
+            "preset": preset,
             "osl_after_revert": scene.cycles.shading_system, "reverted": reverted,
             "same": before == after, "changed_by_convert": before != after_convert,
             "before": before, "after": after,
@@ -298,7 +313,8 @@ class FakeLayout:
 def case_ui(args):
     """Draw the sidebar panel and the Add-menu entry into stand-in layouts."""
     import types
-    from ewa_texture_filter import operators, panels
+    operators = importlib.import_module(".operators", ewa_texture_filter.__name__)
+    panels = importlib.import_module(".panels", ewa_texture_filter.__name__)
 
     scene = gallery(args)
     api.convert_scene(scene, report=None)
@@ -322,10 +338,11 @@ def main():
     case = sys.argv[1]
     with open(sys.argv[2], encoding="utf-8") as handle:
         args = json.load(handle)
-    if args.get("register", True):
+    register = args.get("register", True) and not INSTALLED
+    if register:
         ewa_texture_filter.register()
     result = CASES[case](args)
-    if args.get("register", True):
+    if register:
         ewa_texture_filter.unregister()
     print("CASE-RESULT " + json.dumps(result))
 
