@@ -13,7 +13,7 @@ import tempfile
 import bpy
 
 from . import nodes, preferences, properties, scan
-from .core import cache, constants, presets
+from .core import cache, constants, presets, probe
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -132,6 +132,8 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     jobs, report.failed, config = _texture_jobs(groups, folder)
     total = len(jobs) + (spec is not None)
     done = 0
+    inputs = dict(inputs, orientation_probe=_shader_path(probe.ensure_probe(folder), shown_folder,
+                                                         folder))
     if spec is not None:
         yield done, total, "weight map"
         asset = cache.ensure_weight_map(folder, spec)

@@ -26,9 +26,11 @@ import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MANIFEST = "blender_manifest.toml"
-PYTHON_VERSION = "3.11"  # Blender 4.2 to 5.0
-# Imported by the add-on at run time and not bundled by every supported Blender
-# (numpy is bundled by all of them and is left out on purpose).
+# Python of each supported Blender line -> what the add-on imports at run time that
+# those Blenders do not bundle (numpy is bundled by all of them and left out on
+# purpose): 4.2-5.0 run Python 3.11 and 4.x bundles no OpenImageIO; 5.1+ run 3.13
+# and bundle OpenImageIO, but none bundles OpenEXR's Python module.
+WHEELS_BY_PYTHON = {"3.11": ("OpenEXR", "OpenImageIO"), "3.13": ("OpenEXR",)}
 WHEEL_PROJECTS = ("OpenEXR", "OpenImageIO")
 # Blender platform -> pip platform tags; pip widens each to the older compatible ones
 # (manylinux_2_28 also takes manylinux2014, macosx_11_0 also 10.x), matching the
@@ -103,32 +105,36 @@ def _cached_wheel(folder, project, version):
 
 
 def fetch_wheels(platform, pins, cache, python=sys.executable):
-    """Paths of the pinned wheels for one Blender platform, downloading only those not cached yet."""
+    """Paths of the pinned wheels for one Blender platform (every supported Python),
+    downloading only those not cached yet."""
     if platform not in PIP_PLATFORMS:
         raise BuildError(f"unknown platform {platform!r}: expected one of {', '.join(PIP_PLATFORMS)}")
-    folder = os.path.join(cache, platform)
-    missing = [f"{name}=={version}" for name, version in pins.items()
-               if _cached_wheel(folder, name, version) is None]
-    if missing:
-        os.makedirs(folder, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder, prefix=".download-") as download:
-            command = [python, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
-                       "--only-binary=:all:", "--no-deps", "--implementation", "cp",
-                       "--python-version", PYTHON_VERSION, "--dest", download]
-            for tag in PIP_PLATFORMS[platform]:
-                command += ["--platform", tag]
-            result = subprocess.run(command + missing, capture_output=True, text=True)
-            if result.returncode != 0:
-                raise BuildError(f"pip could not download {', '.join(missing)} for {platform}:\n"
-                                 f"{result.stderr.strip()}")
-            for name in os.listdir(download):
-                os.replace(os.path.join(download, name), os.path.join(folder, name))
     wheels = []
-    for name, version in pins.items():
-        wheel = _cached_wheel(folder, name, version)
-        if wheel is None:
-            raise BuildError(f"pip downloaded no {name}=={version} wheel for {platform} into {folder}")
-        wheels.append(wheel)
+    for python_version, projects in WHEELS_BY_PYTHON.items():
+        wanted = {name: pins[name] for name in projects}
+        folder = os.path.join(cache, platform, f"py{python_version}")
+        missing = [f"{name}=={version}" for name, version in wanted.items()
+                   if _cached_wheel(folder, name, version) is None]
+        if missing:
+            os.makedirs(folder, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=folder, prefix=".download-") as download:
+                command = [python, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
+                           "--only-binary=:all:", "--no-deps", "--implementation", "cp",
+                           "--python-version", python_version, "--dest", download]
+                for tag in PIP_PLATFORMS[platform]:
+                    command += ["--platform", tag]
+                result = subprocess.run(command + missing, capture_output=True, text=True)
+                if result.returncode != 0:
+                    raise BuildError(f"pip could not download {', '.join(missing)} for {platform}, "
+                                     f"Python {python_version}:\n{result.stderr.strip()}")
+                for name in os.listdir(download):
+                    os.replace(os.path.join(download, name), os.path.join(folder, name))
+        for name, version in wanted.items():
+            wheel = _cached_wheel(folder, name, version)
+            if wheel is None:
+                raise BuildError(f"pip downloaded no {name}=={version} wheel for {platform}, "
+                                 f"Python {python_version}, into {folder}")
+            wheels.append(wheel)
     return wheels
 
 

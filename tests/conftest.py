@@ -20,6 +20,17 @@ def bpy42_python():
     return path
 
 
+def bpy52_python():
+    """The bpy 5.2 LTS interpreter (Python 3.13): EWA_BPY52_PYTHON, which `make test` sets
+    where the machine has a Python 3.13; the test is skipped where it has none."""
+    path = os.environ.get("EWA_BPY52_PYTHON")
+    if not path:
+        pytest.skip("no bpy 5.2 (needs Python 3.13; `make test` sets EWA_BPY52_PYTHON where it finds one)")
+    if not os.path.isfile(path):
+        pytest.fail(f"EWA_BPY52_PYTHON={path} does not exist")
+    return path
+
+
 @pytest.fixture(scope="session")
 def package(tmp_path_factory):
     """The zip, built once per session (per worker) with the shared wheel cache in build/."""

@@ -11,18 +11,19 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from conftest import bpy42_python
+from conftest import bpy42_python, bpy52_python
 
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
 
-@pytest.fixture(params=["5.0", "4.2"])
+@pytest.fixture(params=["5.0", "4.2", "5.2"])
 def blender(request):
     """Keyword arguments of run_case for each Blender: 5.0.1 runs the repository's add-on,
-    4.2 LTS the built extension (its Python has none of the core's packages)."""
+    4.2 LTS and 5.2 LTS the built extension (their Pythons have none of the core's packages)."""
     if request.param == "5.0":
         return {}
-    return {"python": bpy42_python(), "extension_zip": request.getfixturevalue("package")}
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[request.param]()
+    return {"python": python, "extension_zip": request.getfixturevalue("package")}
 
 
 def run_case(case, args, folder, python=None, extension_zip=None):

@@ -16,14 +16,14 @@ import tomllib
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import build_extension  # noqa: E402
-from conftest import bpy42_python  # noqa: E402
+from conftest import bpy42_python, bpy52_python  # noqa: E402
 
 JOB = os.path.join(ROOT, "tests", "blender", "extension_job.py")
 MODULE = "bl_ext.user_default.ewa_texture_filter"
 CYCLES = 3
 
 
-BLENDERS = {"5.0": lambda: sys.executable, "4.2": bpy42_python}
+BLENDERS = {"5.0": lambda: sys.executable, "4.2": bpy42_python, "5.2": bpy52_python}
 
 
 @pytest.fixture(scope="session", params=sorted(BLENDERS))
@@ -87,13 +87,14 @@ def test_zip_holds_the_package_at_its_root_with_its_wheels_declared(package):
     assert manifest["platforms"] == [build_extension.host_platform()]
     wheels = [wheel.removeprefix("./") for wheel in manifest["wheels"]]
     assert set(wheels) <= names
-    projects = sorted(os.path.basename(wheel).split("-")[0].lower() for wheel in wheels)
-    assert projects == ["openexr", "openimageio"]  # numpy is Blender's own
+    # numpy is Blender's own; OpenImageIO only for Python 3.11 (5.1+ bundle theirs)
+    tagged = sorted((os.path.basename(wheel).split("-")[0].lower(), os.path.basename(wheel).split("-")[2])
+                    for wheel in wheels)
+    assert tagged == [("openexr", "cp311"), ("openexr", "cp313"), ("openimageio", "cp311")]
     pins = build_extension.pinned_versions(os.path.join(ROOT, "pyproject.toml"))
     for wheel in wheels:
         project, version = os.path.basename(wheel).split("-")[:2]
         assert pins[{"openexr": "OpenEXR", "openimageio": "OpenImageIO"}[project.lower()]] == version
-        assert "-cp311-" in wheel
 
 
 @pytest.mark.parametrize("version", sorted(BLENDERS))
@@ -121,7 +122,8 @@ def test_cached_wheels_are_not_downloaded_again(package, tmp_path):
     cache = os.path.join(ROOT, "build", "wheels")
     wheels = build_extension.fetch_wheels(build_extension.host_platform(), pins, cache,
                                           python=str(tmp_path / "no-such-python"))
-    assert len(wheels) == len(pins) and all(os.path.isfile(wheel) for wheel in wheels)
+    expected = sum(len(projects) for projects in build_extension.WHEELS_BY_PYTHON.values())
+    assert len(wheels) == expected and all(os.path.isfile(wheel) for wheel in wheels)
 
 
 def test_staged_manifest_adds_top_level_keys_before_the_first_table():
@@ -159,14 +161,18 @@ def test_installed_extension_enables_works_and_disables_cleanly(report, blender,
         assert enabled["classes"] and enabled["operators"] and enabled["scene_property"]
         assert any(entry.startswith("NODE_MT_category_shader_texture:") for entry in enabled["menus"])
         assert any(entry.startswith("render_pre:") for entry in enabled["handlers"])
-        assert len(enabled["wheels"]) == 2, enabled["wheels"]
+        # the wheels for this Blender's Python: OpenEXR, and OpenImageIO where none is bundled
+        assert len(enabled["wheels"]) == (1 if version == "5.2" else 2), enabled["wheels"]
         assert ok(report, "warnings") == [], "Blender reports extension policy violations"
     with subtests.test("wheels come from the extension, OpenImageIO from Blender where bundled"):
         install, wheels = ok(report, "install"), ok(report, "wheels")
         contents = [name.lower() for name in install["site_packages_content"] or ()]
         assert any(name.startswith("openexr") for name in contents), contents
-        assert any(name.startswith("openimageio") for name in contents), contents
+        if version != "5.2":
+            assert any(name.startswith("openimageio") for name in contents), contents
         for name, origin in wheels["in_site_packages"].items():
+            if version == "5.2" and name == "OpenImageIO":
+                continue  # no wheel for Python 3.13: Blender 5.2 bundles its own
             assert origin and origin.startswith(install["site_packages"]), f"{name} wheel not importable"
         if version == "4.2":  # nothing else provides them: the wheels are what the add-on uses
             assert wheels["OpenEXR"].startswith(install["site_packages"])

@@ -11,10 +11,11 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import exact, kernels, mip, reference, shader, weightmap
+from ewa_texture_filter.core import exact, kernels, mip, probe, reference, shader, weightmap
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
+from conftest import bpy42_python, bpy52_python  # noqa: E402
 import scenes  # noqa: E402
 
 OUTPUTS = ["Color", "footprint_x", "footprint_y", "center", "texels", "level", "fetches"]
@@ -78,13 +79,14 @@ def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
     option must not change the frame, since all fetches stay inside the atlas."""
     atlas, _ = brick_atlas(tmp_path, "repeat")
     source = shader.source()
-    calls = re.findall(r"\btexture\((?:atlas|map),", source)
-    assert len(calls) == source.count('"wrap", "clamp"') == 3  # every fetch says clamp
+    calls = re.findall(r"\btexture\((?:atlas|map|orientation_probe),", source)
+    assert len(calls) == source.count('"wrap", "clamp"') == 4  # every fetch says clamp
     variant = tmp_path / "variant.osl"
     variant.write_text(source.replace('"wrap", "clamp"', f'"wrap", "{option}"'))
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
            "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
-           "shader": {"atlas": atlas, "width": 512, "height": 512, "fold": 2},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "fold": 2,
+                      "orientation_probe": probe.ensure_probe(tmp_path)},
            "outputs": ["Color"]}
     base = render(job, tmp_path / "base")["Color"]
     switched = render(dict(job, shader_file=str(variant)), tmp_path / "switched")["Color"]
@@ -155,22 +157,23 @@ def test_texture_seen_in_a_flat_mirror_matches_the_direct_view(tmp_path):
     assert ((x - y) ** 2).sum() / (x**2).sum() <= 1e-3
 
 
-def test_blender_4_2_renders_what_5_0_renders(tmp_path):
+@pytest.mark.parametrize("version", ["4.2", "5.2"])
+def test_other_blenders_render_what_5_0_renders(tmp_path, version):
     """The same scene built in code renders the same on 4.2 LTS (Script node compiled in
-    C++) and 5.0 (compiled through the bundled oslquery)."""
-    python42 = os.environ.get("EWA_BPY42_PYTHON")
-    if not python42:
-        pytest.skip("EWA_BPY42_PYTHON is not set (`make test` sets it)")
+    C++), 5.0 (compiled through the bundled oslquery) and 5.2 LTS (texture() through
+    Cycles' own image manager, rows counted from the bottom: the orientation probe)."""
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[version]()
     atlas, _ = brick_atlas(tmp_path, "mirror")
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
            "plane": {"size": 4, "uv_tiles": 4, "uv_offset": -1.5},
-           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": 3, "fold": 2},
+           "shader": {"atlas": atlas, "width": 512, "height": 512, "wrap": 3, "fold": 2,
+                      "orientation_probe": probe.ensure_probe(tmp_path)},
            "outputs": ["Color", "level"]}
-    jobs.run(job, tmp_path / "v42", python=python42)
+    jobs.run(job, tmp_path / "other", python=python)
     current = render(job, tmp_path / "v50")
-    old = {name: jobs.image(tmp_path / "v42", name) for name in job["outputs"]}
-    assert old["level"][:, :, 0].max() >= 2
-    assert np.abs(old["Color"] - current["Color"]).max() <= 1e-4
+    other = {name: jobs.image(tmp_path / "other", name) for name in job["outputs"]}
+    assert other["level"][:, :, 0].max() >= 2
+    assert np.abs(other["Color"] - current["Color"]).max() <= 1e-4
 
 
 @pytest.mark.parametrize("scene", ["grazing", "tunnel"])
