@@ -3,19 +3,41 @@
 
 Every command either finishes its output or leaves none (writes are atomic), and
 a failure prints one line to stderr and exits non-zero (2 for bad usage).
+
+``render``, ``bake``, ``info`` and ``demo`` run Blender (the ``bpy`` module, see
+``blender_cli``); ``bpy`` is imported for them only, and before anything imports
+OpenImageIO or OpenEXR (Blender 5.x must expose its own OpenImageIO first, NOTES.md):
+so this module imports only NumPy-level core modules at the top, and ``main``
+starts Blender before it builds the parser.
 """
 
 import argparse
 import ast
 import os
+import re
 import sys
 
-from .core import constants, kernels, weightmap
+from .core import constants, kernels
 from .core.wrap import WRAPS
+
+#: Commands that need Blender; each is run by ``blender_cli``.
+BLENDER_COMMANDS = ("render", "bake", "info", "demo")
+#: Image files ``render -o`` can write, by extension (Blender's format names).
+IMAGE_FORMATS = {".png": "PNG", ".exr": "OPEN_EXR", ".jpg": "JPEG", ".jpeg": "JPEG",
+                 ".tif": "TIFF", ".tiff": "TIFF"}
 
 
 class CliError(Exception):
     """A failure worth one line to the user."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (``error: ...``) and exit status 2."""
+
+    def error(self, message):
+        command = self.prog.split()[-1]
+        where = "" if command == "ewa_texture_filter" else f"{command}: "
+        self.exit(2, f"error: {where}{message} (see --help)\n")
 
 
 def _param(text):
@@ -32,6 +54,8 @@ def _param(text):
 
 
 def _size(text):
+    from .core import weightmap
+
     try:
         value = int(text)
     except ValueError:
@@ -47,7 +71,54 @@ def _output_path(text):
     return text
 
 
+def _counted(minimum, maximum, what):
+    """An argparse type: an integer from ``minimum`` to ``maximum``."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be an integer, got {text!r}") from None
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"{what} must be from {minimum} to {maximum}, "
+                                             f"got {value}")
+        return value
+    return parse
+
+
+def _frames(text):
+    """``A-B`` (inclusive), ``N``, or ``all`` (the scene's frame range) -> (A, B) or "all"."""
+    if text == "all":
+        return text
+    match = re.fullmatch(r"(\d+)(?:-(\d+))?", text.strip())
+    if match is None:
+        raise argparse.ArgumentTypeError(f"frames must be A-B, N or all, got {text!r}")
+    first = int(match.group(1))
+    last = int(match.group(2)) if match.group(2) is not None else first
+    if last < first:
+        raise argparse.ArgumentTypeError(f"frames {text!r}: the last frame is before the first")
+    return first, last
+
+
+def _render_output(text):
+    """``-o`` of ``render``: a file, a file pattern with ``#`` or a folder (see --help)."""
+    text = _output_path(text)
+    extension = os.path.splitext(text.rstrip("/" + os.sep))[1].lower()
+    if text.endswith(("/", os.sep)) or os.path.isdir(text):
+        if "#" in text:
+            raise argparse.ArgumentTypeError(f"{text}: '#' belongs in a file name, not a folder")
+        return text
+    if extension and extension not in IMAGE_FORMATS:
+        raise argparse.ArgumentTypeError(
+            f"{text}: unknown image extension {extension!r} (use one of "
+            f"{', '.join(sorted(IMAGE_FORMATS))}, or a folder)")
+    if "#" in os.path.dirname(text):
+        raise argparse.ArgumentTypeError(f"{text}: '#' belongs in the file name, not a folder")
+    return text
+
+
 def _bake_weights(args):
+    from .core import weightmap
+
     kernel = kernels.make(args.kernel, **dict(args.param))
     table = weightmap.bake(kernel, args.layout, args.size, indexing=args.indexing)
     meta = weightmap.save(table, args.output)
@@ -69,9 +140,10 @@ def _bake_mip(args):
           f"{meta['wrap']}, from {meta['colorspace']}")
 
 
-def _demo(args):
-    from . import demo
-    demo.run(args.output, image_size=args.resolution)
+def _blender_command(args):
+    from . import blender_cli
+
+    blender_cli.run(args)
 
 
 def _gen_osl_header(args):
@@ -94,10 +166,99 @@ def _gen_osl_header(args):
     print(f"wrote {args.output}")
 
 
+def _bench(args):
+    from . import bench
+
+    bench.run(args.mode, args.output, work=args.work, report_only=args.report_only,
+              log=lambda line: print(line, file=sys.stderr, flush=True))
+
+
+RENDER_OUTPUT_HELP = """\
+where the frames go. A file (frame.png) takes one frame; put '#' in its name for
+the frame number, zero-padded to as many digits as there are '#' (out/f_####.exr),
+to render several. The extension picks the format: .png (8-bit), .exr (32-bit
+float), .jpg, .tif. A folder (an existing one, or a path ending in '/' or without
+an extension) gets SCENE_####.EXT in the scene's own output format (PNG if that is
+a movie format). Each frame is written to a temporary file and renamed, so an
+interrupted render leaves no half-written frame; folders are made when the first
+frame is written."""
+
+
+def _add_scene_arguments(command, convert_help):
+    command.add_argument("scene", metavar="SCENE.blend", help="the .blend file")
+    command.add_argument("--convert", action="store_true", help=convert_help)
+    command.add_argument("--preset", metavar="NAME",
+                         help="apply this EWA preset (shipped or the user's) first")
+    command.add_argument("-v", "--verbose", action="store_true",
+                         help="show Blender's own messages")
+
+
+def _add_blender_commands(commands):
+    render = commands.add_parser(
+        "render", help="render a .blend in the background (never saves it)",
+        description="Render SCENE.blend with Cycles in the background: optionally convert "
+                    "its Image Texture nodes to EWA nodes, bake what the EWA nodes need "
+                    "(cached files are reused), then render each frame. The .blend itself "
+                    "is never saved.")
+    _add_scene_arguments(render, "replace every flat Image Texture node by an EWA node "
+                                 "first (in memory only)")
+    render.add_argument("--samples", type=_counted(1, 1 << 24, "samples"), metavar="N",
+                        help="samples per pixel (default: the scene's)")
+    render.add_argument("--frames", type=_frames, metavar="A-B",
+                        help="frames A to B inclusive, N, or 'all' for the scene's range "
+                             "(default: the scene's current frame)")
+    render.add_argument("-o", "--output", type=_render_output, required=True, metavar="OUT",
+                        help=RENDER_OUTPUT_HELP)
+
+    bake = commands.add_parser(
+        "bake", help="bake the mip atlases and weight maps a .blend's EWA nodes need",
+        description="Bake what the EWA nodes of SCENE.blend need into its bake folder "
+                    "(//ewa_textures beside the .blend); unchanged textures are found in "
+                    "the cache. The baked files are found again from the EWA nodes' "
+                    "settings, so the .blend needs saving only when the bake (or "
+                    "--convert, --preset) changed those: without --save the command says "
+                    "whether it would.")
+    _add_scene_arguments(bake, "replace every flat Image Texture node by an EWA node first")
+    bake.add_argument("--save", action="store_true",
+                      help="save the .blend if its EWA nodes changed (Blender keeps the "
+                           "previous version as SCENE.blend1)")
+
+    info = commands.add_parser(
+        "info", help="what a bake of a .blend would bake, and what is already cached",
+        description="List the EWA nodes of SCENE.blend, the textures a bake would bake "
+                    "and which of them are cached, the Image Texture nodes --convert "
+                    "would convert, and the EWA settings. Changes nothing.")
+    _add_scene_arguments(info, "show the scene as `render --convert` would see it")
+    info.add_argument("--json", action="store_true", help="print JSON, for scripts")
+
+    demo = commands.add_parser(
+        "demo", help="render the embedded scene with Blender's filtering and with EWA, "
+                     "against the exact reference",
+        description="The README's main job: BENCHMARK's grazing plane with scikit-image's "
+                    "brick photograph, rendered by Cycles with the Image Texture node "
+                    "(SVM, and OSL = OpenImageIO's filter) and with the EWA node (after "
+                    "convert and bake), compared per band with the exact Gaussian-pixel "
+                    "integral; writes the pictures, a side-by-side picture, demo.blend and "
+                    "the error table.")
+    demo.add_argument("-o", "--output", type=_output_path, default="out/demo", metavar="DIR")
+    demo.add_argument("--resolution", type=_counted(16, 4096, "resolution"), default=256,
+                      metavar="PIXELS", help="square image size (default 256)")
+    demo.add_argument("--update-docs", action="store_true",
+                      help="also copy the side-by-side picture to docs/images/demo.png of "
+                           "this checkout")
+    demo.add_argument("-v", "--verbose", action="store_true",
+                      help="show Blender's own messages")
+    for command in (render, bake, info, demo):
+        command.set_defaults(run=_blender_command)
+
+
 def parser():
-    top = argparse.ArgumentParser(prog="python -m ewa_texture_filter",
+    from .core import weightmap
+
+    top = Parser(prog="python -m ewa_texture_filter",
                                   description="EWA Texture Filter tools")
     commands = top.add_subparsers(dest="command", required=True)
+    _add_blender_commands(commands)
 
     bake = commands.add_parser("bake-weights", help="bake a kernel into a weight-map EXR")
     bake.add_argument("--kernel", default="gaussian", choices=sorted(kernels.KERNELS))
@@ -118,26 +279,54 @@ def parser():
     mip.add_argument("-o", "--output", type=_output_path, required=True, metavar="FILE.exr")
     mip.set_defaults(run=_bake_mip)
 
-    demo = commands.add_parser("demo", help="bake the default maps and compare filters "
-                                            "on the embedded scene and texture")
-    demo.add_argument("-o", "--output", type=_output_path, default="out/demo", metavar="DIR")
-    demo.add_argument("--resolution", type=int, default=256, metavar="PIXELS")
-    demo.set_defaults(run=_demo)
-
     header = commands.add_parser("gen-osl-header", help="write osl/ewa_constants.h from "
                                                         "the shared constants")
     header.add_argument("-o", "--output", type=_output_path,
                         default=os.path.join("osl", "ewa_constants.h"))
     header.add_argument("--check", action="store_true", help="only check it is up to date")
     header.set_defaults(run=_gen_osl_header)
+
+    bench = commands.add_parser(
+        "bench", help="benchmark every method against the exact reference (docs/benchmarks.md)",
+        description="BENCHMARK.md's tests 1-4, temporal stability and numerical stress for "
+                    "Blender's Image Texture node and the EWA shader (every preset and weight "
+                    "source), rendered by Cycles in Blender subprocesses; writes "
+                    "DIR/benchmarks.md and DIR/images/bench-*.png. Exits non-zero when the "
+                    "accuracy ordering the report claims no longer holds.")
+    size = bench.add_mutually_exclusive_group()
+    size.add_argument("--quick", dest="mode", action="store_const", const="quick",
+                      help="tiny renders, a few minutes (CI; the default)")
+    size.add_argument("--full", dest="mode", action="store_const", const="full",
+                      help="the sizes of docs/benchmarks.md (about half an hour)")
+    bench.add_argument("-o", "--output", type=_output_path, default="out/bench", metavar="DIR",
+                       help="where benchmarks.md and images/ go (default out/bench)")
+    bench.add_argument("--work", metavar="DIR",
+                       help="keep renders, exact references and results.json here and reuse "
+                            "them (default: a temporary folder)")
+    bench.add_argument("--report-only", action="store_true",
+                       help="rewrite the report from --work's results.json, measuring nothing")
+    bench.set_defaults(run=_bench, mode="quick")
     return top
 
 
+def _command_name(argv):
+    """The sub-command in ``argv`` (the first word that is not an option), or None."""
+    return next((word for word in argv if not word.startswith("-")), None)
+
+
 def main(argv=None):
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
+        if _command_name(argv) in BLENDER_COMMANDS:
+            from . import blender_cli
+
+            blender_cli.start()  # bpy first: it must expose its OpenImageIO (NOTES.md)
+        args = parser().parse_args(argv)
         args.run(args)
     except (CliError, ValueError, OSError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
     return 0
