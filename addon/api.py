@@ -117,6 +117,8 @@ def bake_scene(scene, progress=None, report=print):
         name, message = result.failed[0]
         more = f" (and {len(result.failed) - 1} more)" if len(result.failed) > 1 else ""
         raise EWAError(f"cannot bake {name}: {message}{more}")
+    for note in result.notes:
+        _say(report, note)
     _say(report, f"baked {len(result.baked)}, cached {len(result.cached)} file(s) in {result.folder}")
     return result
 

@@ -13,7 +13,7 @@ import tempfile
 import bpy
 
 from . import nodes, preferences, properties, scan
-from .core import cache, constants, presets, probe
+from .core import cache, constants, exr, presets, probe
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -34,6 +34,7 @@ class BakeReport:
     baked: list = dataclasses.field(default_factory=list)  #: asset paths written now
     cached: list = dataclasses.field(default_factory=list)  #: asset paths already there
     failed: list = dataclasses.field(default_factory=list)  #: (image name, message)
+    notes: list = dataclasses.field(default_factory=list)  #: what the user should know
     folder: str = ""
 
 
@@ -143,6 +144,12 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     for (source, space, alpha, wrap), members in jobs.items():
         name = os.path.basename(source)
         yield done, total, name
+        if not os.path.isfile(source) and all(_baked_atlas(group) for group in members):
+            # a render-farm node given the .blend and its baked folder, not the sources
+            report.cached.extend(sorted({_baked_atlas(group) for group in members}))
+            report.notes.append(f"{name}: source missing, using the atlas baked before")
+            done += 1
+            continue
         try:
             asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
                                        ocio_config=config, progress=texture_progress)
@@ -177,6 +184,19 @@ def bake_scene(scene, context=None, progress=None):
         current.update(done=done, total=total, name=name)
         texture_progress(0.0)
     return report
+
+
+def _baked_atlas(group):
+    """The absolute path of the complete atlas the group reads, or None."""
+    atlas = nodes.input_values(group, ("atlas",))["atlas"]
+    path = os.path.normpath(bpy.path.abspath(atlas)) if atlas else ""
+    if not path or not os.path.isfile(path):
+        return None
+    try:
+        exr.read_meta(path)
+    except exr.ExrError:
+        return None
+    return path
 
 
 def missing_assets(scene):

@@ -155,3 +155,10 @@ def test_sidebar_panel_and_add_menu_draw(tmp_path):
     assert "ewa_extension_mode" in props
     assert props.count("map_kernel") == 1  # weight-map fields only when weights come from a map
     assert result["in_menu"]
+
+
+def test_a_bake_without_the_source_files_keeps_the_baked_atlases(tmp_path):
+    result = run_case("source_gone", {"materials": gallery(tmp_path)[:2]}, tmp_path)
+    assert len(result["first"]) == 2
+    assert result["second_baked"] == [] and sorted(result["second_cached"]) == sorted(result["first"])
+    assert sum("source missing" in note for note in result["notes"]) == 2

@@ -252,6 +252,20 @@ def case_missing(args):
     return result
 
 
+def case_source_gone(args):
+    """Baked, then the texture files vanish (a farm node given only the .blend and its
+    ewa_textures folder): the next bake keeps the baked atlases."""
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    first = api.bake_scene(scene, report=None)
+    for spec in args["materials"]:
+        os.remove(spec["image_path"])
+    notes = []
+    second = api.bake_scene(scene, report=notes.append)
+    return {"first": first.baked, "second_baked": second.baked, "second_cached": second.cached,
+            "notes": notes}
+
+
 def case_overhead(args):
     """Render a scene without EWA nodes with the add-on registered or not (the test
     decides by ``register``); returns the render seconds, three times."""
