@@ -2,11 +2,12 @@
 """The add-on's own costs, as issue 4 states them:
 
 1. render time of a scene without EWA nodes with the add-on registered and not
-   (the render_pre handler must cost nothing measurable), median of 3 renders each;
+   (the render_pre handler must cost nothing measurable), median of 3 renders each,
+   twice over in alternation to show the noise;
 2. a first bake of a scene's textures, a second unchanged bake (target: at most 5 %
    of the first), and a bake after one image changed (re-bakes exactly that one).
 
-    python scripts/bench_addon.py [--textures 4] [--size 2048]
+    python scripts/bench_addon.py [--textures 4] [--size 2048] [--samples 256]
 """
 
 import argparse
@@ -23,18 +24,26 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--textures", type=int, default=4)
     parser.add_argument("--size", type=int, default=2048, help="texture side in pixels")
+    parser.add_argument("--samples", type=int, default=256, help="samples of the overhead renders")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         textures = [write_png(os.path.join(folder, f"tex{k}.png"), k, (args.size, args.size))
                     for k in range(args.textures)]
         materials = [{"image_path": path} for path in textures]
-        print("| scene without EWA nodes, 4 quads, 1 spp | median render s (3) |")
-        print("|---|---|")
-        for registered in (False, True):
+        print(f"| scene without EWA nodes, {args.textures} quads, {args.samples} spp "
+              "| median render s (3) | min | max |")
+        print("|---|---|---|---|")
+        handler_us = float("nan")
+        for registered in (False, True, False, True):
             result = run_case("overhead", {"materials": materials, "out": folder,
-                                           "register": registered}, folder)
+                                           "register": registered, "samples": args.samples},
+                              folder)
             label = "add-on registered" if registered else "add-on not registered"
-            print(f"| {label} | {statistics.median(result['seconds']):.3f} |")
+            seconds = result["seconds"]
+            print(f"| {label} | {statistics.median(seconds):.3f} | {min(seconds):.3f} "
+                  f"| {max(seconds):.3f} |")
+            handler_us = result.get("handler_us", handler_us)
+        print(f"\nThe render_pre handler alone, in that scene: {handler_us:.1f} us per render.")
         replacement = write_png(os.path.join(folder, "replacement.png"), 99, (args.size, args.size))
         result = run_case("bake_twice", {"materials": materials, "replacement": replacement},
                           folder)

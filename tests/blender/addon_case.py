@@ -275,7 +275,14 @@ def case_overhead(args):
         out = material.node_tree.nodes.new("ShaderNodeOutputMaterial")
         emission = material.node_tree.nodes.new("ShaderNodeEmission")
         material.node_tree.links.new(emission.outputs[0], out.inputs[0])
-    return {"seconds": [render_to(scene, f"{args['out']}/plain{k}.exr") for k in range(3)]}
+    result = {"seconds": [render_to(scene, f"{args['out']}/plain{k}.exr") for k in range(3)]}
+    if args.get("register", True):  # the handler's own cost, alone
+        handler = importlib.import_module(".handlers", ewa_texture_filter.__name__).ensure_assets
+        start = time.perf_counter()
+        for _ in range(1000):
+            handler(scene)
+        result["handler_us"] = (time.perf_counter() - start) * 1000.0
+    return result
 
 
 def case_operators(args):
