@@ -134,7 +134,9 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     total = len(jobs) + (spec is not None)
     done = 0
     inputs = dict(inputs, orientation_probe=_shader_path(probe.ensure_probe(folder), shown_folder,
-                                                         folder))
+                                                         folder),
+                  projective_camera=int(scene.camera is None or scene.camera.type != "CAMERA"
+                                        or scene.camera.data.type != "PANO"))
     if spec is not None:
         yield done, total, "weight map"
         asset = cache.ensure_weight_map(folder, spec)

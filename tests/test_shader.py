@@ -106,6 +106,31 @@ STRESS = {
 }
 
 
+@pytest.mark.parametrize("panorama", ["EQUIRECTANGULAR", "FISHEYE_EQUISOLID"])
+def test_panoramic_cameras_take_the_ray_cone_and_beat_the_image_node(tmp_path, panorama):
+    """The raster transform does not describe a panoramic camera: with projective_camera
+    off (the add-on sets it from the scene camera) camera rays take the ray cone."""
+    source = scenes.linear_exr(str(tmp_path), "brick")
+    atlas = str(tmp_path / "brick-mip.exr")
+    mip.bake_mip(source, atlas, "repeat", dtype="float")
+    base = {"resolution": 64, "plane": {"size": 20, "uv_tiles": 8},
+            "camera": {"location": [0, -3, 1.0], "rotation_deg": [75, 0, 0], "type": "PANO",
+                       "panorama": panorama}}
+    ewa = render(dict(base, shader={"atlas": atlas, "width": 512, "height": 512,
+                                    "projective_camera": 0}, outputs=["Color", "anisotropy"]),
+                 tmp_path / "ewa")
+    node = render(dict(base, material={"kind": "image", "image": source, "interpolation": "Linear",
+                                       "osl": True}, outputs=["Color"]), tmp_path / "node")
+    truth = render(dict(base, material={"kind": "image", "image": source,
+                                        "interpolation": "Closest"}, outputs=["Color"],
+                        samples=512, filter_width=2.0), tmp_path / "truth")
+    mask = truth["Color"][:, :, 0] > 0
+    errors = {name: ((image["Color"][:, :, 0] - truth["Color"][:, :, 0])[mask] ** 2).sum()
+              / (truth["Color"][:, :, 0][mask] ** 2).sum() for name, image in (("ewa", ewa), ("node", node))}
+    assert np.isfinite(ewa["Color"]).all() and ewa["anisotropy"][:, :, 0].max() > 4
+    assert errors["ewa"] < 0.75 * errors["node"], errors
+
+
 @pytest.mark.parametrize("case", sorted(STRESS))
 def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
     png = str(tmp_path / "lifted.png")

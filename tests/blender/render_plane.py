@@ -3,7 +3,7 @@
 
 Run as ``python render_plane.py JOB.json`` in its own process (one Blender per
 process). The scene is built in code, so it reads the same on Blender 4.2 and 5.x.
-JOB keys: resolution; camera {location, rotation_deg, type, ortho_scale}; plane {size,
+JOB keys: resolution; camera {location, rotation_deg, type, ortho_scale, panorama}; plane {size,
 uv_tiles, uv_offset}; tunnel {radius, length, segments, tiles_u, tiles_v}; mirror
 {height}; material {kind: ewa | image | osl_texture | constant, image, interpolation,
 osl, extension}; shader {atlas, width, height, ...EWA inputs}; shader_file (the EWA
@@ -100,6 +100,9 @@ def build(job):
     cam.location = camera_job.get("location", (0.0, 0.0, 3.0))
     cam.rotation_euler = [math.radians(a) for a in camera_job.get("rotation_deg", (0, 0, 0))]
     cam.data.type = camera_job.get("type", "PERSP")
+    if "panorama" in camera_job:  # 4.x keeps the panorama type in Cycles' camera settings
+        owner = cam.data if hasattr(cam.data, "panorama_type") else cam.data.cycles
+        owner.panorama_type = camera_job["panorama"]
     cam.data.ortho_scale = camera_job.get("ortho_scale", 6.0)
 
     mat = bpy.data.materials.new("material")
