@@ -89,8 +89,10 @@ def read_exr(path):
 
 
 def test_converted_multi_material_scene_renders_without_pink_or_black(tmp_path, blender):
-    materials = gallery(tmp_path)[:4]
-    run_case("render", {"materials": materials, "out": str(tmp_path), "samples": 4}, tmp_path,
+    materials = gallery(tmp_path)[:4] + [{
+        "image_path": write_png(tmp_path / "base.png", 7),
+        "roughness_path": write_png(tmp_path / "rough.png", 8)}]
+    run_case("render", {"materials": materials, "out": str(tmp_path), "samples": 16}, tmp_path,
              **blender)
     image, ewa = read_exr(tmp_path / "image.exr"), read_exr(tmp_path / "ewa.exr")
     assert np.isfinite(ewa).all()

@@ -43,8 +43,9 @@ def new_material(name):
 
 def image_material(name, image_path, extension="REPEAT", interpolation="Linear",
                    alpha_linked=False, mapping=False, projection="FLAT", nested=False,
-                   framed=False):
-    """An emission material fed by one Image Texture node, in the many ways files have them."""
+                   framed=False, roughness_path=None):
+    """An emission material fed by one Image Texture node, in the many ways files have them;
+    with ``roughness_path`` a lit Principled BSDF whose roughness is a Non-Color texture."""
     material = new_material(name)
     tree = material.node_tree
     out = tree.nodes.new("ShaderNodeOutputMaterial")
@@ -86,6 +87,15 @@ def image_material(name, image_path, extension="REPEAT", interpolation="Linear",
     if framed:
         frame = host.nodes.new("NodeFrame")
         image_node.parent = frame
+    if roughness_path:
+        bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
+        tree.links.new(emission.inputs["Color"].links[0].from_socket, bsdf.inputs["Base Color"])
+        rough = tree.nodes.new("ShaderNodeTexImage")
+        rough.image = bpy.data.images.load(roughness_path, check_existing=True)
+        rough.image.colorspace_settings.name = "Non-Color"
+        tree.links.new(rough.outputs["Color"], bsdf.inputs["Roughness"])
+        tree.links.new(bsdf.outputs[0], out.inputs[0])
+        tree.nodes.remove(emission)
     return material
 
 
@@ -117,6 +127,11 @@ def gallery(args):
     cam.data.type = "ORTHO"
     cam.data.ortho_scale = 2.0 * len(args["materials"])
     cam.location = (len(args["materials"]) - 1.0, 0.0, 5.0)
+    world = bpy.data.worlds.new("sky")  # lights the Principled materials evenly
+    if world.node_tree is None:
+        world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
+    scene.world = world
     for k, spec in enumerate(args["materials"]):
         quad(f"quad{k}", 2.0 * k, image_material(f"mat{k}", **spec))
     # saved in the test's folder, so baked files go to its own //ewa_textures
