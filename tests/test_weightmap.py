@@ -2,6 +2,7 @@
 """Weight maps: baking, lookups, the layout rules, and refusing bad files."""
 
 import json
+import os
 
 import numpy as np
 import OpenEXR
@@ -128,3 +129,12 @@ def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         weightmap.save(weightmap.bake(GAUSS, "1d", 64), tmp_path / "w.exr")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_written_files_are_readable_by_others_as_the_umask_allows(tmp_path):
+    """Baked files are shared (a render farm's nodes read them): not mkstemp's 0600."""
+    path = tmp_path / "shared.exr"
+    weightmap.save(weightmap.bake(kernels.gaussian(), "1d", 16), path)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask

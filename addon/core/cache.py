@@ -17,6 +17,7 @@ a lock file left behind never blocks anyone.
 """
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -44,8 +45,6 @@ LOCK_TIMEOUT_SECONDS = 1800.0
 LOCK_POLL_SECONDS = 0.05
 #: Metadata entry holding the key.
 KEY_FIELD = "cache_key"
-#: Kinds of file this module writes.
-KINDS = (mip.KIND, weightmap.KIND)
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
 _LOCK_SUFFIX = ".lock"
@@ -189,9 +188,12 @@ def ensure_weight_map(folder, spec, progress=None):
     name = f"weights-{kernel.name}-{layout}{'-' + indexing if indexing else ''}-{size}"
 
     def bake(target):
-        (progress or (lambda fraction: None))(0.0)
-        table = weightmap.bake(kernel, layout, size, indexing)
-        return weightmap.save(table, target, extra_meta={KEY_FIELD: key})
+        report = progress or (lambda fraction: None)
+        report(0.0)
+        meta = weightmap.save(weightmap.bake(kernel, layout, size, indexing), target,
+                              extra_meta={KEY_FIELD: key})
+        report(1.0)
+        return meta
 
     return _ensure(folder, _asset_name(name, key), weightmap.KIND, key, bake, progress, started)
 
@@ -241,6 +243,11 @@ def _lock_path(target):
     return os.path.join(os.path.dirname(target), f".{os.path.basename(target)}{_LOCK_SUFFIX}")
 
 
+#: What a file system without locks answers; there the lock is skipped (atomic writes
+#: still keep every file whole; two processes may then both bake the same asset).
+_NO_LOCKS = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS}
+
+
 def _try_lock(handle):
     """Take the OS lock on an open file without waiting; True when taken."""
     try:
@@ -253,16 +260,19 @@ def _try_lock(handle):
     except OSError as error:
         if fcntl is None:  # msvcrt reports a held lock as a plain OSError (EDEADLOCK)
             return False
+        if error.errno in _NO_LOCKS:
+            return True
         raise
     return True
 
 
 def _unlock(handle):
-    if fcntl is not None:
-        fcntl.flock(handle, fcntl.LOCK_UN)
-    else:
-        os.lseek(handle, 0, os.SEEK_SET)  # msvcrt locks bytes from the current position
-        msvcrt.locking(handle, msvcrt.LK_UNLCK, 1)
+    with contextlib.suppress(OSError):  # a file system without locks has none to drop
+        if fcntl is not None:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+        else:
+            os.lseek(handle, 0, os.SEEK_SET)  # msvcrt locks bytes from the current position
+            msvcrt.locking(handle, msvcrt.LK_UNLCK, 1)
 
 
 def _open_lock(lock_path):
@@ -348,19 +358,20 @@ def list_assets(folder):
 
 
 def clean(folder, keep=()):
-    """Remove this project's files from ``folder`` except ``keep`` (paths, absolute or
+    """Remove the cache's files from ``folder`` except ``keep`` (paths, absolute or
     relative to the folder, or Assets); returns the paths removed.
 
-    Only files identified as ours are touched: EXRs whose ``ewa:meta`` says so, and
-    the lock and temporary files of a bake no process is running. Anything else in the
-    folder stays.
+    Only files the cache wrote are touched: EXRs whose ``ewa:meta`` holds a cache key,
+    and the lock and temporary files of a bake no process is running. Anything else in
+    the folder stays, this project's other files (a hand-made ``bake-mip``, the
+    orientation probe) too.
     """
     folder = os.path.abspath(os.fspath(folder))
     kept = {os.path.normcase(os.path.abspath(os.path.join(
         folder, os.fspath(item.path if isinstance(item, Asset) else item)))) for item in keep}
     removed = []
     for asset in list_assets(folder):
-        if os.path.normcase(asset["path"]) not in kept:
+        if asset["key"] is not None and os.path.normcase(asset["path"]) not in kept:
             _remove(asset["path"])
             removed.append(asset["path"])
     if os.path.isdir(folder):

@@ -71,12 +71,21 @@ def write(path, pixels, meta, compression="zip"):
     os.close(handle)
     try:
         OpenEXR.File(header, channels).write(temporary)
+        # mkstemp makes the file private (0600); baked files are shared (render farms)
+        os.chmod(temporary, 0o666 & ~_umask())
         os.replace(temporary, path)
     except BaseException:
         if os.path.exists(temporary):
             os.unlink(temporary)
         raise
     return full_meta
+
+
+def _umask():
+    """The process's umask (only readable by setting it)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def temporary_prefix(path):
@@ -118,7 +127,7 @@ def read(path, kind=None):
 
 #: Magic number and version flags of the EXR format (openexr.com, "OpenEXR File Layout").
 _MAGIC = b"\x76\x2f\x31\x01"
-_FLAG_TILED, _FLAG_LONG_NAMES, _FLAG_DEEP, _FLAG_MULTIPART = 0x200, 0x400, 0x800, 0x1000
+_FLAG_TILED, _FLAG_DEEP, _FLAG_MULTIPART = 0x200, 0x800, 0x1000
 #: Scanlines per chunk of each compression code: NONE, RLE, ZIPS, ZIP, PIZ, PXR24, B44,
 #: B44A, DWAA, DWAB.
 _LINES_PER_CHUNK = (1, 1, 1, 16, 32, 16, 32, 32, 32, 256)

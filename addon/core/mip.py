@@ -44,9 +44,6 @@ _ALIASES = {
     "raw": "Raw",
 }
 _FLOAT_TYPES = (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
-#: Largest texture side accepted: beyond it a header is more likely corrupt than real
-#: (the atlas of a 65536^2 RGB texture is already 77 GB).
-MAX_TEXTURE_SIZE = 65536
 #: Bytes of float32 pixels read, converted and reduced at a time (see ``strip_rows``).
 STRIP_BYTES = 16 << 20
 
@@ -144,9 +141,6 @@ class _SourceImage:
         self.width, self.height = spec.width, spec.height
         if spec.deep or spec.depth > 1:
             raise TextureError(f"{path}: deep or volume images are not textures")
-        if max(self.width, self.height) > MAX_TEXTURE_SIZE:
-            raise TextureError(f"{path}: {self.width} x {self.height} texels; textures may be "
-                               f"at most {MAX_TEXTURE_SIZE} on a side")
         channels = spec.nchannels
         if channels < 1 or channels > 4:
             raise TextureError(f"{path}: {channels} channels; textures need 1 to 4")
@@ -176,21 +170,61 @@ class _SourceImage:
         self._conversion = None
         if not is_data and not config.equivalent(source, target):
             self._conversion = (source, target, os.fspath(ocio_config) if ocio_config else "")
+        self._table = self._code_table()
+
+    def _code_table(self):
+        """The converted value of every code of an 8/16-bit file, per channel, when the
+        conversion treats each channel on its own; None otherwise.
+
+        Looking codes up gives the very floats the conversion would (the table is that
+        conversion, applied to OIIO's own float of each code), at a small part of its
+        cost: OIIO converts 1-channel images pixel by pixel, a 16384^2 grey map in about
+        a minute. Channel independence is checked on probes that pair every code with
+        other codes in the other channels; a conversion mixing channels (another gamut)
+        or un-premultiplying by alpha fails it and is applied to the pixels instead.
+        """
+        basetype = self._spec.format.basetype
+        if (self._conversion is None or self.alpha == "premultiplied"
+                or basetype not in (oiio.UINT8, oiio.UINT16)):
+            return None
+        count = 256 if basetype == oiio.UINT8 else 65536
+        codes = np.arange(count)
+        channels = range(self.channels)
+        probes = [np.stack([codes] * self.channels, axis=1)]
+        probes += [np.stack([np.roll(codes, shift * k) for k in channels], axis=1)
+                   for shift in (1, count // 3 + 7)]
+
+        def convert(probe):
+            buf = oiio.ImageBuf(oiio.ImageSpec(count, 1, self.channels, basetype))
+            stored = probe.astype(np.uint8 if count == 256 else np.uint16)
+            buf.set_pixels(oiio.ROI.All, stored[None])
+            return self._convert(buf.get_pixels(oiio.FLOAT).reshape(1, count, self.channels))[0]
+
+        table = convert(probes[0])
+        for probe in probes[1:]:
+            if not np.array_equal(convert(probe), table[probe, list(channels)]):
+                return None
+        return np.ascontiguousarray(table.T)
 
     def strips(self):
         """Yield (first row, float32 rows x W x C) over the whole image, top first."""
         spec, step = self._spec, strip_rows(self.width, max(self.channels, self.source_channels))
+        native = self._table is not None
         for y0 in range(0, self.height, step):
             y1 = min(y0 + step, self.height)
             rows = self._input.read_scanlines(0, 0, spec.y + y0, spec.y + y1, spec.z, 0,
-                                              self.source_channels, oiio.FLOAT)
+                                              self.source_channels,
+                                              spec.format if native else oiio.FLOAT)
             if rows is None or self._input.has_error:
                 message = _one_line(self._input.geterror()) or "unknown error"
                 raise TextureError(f"{self.path}: cannot read image ({message})")
             rows = rows.reshape(y1 - y0, self.width, self.source_channels)
             if self._select is not None:
                 rows = rows[:, :, self._select]
-            if self._conversion is not None:
+            if native:
+                rows = np.stack([self._table[k][rows[:, :, k]] for k in range(self.channels)],
+                                axis=-1)
+            elif self._conversion is not None:
                 rows = self._convert(rows)
             if self.channels == 4 and self.alpha == "straight":
                 rows[:, :, :3] *= rows[:, :, 3:4]
@@ -200,7 +234,7 @@ class _SourceImage:
         """Colour-convert one strip with OCIO inside OIIO (a fresh buffer carries no
         unassociated flag, so "premultiplied" input is un-premultiplied around it)."""
         source, target, config = self._conversion
-        buf = oiio.ImageBuf(oiio.ImageSpec(self.width, rows.shape[0], self.channels, oiio.FLOAT))
+        buf = oiio.ImageBuf(oiio.ImageSpec(rows.shape[1], rows.shape[0], self.channels, oiio.FLOAT))
         buf.set_pixels(oiio.ROI.All, np.ascontiguousarray(rows))
         if not oiio.ImageBufAlgo.colorconvert(buf, buf, source, target,
                                               unpremult=self.alpha == "premultiplied",
@@ -519,8 +553,12 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
         if clash:
             raise ValueError(f"extra metadata may not override {', '.join(clash)}")
         meta.update(extra_meta or {})
-        atlas = np.zeros((layout.height, layout.width, source.channels),
-                         dtype=np.float16 if dtype == "half" else np.float32)
+        shape = (layout.height, layout.width, source.channels)
+        try:
+            atlas = np.zeros(shape, dtype=np.float16 if dtype == "half" else np.float32)
+        except MemoryError:
+            raise TextureError(f"{source.path}: its {layout.width} x {layout.height} atlas needs "
+                               f"more memory than this machine has") from None
         builder = _LevelBuilder(source.width, source.height, source.channels)
         x, y, width, height = layout.rects[0]
         for first_row, rows in source.strips():

@@ -123,10 +123,19 @@ def _fold_blocks(owner, col, row, weight, level, pyramid, wrap):
     bx, by = np.floor_divide(col, 2), np.floor_divide(row, 2)
     if owner.size == 0:
         return owner, weight, np.zeros((0, pyramid.channels))
-    bx0, by0 = bx.min(), by.min()
-    nbx, nby = int(bx.max() - bx0) + 1, int(by.max() - by0) + 1
-    keys, inverse = np.unique((owner * nby + (by - by0)) * nbx + (bx - bx0), return_inverse=True)
-    blocks = np.stack([keys // (nbx * nby), keys % nbx + bx0, (keys // nbx) % nby + by0], axis=1)
+    # block keys relative to each lookup's own first block: one footprint spans at most
+    # the budget, while lookups of one chunk may lie ~1e9 texels apart (int64 overflow)
+    owners, slot = np.unique(owner, return_inverse=True)
+    bx0 = np.full(owners.size, np.iinfo(np.int64).max)
+    by0 = bx0.copy()
+    np.minimum.at(bx0, slot, bx)
+    np.minimum.at(by0, slot, by)
+    rbx, rby = bx - bx0[slot], by - by0[slot]
+    nbx, nby = int(rbx.max()) + 1, int(rby.max()) + 1
+    keys, inverse = np.unique((slot * nby + rby) * nbx + rbx, return_inverse=True)
+    key_slot = keys // (nbx * nby)
+    blocks = np.stack([owners[key_slot], keys % nbx + bx0[key_slot],
+                       (keys // nbx) % nby + by0[key_slot]], axis=1)
     total = np.bincount(inverse, weights=weight)
     keep = total > 0.0
     safe = np.where(keep, total, 1.0)
