@@ -97,6 +97,8 @@ def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
 STRESS = {
     "uv scale 1e-6": {"plane": {"size": 4, "uv_tiles": 1e-6}},
     "uv scale 1e6": {"plane": {"size": 4, "uv_tiles": 1e6}},
+    "uv scale 1e9": {"plane": {"size": 4, "uv_tiles": 1e9}},  # texel indices beyond int range
+    "uv offset 1e7": {"plane": {"size": 4, "uv_tiles": 4, "uv_offset": 1e7}},
     "plane at 89.9 degrees": {"camera": {"location": [0, -2.0, 0.004], "rotation_deg": [89.9, 0, 0]}},
     "mirrored uvs": {"plane": {"size": 4, "uv_tiles": -4}},
     "zero-area uv faces": {"plane": {"size": 4, "uv_tiles": 0.0, "uv_offset": 0.3}},
@@ -159,7 +161,7 @@ def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
     assert color[covered].min() >= low - 1e-4 and color[covered].max() <= high + 1e-4
     if case == "bake pass":  # baked texels follow the texture, not one flat value
         assert color[:, :, 0].std() > 0.01
-    if case == "uv scale 1e6":  # the footprint covers the texture many times over
+    if case in ("uv scale 1e6", "uv scale 1e9"):  # the footprint covers the texture many times
         assert color[covered][:, 0] == pytest.approx(levels[0].mean(), abs=1e-4)
 
 
