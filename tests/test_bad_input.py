@@ -366,3 +366,21 @@ def test_a_16384_texture_bakes_correctly_within_a_memory_bound(tmp_path):
     finally:
         image.close()
     os.unlink(result["path"])
+
+
+def test_values_the_atlas_cannot_hold_are_clamped_and_counted(tmp_path):
+    """A float texture with NaN, inf and values beyond half range bakes a finite atlas
+    (one bad texel would poison every footprint touching it) and says how many."""
+    pixels = np.full((8, 8, 3), 0.5, dtype=np.float32)
+    pixels[0, 0] = np.nan
+    pixels[1, 1] = np.inf
+    pixels[2, 2] = 1e6
+    source = tmp_path / "hdr.exr"
+    buf = oiio.ImageBuf(oiio.ImageSpec(8, 8, 3, oiio.FLOAT))
+    buf.set_pixels(oiio.ROI(), pixels)
+    assert buf.write(str(source))
+    meta = mip.bake_mip(str(source), str(tmp_path / "atlas.exr"), "repeat")
+    levels, _ = mip.read_mip(str(tmp_path / "atlas.exr"))
+    assert all(np.isfinite(level).all() for level in levels)
+    assert meta["clamped_values"] == 9
+    assert levels[0][0, 0, 0] == 0.0 and levels[0][2, 2, 0] == np.float16(65504)

@@ -316,4 +316,6 @@ def test_rebuilt_footprints_equal_the_analytic_scene(tmp_path, scene):
     assert np.median(relative) < 1e-4
     # planes: float32 rounding only; the faceted tunnel: 1 % of pixels differ by ~1e-2
     assert np.percentile(relative, 99) < (2e-2 if scene == "tunnel" else 5e-4)
-    assert np.abs(images["center"][..., :2][mask] - view.t0[mask]).max() < 0.1
+    # the shader shifts centres by whole texture periods (repeat): compare modulo 512
+    offset = images["center"][..., :2][mask] - view.t0[mask]
+    assert np.abs(offset - 512.0 * np.round(offset / 512.0)).max() < 0.1

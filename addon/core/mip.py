@@ -561,7 +561,15 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
                                f"more memory than this machine has") from None
         builder = _LevelBuilder(source.width, source.height, source.channels)
         x, y, width, height = layout.rects[0]
+        # What the atlas cannot hold (NaN, inf, beyond half range, e.g. a premultiplied
+        # file whose colour exceeds its alpha) would poison every footprint it touches.
+        limit = float(np.finfo(np.float16).max) if dtype == "half" else 1e30
+        clamped = 0
         for first_row, rows in source.strips():
+            bad = ~(np.abs(rows) <= limit)
+            if bad.any():
+                clamped += int(bad.sum())
+                rows = np.clip(np.nan_to_num(rows, nan=0.0), -limit, limit)
             atlas[y + first_row:y + first_row + rows.shape[0], x:x + width] = rows
             builder.add(first_row, rows)
             report(0.6 * (first_row + rows.shape[0]) / height)
@@ -569,6 +577,7 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
     for level, rect in zip(builder.finish(), layout.rects[1:]):
         _place(atlas, level, rect, wrap, gutter)
     report(0.7)
+    meta["clamped_values"] = clamped
     written = exr.write(out_path, atlas, meta, compression=compression)
     report(1.0)
     return written
