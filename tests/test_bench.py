@@ -1,0 +1,140 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``python -m ewa_texture_filter bench``: its measures, its claim checks, and the quick
+mode end to end (Blender in subprocesses, a few minutes on 2 cores)."""
+
+import copy
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ewa_texture_filter.bench import config, measure, metrics, report, scenes
+
+
+def test_nmse_and_psnr_over_the_mask_only():
+    truth = np.full((4, 4), 0.5)
+    image = truth.copy()
+    image[0, 0] = 10.0  # outside the mask: must not count
+    image[3, 3] = 0.6
+    mask = np.zeros((4, 4), bool)
+    mask[2:, 2:] = True
+    assert metrics.nmse(image, truth, mask) == pytest.approx(0.1**2 / (4 * 0.25))
+    assert metrics.psnr(image, truth, mask) == pytest.approx(10 * math.log10(1 / (0.01 / 4)))
+    assert metrics.psnr(truth, truth, mask) == math.inf
+
+
+def test_flicker_ignores_a_constant_bias_and_sees_alternation():
+    rng = np.random.default_rng(0)
+    truths = rng.uniform(0.2, 0.8, (6, 8, 8))
+    mask = np.ones((8, 8), bool)
+    assert metrics.flicker(truths + 0.1, truths, mask) == pytest.approx(0.0, abs=1e-12)
+    shimmer = truths + 0.05 * (-1.0) ** np.arange(6)[:, None, None]
+    assert metrics.flicker(shimmer, truths, mask) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="two or more frames"):
+        metrics.flicker(truths[:1], truths[:1], mask)
+
+
+def test_hardest_window_finds_the_planted_error_inside_the_mask():
+    error = np.zeros((40, 40))
+    error[20:26, 5:11] = 1.0
+    error[0:6, 0:6] = 5.0  # larger, but outside the mask
+    mask = np.ones((40, 40), bool)
+    mask[:8, :8] = False
+    assert metrics.hardest_window(error, mask, 6) == (20, 5)
+    with pytest.raises(ValueError, match="no 30 x 30 window"):
+        metrics.hardest_window(error, np.eye(40, dtype=bool), 30)
+
+
+def test_first_reaching_and_the_sample_policy():
+    assert metrics.first_reaching([1, 2, 4], [30.0, 39.9, 40.0], 40.0) == 4
+    assert metrics.first_reaching([1, 2, 4], [30.0, 31.0, 32.0], 40.0) is None
+    assert measure.sigma_scale(1) == 1.0
+    assert measure.sigma_scale(4) == 0.5
+    assert measure.sigma_scale(1024) == 1.0 / 8.0
+
+
+def test_zone_plate_sweeps_up_to_the_nyquist_limit():
+    plate = scenes.zone_plate(512)
+    assert plate.shape == (512, 512) and plate.min() >= 0.0 and plate.max() <= 1.0
+    assert plate[256, 256] == pytest.approx(1.0, abs=1e-3)
+    # the local frequency |x| / 512 cycles per texel: flat at the centre, about half a
+    # cycle per texel (the Nyquist limit) along the edges
+    assert np.abs(np.diff(plate[256, 250:262])).max() < 0.01
+    edge = plate[256, :32].astype(np.float64)
+    spectrum = np.abs(np.fft.rfft(edge - edge.mean()))
+    assert np.fft.rfftfreq(32)[np.argmax(spectrum)] > 0.4
+    assert np.array_equal(plate, plate[::-1, ::-1])
+
+
+def _results(production=1e-5, baseline=1e-2, fast=1e-4, reference=1e-7, stress=0):
+    """The parts of a run's results the claim check reads."""
+    rows = {name: {"textures": {t: {"bands": {"all": value}} for t in ("brick", "zone plate")}}
+            for name, value in ((report.PRODUCTION, production), (report.BASELINE, baseline),
+                                (report.FAST, fast), (report.REFERENCE, reference))}
+    counts = {"pixels": 100, **{name: 0 for name in report.STRESS_COUNTS}}
+    counts["non_finite"] = stress
+    return {"config": config.QUICK.as_dict(),
+            "accuracy": {scene: {"methods": copy.deepcopy(rows)}
+                         for scene in ("grazing", "tunnel")},
+            "stress": {"shader": {"cases": {"uv scale 1e6": counts}}, "numpy": None}}
+
+
+def test_claims_hold_on_good_results_and_break_on_each_fault():
+    assert report.broken_claims(_results()) == []
+    weak = report.broken_claims(_results(production=1e-3, fast=5e-3))
+    assert len(weak) == 4 and all("is not 30x below" in line for line in weak)
+    disordered = report.broken_claims(_results(fast=1e-6))
+    assert len(disordered) == 4 and all("not in that order" in line for line in disordered)
+    assert report.broken_claims(_results(stress=3)) == [
+        "shader stress uv scale 1e6: 3 pixels non_finite"]
+    numpy_bad = _results()
+    numpy_bad["stress"]["numpy"] = {"counts": {"non-finite": 0, "errors": 7}}
+    assert report.broken_claims(numpy_bad) == ["NumPy stress: 7 footprints errors"]
+
+
+def test_quick_mode_end_to_end(tmp_path):
+    """The CI run: exit 0, the report with every section and figure, the accuracy
+    ordering the report claims, and a report rewritten from results.json alone."""
+    out, work = tmp_path / "out", tmp_path / "work"
+    command = [sys.executable, "-m", "ewa_texture_filter", "bench", "--quick", "-o", str(out),
+               "--work", str(work)]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    text = (out / "benchmarks.md").read_text(encoding="utf-8")
+    for heading in ("## Machine", "## Conclusions", "## Test 1: filter accuracy",
+                    "## Test 2: time to quality", "## Test 3: weight-source fidelity",
+                    "## Test 4: cost", "## Temporal stability", "## Numerical stress"):
+        assert heading in text, heading
+    assert "**All hold in this run.**" in text
+    for scene in config.QUICK.accuracy_scenes:
+        for name in (f"bench-{scene}.png", f"bench-crops-{scene}.png"):
+            assert (out / "images" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+            assert f"(images/{name})" in text
+    results = json.loads((work / "results.json").read_text(encoding="utf-8"))
+    for scene in config.QUICK.claim_scenes:
+        for texture in scenes.TEXTURES:
+            nmse = {name: report._nmse(results, scene, name, texture)
+                    for name in (report.PRODUCTION, report.BASELINE, report.FAST, report.REFERENCE)}
+            assert nmse[report.PRODUCTION] * 30 < nmse[report.BASELINE], (scene, texture, nmse)
+            assert nmse[report.REFERENCE] <= nmse[report.PRODUCTION] <= nmse[report.FAST]
+    assert all(counts[c] == 0 for counts in results["stress"]["shader"]["cases"].values()
+               for c in report.STRESS_COUNTS)
+    os.remove(out / "benchmarks.md")
+    again = subprocess.run(command + ["--report-only"], capture_output=True, text=True,
+                           cwd=tmp_path)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert (out / "benchmarks.md").read_text(encoding="utf-8") == text
+
+
+def test_report_only_without_a_work_folder_is_one_clear_error(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "ewa_texture_filter", "bench",
+                             "--report-only", "-o", str(tmp_path)],
+                            capture_output=True, text=True)
+    assert result.returncode == 1
+    assert result.stderr.strip() == ("error: --report-only needs --work, the folder of an "
+                                     "earlier run")
+    assert not (tmp_path / "benchmarks.md").exists()
