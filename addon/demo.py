@@ -150,15 +150,6 @@ def exact_reference(texture, view, progress, chunks=16):
     return image
 
 
-def interior(covered):
-    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edge inside."""
-    inner = covered.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
-    return inner
-
-
 def nmse(image, reference, mask):
     if not mask.any():
         return None
@@ -296,7 +287,7 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
         bar(0.95, "pictures")
 
     bands = synthetic.bands(view)
-    inner = interior(view.covered)
+    inner = synthetic.interior(view.covered)
     for (stem, name), seconds in zip(METHODS, (seconds_svm, seconds_osl, seconds_ewa)):
         rows.append((name, {band: nmse(renders[stem], truth, mask & inner)
                             for band, mask in bands.items()}, seconds))

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from ..core import synthetic
+from ..core.synthetic import interior  # noqa: F401  (scenes.interior for the measures)
 
 #: Textures' level-0 size (all 512 x 512).
 TEXTURE_SIZE = (512, 512)
@@ -82,15 +83,6 @@ def dolly_path(frames):
     return [[x, y + DOLLY_DISTANCE * k / max(frames - 1, 1), z] for k in range(frames)]
 
 
-def interior(covered):
-    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edges."""
-    inner = covered.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
-    return inner
-
-
 def bands(plane_view, res):
     """BENCHMARK.md's bands (at 256^2: 4-20, 20-60 and over 60 pixels beyond the
     horizon line), scaled to ``res``, plus "all" (everything 4 pixels beyond it);
@@ -98,7 +90,7 @@ def bands(plane_view, res):
     scale = res / 256.0
     edges = (4, 4 + round(16 * scale), 4 + round(56 * scale))
     masks = synthetic.bands(plane_view, edges)
-    inner = interior(plane_view.covered)
+    inner = synthetic.interior(plane_view.covered)
     masks = {name: mask & inner for name, mask in masks.items()}
     masks["all"] = inner & (plane_view.rows_below_horizon >= edges[0])
     return masks

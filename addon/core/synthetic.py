@@ -132,6 +132,16 @@ def bands(view, edges=(4, 20, 60)):
     return {"near-horizon": near_horizon, "middle": middle, "near": near}
 
 
+def interior(covered):
+    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edge inside,
+    where a rendered pixel would mix the surface with the background."""
+    inner = covered.copy()
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
+    return inner
+
+
 def _camera_axes(pitch_deg, yaw_deg, roll_deg):
     """Blender-style camera: looks down -Z, rotated by X (pitch), then Y (roll), then Z (yaw)."""
     def rot(axis, angle):

@@ -10,6 +10,7 @@ import OpenImageIO as oiio
 from skimage import data
 
 from ewa_texture_filter.core import constants, kernels, synthetic
+from ewa_texture_filter.core.synthetic import interior  # noqa: F401  (for the tests and scripts)
 
 SCENES = {
     "grazing": {"location": [0.0, -10.5, 1.2], "rotation_deg": [84.0, 0.0, 0.0]},
@@ -37,15 +38,6 @@ def scene_view(scene, res, texture_size):
     view = synthetic.plane_view((res, res), texture_size, camera=camera["location"],
                                 pitch_deg=pitch, yaw_deg=yaw, roll_deg=roll)
     return view, synthetic.bands(view), {"camera": camera, "plane": PLANE}
-
-
-def interior(covered):
-    """Covered pixels whose 3 x 3 neighbourhood is covered: no geometric edges."""
-    inner = covered.copy()
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            inner &= np.roll(np.roll(covered, dy, axis=0), dx, axis=1)
-    return inner
 
 
 TEXTURES = {"brick": data.brick, "grass": data.grass}
