@@ -12,8 +12,8 @@ import tempfile
 
 import bpy
 
-from . import nodes, preferences, properties, scan
-from .core import cache, constants, exr, presets, probe
+from . import nodes, preferences, render_settings, scan
+from .core import cache, constants, exr, probe
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -127,9 +127,9 @@ def bake_steps(scene, report, context=None, texture_progress=None):
         os.makedirs(folder, exist_ok=True)
     except OSError as error:
         raise BakeError(f"{folder}: cannot create the bake folder ({error.strerror})") from None
-    settings = properties.settings_dict(scene)
-    inputs = presets.shader_inputs(settings)
-    spec = presets.weight_map_spec(settings)
+    resolved = render_settings.resolve(scene)
+    inputs = dict(resolved.shader_inputs(), row_order=render_settings.row_order())
+    spec = resolved.weight_map_spec()
     jobs, report.failed, config = _texture_jobs(groups, folder)
     total = len(jobs) + (spec is not None)
     done = 0

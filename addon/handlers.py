@@ -1,11 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Before each render: make sure what the EWA nodes read exists.
+"""Before each render: make sure what the EWA nodes read exists and that they know the
+render (pixel filter, samples, Blender version: ``render_settings``).
 
 A file without EWA groups costs one pass over ``bpy.data.node_groups`` and nothing
 else. With EWA nodes in the render, OSL shading is switched on and missing or stale
 assets are baked (the cache makes an unchanged scene cost one hash per texture); if
 that fails the render is stopped in background mode — a render farm job then fails
-with the reason instead of writing frames with black textures.
+with the reason instead of writing frames with black textures. Between renders the
+nodes follow the scene's settings and its rendered viewport; before a save they hold
+the final render's values, which a machine without the add-on renders with.
 """
 
 import sys
@@ -13,10 +16,13 @@ import sys
 import bpy
 from bpy.app.handlers import persistent
 
-from . import api, bake, nodes, preferences, scan
+from . import api, bake, nodes, preferences, render_settings, scan
 
 #: The last failure, for callers that drive renders themselves (the command line).
 last_failure = None
+#: True from render_pre to render_post or render_cancel: the nodes hold the final
+#: render's values, which scene edits during the render must not change.
+_rendering = False
 
 
 def _fail(message):
@@ -30,11 +36,13 @@ def _fail(message):
 
 @persistent
 def ensure_assets(scene, depsgraph=None):
-    global last_failure
+    global last_failure, _rendering
     last_failure = None
     if not nodes.any_ewa_trees() or not scan.ewa_trees(scene):
         return
+    _rendering = True
     api.enable_osl(scene)
+    _sync(scene, viewport=False)
     for warning in api.render_warnings(scene):
         print(f"EWA Texture Filter: warning: {warning}", file=sys.stderr, flush=True)
     if preferences.get().auto_bake:
@@ -49,10 +57,81 @@ def ensure_assets(scene, depsgraph=None):
                   "(Shader Editor > sidebar > EWA > Bake) or enable Bake Before Render")
 
 
+def _sync(scene, viewport):
+    try:
+        render_settings.sync(scene, viewport)
+    except Exception as error:  # a handler must not raise; the bake reports the fault
+        print(f"EWA Texture Filter: warning: {error}", file=sys.stderr, flush=True)
+
+
+@persistent
+def render_done(scene, depsgraph=None):
+    """After a render: back to the viewport's values if a rendered viewport is open."""
+    global _rendering
+    _rendering = False
+    if nodes.any_ewa_trees() and render_settings.viewport_renders():
+        _sync(scene, viewport=True)
+
+
+@persistent
+def follow_scene(scene, depsgraph=None):
+    """Scene edits (samples, pixel filter, settings) reach the nodes; the rendered
+    viewport gets its own sample count."""
+    if not _rendering and nodes.any_ewa_trees():
+        _sync(scene, viewport=render_settings.viewport_renders())
+
+
+#: Render settings Blender changes without a depsgraph update (no depsgraph_update_post):
+#: the message bus tells of those while the UI runs.
+WATCHED = ("samples", "preview_samples", "pixel_filter_type", "filter_width")
+_OWNER = object()
+
+
+def _watched_changed():
+    follow_scene(bpy.context.scene)
+
+
+def _subscribe():
+    bpy.msgbus.clear_by_owner(_OWNER)
+    settings = getattr(bpy.types, "CyclesRenderSettings", None)
+    if settings is None:
+        return
+    for name in WATCHED:
+        bpy.msgbus.subscribe_rna(key=(settings, name), owner=_OWNER, args=(),
+                                 notify=_watched_changed)
+
+
+@persistent
+def after_load(*_args):
+    """A file opened: subscriptions are per file, and its nodes follow this Blender."""
+    _subscribe()
+    if nodes.any_ewa_trees():
+        for scene in bpy.data.scenes:
+            _sync(scene, viewport=False)
+
+
+@persistent
+def before_save(*_args):
+    """A saved file holds the final render's values (for machines without the add-on)."""
+    if nodes.any_ewa_trees():
+        for scene in bpy.data.scenes:
+            _sync(scene, viewport=False)
+
+
+HANDLERS = (("render_pre", ensure_assets), ("render_post", render_done),
+            ("render_cancel", render_done), ("depsgraph_update_post", follow_scene),
+            ("save_pre", before_save), ("load_post", after_load))
+
+
 def register():
-    bpy.app.handlers.render_pre.append(ensure_assets)
+    for kind, handler in HANDLERS:
+        getattr(bpy.app.handlers, kind).append(handler)
+    _subscribe()
 
 
 def unregister():
-    if ensure_assets in bpy.app.handlers.render_pre:
-        bpy.app.handlers.render_pre.remove(ensure_assets)
+    bpy.msgbus.clear_by_owner(_OWNER)
+    for kind, handler in HANDLERS:
+        handlers = getattr(bpy.app.handlers, kind)
+        if handler in handlers:
+            handlers.remove(handler)

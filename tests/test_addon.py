@@ -129,6 +129,25 @@ def test_render_handler_bakes_what_is_missing_and_switches_osl_on(tmp_path, blen
     assert ewa[..., :3].mean() > 0.1
 
 
+def test_every_render_tells_the_nodes_its_pixel_filter_and_samples(tmp_path, blender):
+    result = run_case("render_values", {"materials": gallery(tmp_path)[:2], "out": str(tmp_path)},
+                      tmp_path, **blender)
+    seen = result["seen"]
+    bh, box, gaussian = 2, 1, 0
+    expected = {  # (kernel, radius, kernel scale)
+        "1 spp": (bh, 1.5, 1.0), "64 spp": (bh, 1.5, 0.25), "box": (box, 0.5, 0.25),
+        "override": (box, 0.5, 0.5), "edited": (box, 0.5, 1 / 3), "animation": (box, 0.5, 16 ** (-1 / 3)),
+        "saved": (box, 0.5, 4 ** (-1 / 3))}
+    for label, (kernel, radius, scale) in expected.items():
+        values = seen[label]
+        assert values["kernel"] == [kernel, kernel], label
+        assert values["radius"] == pytest.approx([radius, radius]), label
+        assert values["kernel_scale"] == pytest.approx([scale, scale], rel=1e-6), label
+    rows_from_bottom = 1 if tuple(result["version"][:2]) >= (5, 2) else 0
+    assert all(values["row_order"] == [rows_from_bottom] * 2 for values in seen.values())
+    assert gaussian not in seen["1 spp"]["kernel"]
+
+
 def test_bake_names_a_missing_texture_file(tmp_path):
     materials = gallery(tmp_path)[:2]
     result = run_case("missing", {"materials": materials}, tmp_path)

@@ -12,7 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.bench import config, measure, metrics, report, scenes
+from ewa_texture_filter.bench import config, methods, metrics, report, scenes
+from ewa_texture_filter.core import filter_spec
 
 
 def test_nmse_and_psnr_over_the_mask_only():
@@ -52,9 +53,14 @@ def test_hardest_window_finds_the_planted_error_inside_the_mask():
 def test_first_reaching_and_the_sample_policy():
     assert metrics.first_reaching([1, 2, 4], [30.0, 39.9, 40.0], 40.0) == 4
     assert metrics.first_reaching([1, 2, 4], [30.0, 31.0, 32.0], 40.0) is None
-    assert measure.sigma_scale(1) == 1.0
-    assert measure.sigma_scale(4) == 0.5
-    assert measure.sigma_scale(1024) == 1.0 / 8.0
+    production = next(m for m in methods.ewa_presets() if m.name == "EWA Production")
+    texture = {"image": "t.exr", "atlas": "t-mip.exr", "width": 8, "height": 8}
+    # centre-ray frames measure the Gaussian pixel model; test 2 renders as the add-on does
+    centre = methods.job_material(production, texture, ".")["shader"]
+    assert (centre["kernel"], centre["radius"], centre["kernel_scale"]) == (0, 1.5, 1.0)
+    user = methods.job_material(production, texture, ".",
+                                filter_spec.PixelFilter("BLACKMAN_HARRIS", 1.5), 64)["shader"]
+    assert (user["kernel"], user["radius"], user["kernel_scale"]) == (2, 1.5, 0.25)
 
 
 def test_zone_plate_sweeps_up_to_the_nyquist_limit():

@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.core import constants, exact, kernels, mip, presets, reference, shader
+from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets,
+                                     reference, shader)
 from ewa_texture_filter.core import weightmap
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -18,7 +19,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "ble
 import scenes  # noqa: E402
 from footprints import real_textures  # noqa: E402
 
-SHIPPED = ("Fast", "Production", "Reference", "Paper")
+SHIPPED = ("Fast", "Production", "Reference", "Paper", "Gaussian Pixel")
 
 
 def shader_parameters():
@@ -50,22 +51,58 @@ def test_every_shipped_preset_loads_and_feeds_the_shader():
     for name, preset in found.items():
         assert preset.shipped and os.path.basename(preset.path) == presets.file_name(name)
         assert preset.description
-        inputs = presets.shader_inputs(preset.settings)
-        assert set(inputs) <= set(names), name
+        for pixel_filter in filter_spec.PIXEL_FILTERS:
+            inputs = inputs_of(preset.settings, filter_spec.PixelFilter(pixel_filter, 1.5))
+            assert set(inputs) <= set(names), name
         assert presets.find(name).settings == preset.settings
 
 
-def test_production_is_the_shader_defaults():
+def inputs_of(settings, pixel_filter=filter_spec.DEFAULT_PIXEL_FILTER, samples=1):
+    return filter_spec.resolve(settings, pixel_filter, samples).shader_inputs()
+
+
+def test_the_gaussian_pixel_model_is_the_shader_defaults():
+    """The shader's defaults are the Gaussian pixel model (test 1's unit test of the math);
+    Production with a Gaussian pixel filter of width 2 (sigma 0.5 px) is the same filter."""
     defaults = {name: value for name, (value, _) in shader_parameters().items()}
-    inputs = presets.shader_inputs(presets.find("Production").settings)
-    for name, value in inputs.items():
-        assert value == pytest.approx(defaults[name], rel=1e-9, abs=0), name
+    for inputs in (inputs_of(presets.find("Gaussian Pixel").settings),
+                   inputs_of(presets.find("Production").settings,
+                             filter_spec.PixelFilter("GAUSSIAN", 2.0))):
+        for name, value in inputs.items():
+            assert value == pytest.approx(defaults[name], rel=1e-9, abs=0), name
     assert presets.find("Production").settings == presets.validate({})
 
 
+def test_the_kernel_follows_the_scenes_pixel_filter():
+    production = presets.find("Production").settings
+    bh = inputs_of(production, filter_spec.PixelFilter("BLACKMAN_HARRIS", 2.0))
+    assert (bh["kernel"], bh["radius"]) == (constants.KERNEL_BLACKMAN_HARRIS, 2.0)
+    assert bh["kernel_sigma"] == pytest.approx(
+        math.sqrt(kernels.blackman_harris(2.0).second_moment_px2()), rel=1e-12)
+    box = inputs_of(production, filter_spec.PixelFilter("BOX", 1.0))
+    assert (box["kernel"], box["radius"]) == (constants.KERNEL_BOX, 0.5)
+    gaussian = inputs_of(production, filter_spec.PixelFilter("GAUSSIAN", 1.0))
+    assert (gaussian["kernel"], gaussian["radius"]) == (constants.KERNEL_GAUSSIAN, 0.25 * 3.0)
+    # the Gaussian pixel model ignores the scene's filter
+    model = inputs_of(presets.find("Gaussian Pixel").settings, filter_spec.PixelFilter("BOX", 1.0))
+    assert (model["kernel"], model["radius"]) == (constants.KERNEL_GAUSSIAN, 1.5)
+
+
+def test_sample_scale_follows_the_samples_and_its_override():
+    production = presets.find("Production").settings
+    scales = [inputs_of(production, samples=n)["kernel_scale"] for n in (1, 4, 64, 256, 100000)]
+    # spp ** (-1/3) (measured best on the grazing plane, docs/math.md "Samples"), floor 1/16
+    assert scales == pytest.approx([1.0, 0.629961, 0.25, 0.157490, 0.0625], rel=1e-5)
+    fixed = inputs_of(dict(production, sample_scale=0.3), samples=64)
+    assert fixed["kernel_scale"] == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="positive integer"):
+        filter_spec.sample_scale(0)
+
+
 def test_fast_is_the_benchmarks_fast_setting():
-    fast = presets.shader_inputs(presets.find("Fast").settings)
-    production = presets.shader_inputs(presets.find("Production").settings)
+    gaussian = filter_spec.PixelFilter("GAUSSIAN", 2.0)
+    fast = inputs_of(presets.find("Fast").settings, gaussian)
+    production = inputs_of(presets.find("Production").settings, gaussian)
     expected = dict(production, **scenes.SETTINGS["Fast"])
     assert fast == pytest.approx(expected, rel=1e-12)
     assert fast["cutoff"] == constants.FAST_CUTOFF_SIGMAS
@@ -82,10 +119,11 @@ def test_reference_is_exact_and_slow():
 
 def test_paper_is_the_seed_papers_2d_gaussian_weight_map():
     settings = presets.find("Paper").settings
-    spec = presets.weight_map_spec(settings)
+    resolved = filter_spec.resolve(settings, filter_spec.PixelFilter("BOX", 1.0))
+    spec = resolved.weight_map_spec()
     assert spec == {"kernel": "gaussian", "params": {"sigma_px": 0.5, "cutoff": 3.0},
                     "layout": "2d", "size": 256, "indexing": None}
-    inputs = presets.shader_inputs(settings)
+    inputs = resolved.shader_inputs()
     assert inputs["weight_source"] == constants.SOURCE_MAP
     assert inputs["weight_layout"] == constants.LAYOUT_2D and inputs["weight_map_size"] == 256
     # what the cache bakes from the spec is the map the paper describes
@@ -105,11 +143,11 @@ def test_reference_is_closer_to_the_exact_integral_than_production():
     pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
     errors = {}
     for name in ("Production", "Reference"):
-        settings = presets.find(name).settings
+        resolved = filter_spec.resolve(dict(presets.find(name).settings, kernel_source="gaussian"))
         image = np.zeros(mask.shape)
         image[mask] = reference.mirror_filter(pyramid, view.t0[mask], view.J[mask],
-                                              presets.kernel(settings),
-                                              settings=presets.filter_settings(settings))[:, 0]
+                                              resolved.sample_kernel,
+                                              settings=resolved.filter_settings())[:, 0]
         errors[name] = []
         for band in bands.values():
             inside = band[mask]
@@ -143,45 +181,62 @@ def test_fold_codes_are_the_shaders_options():
     assert presets.FIELD_BY_NAME["fold"].identifiers() == tuple(presets.FOLD_CODES)
 
 
-def test_map_kernels_get_their_own_radius_and_deviation():
-    """The shader's radius is sigma * cutoff and its level choice uses kernel_sigma: for a
-    map both must be the baked kernel's, not the default Gaussian's."""
-    cases = [("gaussian", {}, "2d"), ("paper", {}, "1d"),
+def test_map_kernels_get_their_own_radius_reach_and_deviation():
+    """The shader's radius and its level choice (kernel_sigma) must be the baked kernel's,
+    not the default Gaussian's, and its kernel code must give the kernel's reach."""
+    cases = [("gaussian", {}, "2d"), ("paper", {}, "1d"), ("box", {}, "quarter"),
+             ("tent", {}, "quarter"), ("mitchell", {}, "2d"), ("lanczos", {}, "quarter"),
              ("blackman_harris", {"width_px": 1.25}, "quarter"),
              ("elliptical_gaussian", {"sigma_x_px": 0.7, "sigma_y_px": 0.4, "angle_deg": 30.0},
               "2d")]
     assert sorted(name for name, _, _ in cases) == sorted(presets.SHADER_KERNELS)
     for name, params, layout in cases:
-        settings = dict(weight_source="map", map_kernel=name, map_params=params,
-                        map_layout=layout, sigma=0.6, cutoff=3.5)
-        inputs = presets.shader_inputs(settings)
-        spec = presets.weight_map_spec(settings)
+        settings = dict(kernel_source="gaussian", weight_source="map", map_kernel=name,
+                        map_params=params, map_layout=layout, sigma=0.6, cutoff=3.5)
+        resolved = filter_spec.resolve(settings)
+        inputs, spec = resolved.shader_inputs(), resolved.weight_map_spec()
         kernel = kernels.make(spec["kernel"], **spec["params"])
-        assert inputs["sigma"] * inputs["cutoff"] == pytest.approx(kernel.radius_px, rel=1e-12)
+        assert inputs["radius"] == pytest.approx(kernel.radius_px, rel=1e-12)
         assert inputs["kernel_sigma"] == pytest.approx(math.sqrt(kernel.second_moment_px2()),
                                                        rel=1e-12)
-    gaussian = presets.shader_inputs(dict(weight_source="map", map_kernel="gaussian",
-                                          map_layout="2d", sigma=0.6, cutoff=3.5))
-    assert gaussian["sigma"] == pytest.approx(0.6) and gaussian["cutoff"] == 3.5
+        assert (inputs["kernel"] == constants.KERNEL_GAUSSIAN) == (kernel.reach == 1.0), name
+    gaussian = inputs_of(dict(kernel_source="gaussian", weight_source="map",
+                              map_kernel="gaussian", map_layout="2d", sigma=0.6, cutoff=3.5))
+    assert gaussian["radius"] == pytest.approx(0.6 * 3.5) and gaussian["cutoff"] == 3.5
+
+
+def test_the_scenes_filter_in_a_weight_map_is_a_quarter_map():
+    """With kernel_source 'pixel_filter' the map holds the scene's filter: Blackman-Harris
+    and box fill the square (a quarter map), the Gaussian is radial (1D allowed)."""
+    settings = dict(weight_source="map", map_layout="1d", map_size=64)
+    bh = filter_spec.resolve(settings).weight_map_spec()
+    assert bh == {"kernel": "blackman_harris", "params": {"width_px": 1.5},
+                  "layout": "quarter", "size": 64, "indexing": None}
+    gauss = filter_spec.resolve(settings, filter_spec.PixelFilter("GAUSSIAN", 2.0))
+    assert gauss.weight_map_spec()["layout"] == "1d"
 
 
 def test_analytic_kernel_sigma_follows_sigma_and_cutoff():
-    inputs = presets.shader_inputs({"sigma": 0.8, "cutoff": 2.0})
+    resolved = filter_spec.resolve({"kernel_source": "gaussian", "sigma": 0.8, "cutoff": 2.0})
     expected = math.sqrt(kernels.gaussian(sigma_px=0.8, cutoff=2.0).second_moment_px2())
-    assert inputs["kernel_sigma"] == pytest.approx(expected, rel=1e-12)
-    assert presets.weight_map_spec({"sigma": 0.8}) is None
+    assert resolved.shader_inputs()["kernel_sigma"] == pytest.approx(expected, rel=1e-12)
+    assert resolved.weight_map_spec() is None
 
 
 @pytest.mark.parametrize("settings, fault", [
     ({"weight_source": "table", "cutoff": 2.5}, "compiled into the shader"),
-    ({"weight_source": "map", "map_kernel": "box"}, "corners"),
-    ({"weight_source": "map", "map_kernel": "elliptical_gaussian", "map_layout": "1d"},
-     "cannot hold the general kernel"),
-    ({"weight_source": "map", "map_params": {"sigma_px": 0.4}}, "set by [filter] sigma"),
-    ({"weight_source": "map", "map_kernel": "blackman_harris", "map_params": {"lobes": 2}},
-     "bad parameters"),
-    ({"weight_source": "map", "map_kernel": "blackman_harris", "map_params": {"width_px": -1}},
-     "positive"),
+    ({"kernel_source": "gaussian", "weight_source": "map", "map_kernel": "box",
+      "map_layout": "1d"}, "cannot hold the biaxial kernel"),
+    ({"kernel_source": "gaussian", "weight_source": "map", "map_kernel": "elliptical_gaussian",
+      "map_layout": "1d"}, "cannot hold the general kernel"),
+    ({"kernel_source": "gaussian", "weight_source": "map", "map_params": {"sigma_px": 0.4}},
+     "set by [filter] sigma"),
+    ({"kernel_source": "gaussian", "weight_source": "map", "map_kernel": "blackman_harris",
+      "map_params": {"lobes": 2}, "map_layout": "quarter"}, "bad parameters"),
+    ({"kernel_source": "gaussian", "weight_source": "map", "map_kernel": "blackman_harris",
+      "map_params": {"width_px": -1}, "map_layout": "quarter"}, "positive"),
+    ({"kernel_source": "scene"}, "kernel_source must be one of"),
+    ({"sample_scale": 1.5}, "out of range"),
     ({"colour": 1}, "unknown setting 'colour'"),
     ({"fold": 2}, "fold must be one of 'pairs', 'blocks'"),
     ({"texel_budget": 3}, "out of range"),
@@ -192,8 +247,10 @@ def test_combinations_the_shader_cannot_honour_are_refused(settings, fault):
 
 
 def test_table_is_accepted_with_its_own_cutoff():
-    inputs = presets.shader_inputs({"weight_source": "table"})
+    inputs = inputs_of({"weight_source": "table"}, filter_spec.PixelFilter("GAUSSIAN", 1.0))
     assert inputs["weight_source"] == constants.SOURCE_TABLE and inputs["cutoff"] == 3.0
+    # the table holds the Gaussian: Blackman-Harris is weighted by its closed form
+    assert inputs_of({"weight_source": "table"})["weight_source"] == constants.SOURCE_ANALYTIC
 
 
 # -- malformed and hostile files ----------------------------------------------------------------
@@ -220,8 +277,10 @@ MALFORMED = {
     "table without map": (GOOD + '[weight_map]\nsize = 64\n', "weight_source is 'analytic'"),
     "indexing on 2d": (GOOD + 'weight_source = "map"\n[weight_map]\nlayout = "2d"\n'
                        'indexing = "r"\n', "indexing applies to the 1d layout only"),
-    "param code": (GOOD + 'weight_source = "map"\n[weight_map]\nkernel = "paper"\n'
-                   'params = { sigma = "__import__(\'os\')" }\n', "must be a finite number"),
+    "param code": (GOOD + 'kernel_source = "gaussian"\nweight_source = "map"\n'
+                   '[weight_map]\nkernel = "paper"\nparams = { sigma = "__import__(\'os\')" }\n', "must be a finite number"),
+    "kernel with the scene's filter": (GOOD + 'weight_source = "map"\n[weight_map]\n'
+                                       'kernel = "paper"\n', "apply to kernel_source 'gaussian'"),
 }
 
 
@@ -292,7 +351,7 @@ def test_save_then_load_round_trips(tmp_path):
     settings = presets.validate({
         "sigma": 0.3, "cutoff": 2.75, "min_minor_sigma": 1.5, "max_anisotropy": 24.0,
         "texel_budget": 4096, "max_subsamples": 4, "fold": "pairs", "weight_source": "map",
-        "map_kernel": "blackman_harris", "map_params": {"width_px": 1.25},
+        "kernel_source": "gaussian", "sample_scale": 0.25, "map_kernel": "paper",
         "map_layout": "1d", "map_indexing": "r", "map_size": 128})
     description = 'Quotes " and \\ backslashes,\nnew lines, tabs\t and ünïcödé'
     path = presets.save(settings, "My Grazing (v2)", tmp_path, description=description)

@@ -11,7 +11,8 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import exact, kernels, mip, probe, reference, shader, weightmap
+from ewa_texture_filter.core import (exact, filter_spec, kernels, mip, presets, probe, reference,
+                                     shader, weightmap)
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -71,6 +72,54 @@ def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, 
     # neighbours share bilinear fetches: about 1/2 (pairs) or 1/4 (blocks) a fetch per texel
     ratio = images["fetches"][mask][:, 0].sum() / images["texels"][mask][:, 0].sum()
     assert ratio < (0.6 if fold == 1 else 0.4)
+
+
+#: Renders as the add-on resolves them: (pixel filter, width, samples, settings changes,
+#: UV tiles of the plane: 0.5 magnifies the near half).
+RENDERS = {
+    "Blackman-Harris 1.5, 1 spp": ("BLACKMAN_HARRIS", 1.5, 1, {}, 4),
+    "Blackman-Harris 1.5, 64 spp": ("BLACKMAN_HARRIS", 1.5, 64, {}, 4),
+    "Blackman-Harris 1.5, 256 spp, magnified": ("BLACKMAN_HARRIS", 1.5, 256, {}, 0.5),
+    "Blackman-Harris 1.5, 4 spp, pairs": ("BLACKMAN_HARRIS", 1.5, 4, {"fold": "pairs"}, 4),
+    "Box 1, 1 spp": ("BOX", 1.0, 1, {}, 4),
+    "Gaussian 1.5, 16 spp": ("GAUSSIAN", 1.5, 16, {}, 4),
+    "Blackman-Harris 2, quarter map": ("BLACKMAN_HARRIS", 2.0, 1,
+                                       {"weight_source": "map", "map_layout": "quarter",
+                                        "map_size": 128}, 4),
+}
+
+
+@pytest.mark.parametrize("name", sorted(RENDERS))
+def test_the_scenes_pixel_filter_and_samples_match_the_reference(tmp_path, name):
+    """The kernel of the scene's pixel filter (separable: the square's disc is walked) and
+    one of many samples (scaled kernel, its budget, point samples finer than a texel),
+    resolved once by filter_spec for both the shader and the NumPy reference."""
+    kind, width, samples, changes, tiles = RENDERS[name]
+    settings = dict(presets.find("Production").settings, **changes)
+    spec = filter_spec.resolve(settings, filter_spec.PixelFilter(kind, width), samples)
+    atlas, levels = brick_atlas(tmp_path, "repeat")
+    inputs = dict(spec.shader_inputs(), atlas=atlas, width=512, height=512)
+    weights = None
+    if spec.weight_map_spec() is not None:
+        map_spec = spec.weight_map_spec()
+        weights = weightmap.bake(kernels.make(map_spec["kernel"], **map_spec["params"]),
+                                 map_spec["layout"], map_spec["size"])
+        inputs["weight_map"] = str(tmp_path / "weights.exr")
+        weightmap.save(weights, inputs["weight_map"])
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": tiles}, "shader": inputs, "outputs": OUTPUTS}
+    images = render(job, tmp_path)
+    mask, t0, J = footprints(images)
+    expected, stats = reference.mirror_filter(levels, t0, J, spec.sample_kernel, weights=weights,
+                                              settings=spec.filter_settings(), return_stats=True)
+    got = images["Color"][mask][:, :1]
+    assert mask.sum() > 1500
+    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, name
+    assert np.abs(got - expected).max() <= 2e-3
+    assert np.array_equal(images["level"][mask][:, 0], stats["level"])
+    # magnified, one of many samples reads the texel under it with one fetch
+    point = (images["fetches"][mask][:, 0] == 1) & (images["texels"][mask][:, 0] == 1)
+    assert (0.3 < point.mean() < 0.99) if tiles < 1 else point.mean() < 0.01
 
 
 @pytest.mark.parametrize("option", ["periodic", "black"])

@@ -12,10 +12,11 @@ import hashlib
 import math
 import os
 import statistics
+from dataclasses import replace
 
 import numpy as np
 
-from ..core import exact, mip
+from ..core import exact, filter_spec, mip
 from . import BenchError, methods, metrics, scenes
 from .methods import BASELINE, BUILTIN, CONSTANTS
 
@@ -88,17 +89,17 @@ def all_methods():
     return BUILTIN + methods.ewa_presets()
 
 
-def sigma_scale(spp):
-    """Test 2's policy for the EWA pixel sigma with jittered pixel samples: pbrt-v4's
-    scale of camera ray differentials, max(1/8, 1/sqrt(spp))."""
-    return max(1.0 / 8.0, 1.0 / math.sqrt(spp))
-
-
-def _method_job(ctx, scene, method, set_name, sigma=1.0, **keys):
-    """A render job of ``method`` on ``scene`` with a texture set; ``sigma`` scales
-    the EWA pixel sigma."""
+def _method_job(ctx, scene, method, set_name, **keys):
+    """A render job of ``method`` on ``scene`` with a texture set. EWA methods are
+    resolved for the job's pixel filter and samples as the add-on does, except on
+    centre-ray frames (filter width 0.01: tests 1, 3, 4), which measure the Gaussian
+    pixel model the exact integral computes."""
     job = dict(scenes.geometry(scene), **dict({"outputs": ["Color"]}, **keys))
-    job.update(methods.job_material(method, ctx.texture(set_name), ctx.work, sigma_scale=sigma))
+    width = job.get("filter_width", 0.01)
+    pixel_filter = None if width <= 0.01 else filter_spec.PixelFilter(
+        job.get("filter", "GAUSSIAN"), width)
+    job.update(methods.job_material(method, ctx.texture(set_name), ctx.work, pixel_filter,
+                                    job.get("samples", 1)))
     return job
 
 
@@ -305,8 +306,7 @@ def time_to_quality(ctx):
             labelled = {m.name: _method_job(ctx, scene, m, "photos", resolution=res,
                                             samples=spp, filter="BLACKMAN_HARRIS",
                                             filter_width=1.5, seed=0,
-                                            repeats=config.accuracy_repeats,
-                                            sigma=sigma_scale(spp) if m.is_ewa else 1.0)
+                                            repeats=config.accuracy_repeats)
                         for m in active}
             rendered = ctx.renderer.render(labelled, f"test 2 {scene} {spp} spp")
             still = []
@@ -354,18 +354,18 @@ def temporal(ctx):
     views = [scenes.view("grazing", res, location) for location in path]
     mask = np.logical_and.reduce([scenes.bands(v, res)["all"] for v in views])
     truths = [ctx.exact(v, mask, f"dolly frame {k}") for k, v in enumerate(views)]
-    scale = sigma_scale(config.dolly_spp)
-    # (name, method, EWA sigma scale): Production also with the whole pixel per sample
-    shown = [(m.name, m, scale if m.is_ewa else 1.0) for m in all_methods()]
+    # Production also with the whole pixel per sample (sample scale 1)
+    shown = [(m.name, m) for m in all_methods()]
     production = next(m for m in all_methods() if m.name == "EWA Production")
-    shown.append((UNSCALED, production, 1.0))
+    shown.append((UNSCALED, replace(production, settings=dict(production.settings,
+                                                              sample_scale=1.0))))
     labelled = {(name, s): _method_job(ctx, "grazing", m, s, resolution=res,
                                        samples=config.dolly_spp, filter_width=2.0, seed=0,
-                                       camera_path=path, sigma=sigma)
-                for name, m, sigma in shown for s in config.texture_sets}
+                                       camera_path=path)
+                for name, m in shown for s in config.texture_sets}
     rendered = ctx.renderer.render(labelled, "temporal")
     rows = {}
-    for name, _, _ in shown:
+    for name, _ in shown:
         rows[name] = {}
         for texture in scenes.TEXTURES:
             set_name, c, t = channel(texture)

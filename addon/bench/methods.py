@@ -11,7 +11,7 @@ import json
 import os
 from dataclasses import dataclass, field
 
-from ..core import constants, kernels, presets, weightmap
+from ..core import constants, filter_spec, kernels, presets, weightmap
 
 #: The baseline every time is divided by (BENCHMARK.md: OIIO's filter on CPU).
 BASELINE = "Image Texture, OSL shading"
@@ -78,9 +78,9 @@ def weight_source_methods():
                  for name, changes in WEIGHT_SOURCES.items())
 
 
-def weight_map_file(settings, folder):
-    """The baked weight map the settings need (cached in ``folder`` by its spec), or None."""
-    spec = presets.weight_map_spec(settings)
+def weight_map_file(resolved, folder):
+    """The baked weight map a FilterSpec needs (cached in ``folder`` by its spec), or None."""
+    spec = resolved.weight_map_spec()
     if spec is None:
         return None
     key = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
@@ -92,20 +92,28 @@ def weight_map_file(settings, folder):
     return path
 
 
-def job_material(method, texture, folder, sigma_scale=1.0):
+def resolve(method, pixel_filter=None, samples=1):
+    """The FilterSpec of an EWA method for a render with ``pixel_filter`` at ``samples``
+    per pixel, as the add-on resolves it; ``pixel_filter`` None: the Gaussian pixel model
+    at one sample (test 1's centre-ray frames, a unit test of the math)."""
+    if pixel_filter is None:
+        return filter_spec.resolve(dict(method.settings, kernel_source="gaussian"))
+    return filter_spec.resolve(method.settings, pixel_filter, samples)
+
+
+def job_material(method, texture, folder, pixel_filter=None, samples=1):
     """Render-job keys (material, shader) for ``method`` on a texture set.
 
     ``texture`` is {"image": linear EXR, "atlas": mip atlas, "width", "height"};
-    ``sigma_scale`` scales the EWA pixel sigma (test 2's policy for jittered samples).
+    ``pixel_filter`` and ``samples`` as for ``resolve``.
     """
     if not method.is_ewa:
         return {"material": dict(method.material, image=texture["image"])}
-    inputs = presets.shader_inputs(method.settings)
-    inputs["sigma"] *= sigma_scale  # the kernel in pixels: its radius and its deviation
-    inputs["kernel_sigma"] *= sigma_scale
+    resolved = resolve(method, pixel_filter, samples)
+    inputs = resolved.shader_inputs()
     inputs.update(atlas=texture["atlas"], width=texture["width"], height=texture["height"],
                   wrap=constants.WRAP_CODES["repeat"])
-    weights = weight_map_file(method.settings, folder)
+    weights = weight_map_file(resolved, folder)
     if weights:
         inputs["weight_map"] = weights
     return {"material": {"kind": "ewa"}, "shader": inputs}

@@ -42,7 +42,22 @@ FORMAT_VERSION = 1
 #: bilinear fetch anywhere in [-0.5, size + 0.5] reads correct neighbours.
 ATLAS_GUTTER = 2
 
+#: Cycles' Blackman-Harris pixel filter, a0 - a1 cos(2 pi t) + a2 cos(4 pi t) - a3 cos(6 pi t)
+#: over t in [0, 1] across its support (intern/cycles/scene/film.cpp).
+BH_A0, BH_A1, BH_A2, BH_A3 = 0.35875, 0.48829, 0.14128, 0.01168
+#: Samples per pixel thin the pixel: each sample's kernel is the pixel's scaled by
+#: max(SAMPLE_SCALE_MIN, spp ** -SAMPLE_SCALE_EXPONENT) (docs/math.md, "Samples").
+SAMPLE_SCALE_EXPONENT = 1.0 / 3.0
+SAMPLE_SCALE_MIN = 0.0625
+#: Texels one of many samples may weight: the texel budget times the kernel's area
+#: (the scale squared), and at least this many.
+MIN_SAMPLE_TEXEL_BUDGET = 64
+
 #: Codes of the shader's enumerated inputs (its "mapper" widgets).
+KERNEL_GAUSSIAN, KERNEL_BOX, KERNEL_BLACKMAN_HARRIS = 0, 1, 2
+#: How texture() counts rows: read the baked probe, from the top (Blender up to 5.1),
+#: from the bottom (5.2 and later).
+ROWS_PROBE, ROWS_TOP_DOWN, ROWS_BOTTOM_UP = -1, 0, 1
 WRAP_REPEAT, WRAP_EXTEND, WRAP_CLIP, WRAP_MIRROR = 0, 1, 2, 3
 SOURCE_ANALYTIC, SOURCE_TABLE, SOURCE_MAP = 0, 1, 2
 LAYOUT_1D_R2, LAYOUT_1D_R, LAYOUT_2D, LAYOUT_QUARTER = 0, 1, 2, 3
@@ -77,6 +92,7 @@ def osl_header():
     from .weightmap import bake
 
     values = dict(shared_constants(),
+                  DEFAULT_KERNEL_RADIUS_PX=DEFAULT_SIGMA_PX * DEFAULT_CUTOFF_SIGMAS,
                   DEFAULT_KERNEL_SIGMA_PX=round(gaussian().second_moment_px2() ** 0.5, 9))
     for name, value in values.items():
         literal = repr(float(value)) if isinstance(value, float) else str(value)

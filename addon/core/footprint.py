@@ -30,6 +30,9 @@ class FilterSettings:
     #: 2 x 2 block is one bilinear fetch placed at the block's weighted centre
     #: (keeps the block's weight and first moments, drops its xy cross moment).
     fold: int = constants.DEFAULT_FOLD
+    #: One of many samples (docs/math.md, "Samples"): a kernel whose major deviation is
+    #: below this many level-0 texels reads the texel under the centre (0: never).
+    point_below: float = 0.0
 
     def __post_init__(self):
         if not (math.isfinite(self.max_anisotropy) and self.max_anisotropy >= 1.0):
@@ -138,6 +141,7 @@ class Plan:
     texel_scale: np.ndarray
     texel_bound: np.ndarray
     coarsest: np.ndarray
+    point: np.ndarray
 
 
 def plan(J, kernel, width, height, settings=FilterSettings()):
@@ -162,6 +166,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
 
     sigma_k = math.sqrt(kernel.second_moment_px2())
     minor_sigma = minor * sigma_k
+    point = major * sigma_k < settings.point_below
     s_min = settings.min_minor_sigma_texels
     with np.errstate(divide="ignore"):
         level = np.floor(np.log2(np.maximum(minor_sigma / s_min, 1e-300)))
@@ -208,11 +213,14 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     to_kernel = _inverse2(jw) / kernel.radius_px
 
     count, support, texel_scale = bound(level, major_w, minor_w, grow)
-    coarsest = (level == top) & (count > settings.texel_budget)
+    coarsest = (level == top) & (count > settings.texel_budget) & ~point
+    level = np.where(point, 0, level)
+    scale = np.stack([np.full(len(level), 1.0), np.full(len(level), 1.0)], axis=-1)
+    texel_scale = np.where(point[..., None], scale, texel_scale)
     return Plan(level=level, subsamples=subsamples, major=major, minor=minor,
                 anisotropy=major / minor, clamped=clamped, to_kernel=to_kernel,
                 support=support, texel_scale=texel_scale, texel_bound=count,
-                coarsest=coarsest)
+                coarsest=coarsest, point=point)
 
 
 def _inverse2(m):

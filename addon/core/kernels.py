@@ -142,16 +142,18 @@ def tent(radius_px=1.0):
 
 
 def blackman_harris(width_px=1.5):
-    """Radial Blackman-Harris window, support radius ``width_px`` (as Cycles' filter)."""
+    """Cycles' Blackman-Harris pixel filter of width ``width_px``: separable, f(x) f(y),
+    each axis the window over [-width_px, width_px] (Cycles samples the two axes
+    independently, intern/cycles/kernel/camera/camera.h)."""
     _positive("width_px", width_px)
+    a0, a1, a2, a3 = (constants.BH_A0, constants.BH_A1, constants.BH_A2, constants.BH_A3)
 
-    def window(r2):
-        p = math.pi * (np.sqrt(r2) + 1.0)
-        return (0.35875 - 0.48829 * np.cos(p) + 0.14128 * np.cos(2.0 * p)
-                - 0.01168 * np.cos(3.0 * p))
+    def window(a):
+        p = math.pi * (a + 1.0)
+        return a0 - a1 * np.cos(p) + a2 * np.cos(2.0 * p) - a3 * np.cos(3.0 * p)
 
-    return Kernel("blackman_harris", Symmetry.RADIAL, width_px, 1.0,
-                  {"width_px": width_px}, _radial(window))
+    return Kernel("blackman_harris", Symmetry.BIAXIAL, width_px, math.sqrt(2.0),
+                  {"width_px": width_px}, _square(window))
 
 
 def mitchell(b=1.0 / 3.0, c=1.0 / 3.0, radius_px=2.0):

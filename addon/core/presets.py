@@ -15,23 +15,27 @@ File format (``format = 1``)::
     description = "..."
 
     [filter]            # any field below may be left out: it takes its default
+    kernel_source = "pixel_filter"   # "pixel_filter" (the scene's) | "gaussian" (sigma, cutoff)
+    sample_scale = 0.0  # 0: automatic from the sample count
     sigma = 0.5
     cutoff = 2.5
     fold = "blocks"     # "pairs" | "blocks"
     weight_source = "analytic"   # "analytic" | "table" | "map"
 
     [weight_map]        # only, and required, when weight_source = "map"
-    kernel = "gaussian"
-    params = {}         # the kernel's own parameters; sigma_px / cutoff come from [filter]
+    kernel = "gaussian" # kernel_source "gaussian" only: with "pixel_filter" the map holds
+    params = {}         # the scene's filter; sigma_px / cutoff come from [filter]
     layout = "2d"       # "1d" | "2d" | "quarter"
     indexing = "r2"     # 1d only: "r2" | "r"
     size = 256
+
+The kernel, its shader inputs and its weight map are resolved with the scene's pixel
+filter and sample count by ``filter_spec.resolve``.
 
 A preset named ``name`` lives in the file ``file_name(name)`` (lower case, spaces as
 underscores), so a name finds its file without reading any other file.
 """
 
-import functools
 import math
 import os
 import re
@@ -40,7 +44,7 @@ import tempfile
 import tomllib
 from dataclasses import dataclass
 
-from . import constants, footprint, kernels
+from . import constants, kernels
 
 #: Version of the preset file format this module reads and writes.
 FORMAT = 1
@@ -95,13 +99,9 @@ class Field:
         return tuple(choice[0] for choice in self.choices)
 
 
-def _honoured_kernels():
-    """Kernels the shader can weight: it walks the unit disc of kernel coordinates
-    (its reach is 1), so kernels that fill the square's corners would be cut."""
-    return tuple(name for name in kernels.KERNELS if kernels.make(name).reach == 1.0)
-
-
-SHADER_KERNELS = _honoured_kernels()
+#: Kernels a weight map may hold: every one (the shader walks the disc that holds the
+#: kernel's support, the square's for kernels that fill it).
+SHADER_KERNELS = tuple(kernels.KERNELS)
 #: Kernel parameters that are [filter] fields, not [weight_map] params: one pixel
 #: model, one place to set it.
 DERIVED_PARAMS = {"gaussian": {"sigma_px": "sigma", "cutoff": "cutoff"},
@@ -109,8 +109,20 @@ DERIVED_PARAMS = {"gaussian": {"sigma_px": "sigma", "cutoff": "cutoff"},
                   "elliptical_gaussian": {"cutoff": "cutoff"}}
 
 FIELDS = (
+    Field("kernel_source", "enum", "pixel_filter",
+          choices=(("pixel_filter", "Scene's Pixel Filter",
+                    "The render's own pixel filter (Blackman-Harris, Gaussian or Box, and its "
+                    "width): one sample per pixel is then the pixel's exact integral"),
+                   ("gaussian", "Gaussian Pixel Model",
+                    "The 2017 paper's Gaussian pixel of Pixel Sigma, cut off at Cut-off "
+                    "sigmas, whatever the scene's filter")),
+          label="Kernel", description="Which kernel weights the texels under a pixel"),
+    Field("sample_scale", "float", 0.0, 0.0, 1.0, label="Sample Scale",
+          description="Each sample's kernel relative to the pixel's: 0 = automatic from the "
+                      "sample count (1 at one sample per pixel, smaller as samples rise)"),
     Field("sigma", "float", constants.DEFAULT_SIGMA_PX, 0.01, 8.0, label="Pixel Sigma",
-          description="Gaussian pixel sigma in screen pixels (Cycles' Gaussian filter width / 4)"),
+          description="Sigma of the Gaussian pixel model in screen pixels (Cycles' Gaussian "
+                      "filter width / 4)"),
     Field("cutoff", "float", constants.DEFAULT_CUTOFF_SIGMAS, 1.0, 8.0, label="Cut-off",
           description="Kernel support radius in sigmas: longer is closer to the whole "
                       "Gaussian and weights more texels"),
@@ -191,8 +203,11 @@ def validate(settings):
         raise PresetError(f"weight_source 'table' is the Gaussian cut off at "
                           f"{constants.DEFAULT_CUTOFF_SIGMAS:g} sigmas compiled into the shader; "
                           f"cutoff {result['cutoff']:g} needs 'analytic' or 'map'")
-    if result["weight_source"] == "map":
-        kernel(result)
+    if result["kernel_source"] == "pixel_filter":
+        # the scene's filter is the kernel: a map holds it, not [weight_map]'s kernel
+        result.update(map_kernel=DEFAULTS["map_kernel"], map_params=DEFAULTS["map_params"])
+    elif result["weight_source"] == "map":
+        map_kernel(result)
     return result
 
 
@@ -201,10 +216,6 @@ def _check_value(field, value):
     if field.kind == "params":
         return _check_params(where, value)
     if field.kind == "enum":
-        if field.name == "map_kernel" and value in kernels.KERNELS and value not in SHADER_KERNELS:
-            raise PresetError(f"{where} {value!r} fills the corners of its square, which the "
-                              f"shader does not weight (it walks the unit disc); choose one of "
-                              f"{', '.join(map(repr, field.identifiers()))}")
         if not isinstance(value, str) or value not in field.identifiers():
             choices = ", ".join(map(repr, field.identifiers()))
             raise PresetError(f"{where} must be one of {choices}, got {value!r}")
@@ -235,10 +246,9 @@ def _check_params(where, params):
     return checked
 
 
-def kernel(settings):
-    """The pixel-model kernel the settings describe (``kernels.Kernel``)."""
-    if settings["weight_source"] != "map":
-        return kernels.gaussian(sigma_px=settings["sigma"], cutoff=settings["cutoff"])
+def map_kernel(settings):
+    """The kernel a weight map of the Gaussian pixel model's settings holds (``kernel_source``
+    "gaussian"; with "pixel_filter" the map holds the scene's filter, see filter_spec)."""
     name, layout = settings["map_kernel"], settings["map_layout"]
     result = kernels.make(name, **_full_params(settings))
     if not result.symmetry.allows(layout):
@@ -261,59 +271,6 @@ def _full_params(settings):
     except ValueError as error:
         raise PresetError(f"weight_map: {error}") from None
     return full
-
-
-@functools.lru_cache(maxsize=64)
-def _kernel_sigma(name, params):
-    return math.sqrt(kernels.make(name, **dict(params)).second_moment_px2())
-
-
-def shader_inputs(settings):
-    """Script-node input name -> value for the settings (the bake fills in the
-    atlas, its size, wrap, alpha and the weight-map file)."""
-    settings = validate(settings)
-    chosen = kernel(settings)
-    cutoff = settings["cutoff"]
-    # The shader's kernel radius is sigma * cutoff; a map kernel brings its own radius.
-    sigma = chosen.radius_px / cutoff if settings["weight_source"] == "map" else settings["sigma"]
-    layout = settings["map_layout"]
-    indexing = settings["map_indexing"] if layout == "1d" else None
-    return {
-        "sigma": sigma,
-        "cutoff": cutoff,
-        "kernel_sigma": _kernel_sigma(chosen.name, tuple(sorted(chosen.params.items()))),
-        "max_anisotropy": settings["max_anisotropy"],
-        "min_minor_sigma": settings["min_minor_sigma"],
-        "texel_budget": settings["texel_budget"],
-        "max_subsamples": settings["max_subsamples"],
-        "fold": FOLD_CODES[settings["fold"]],
-        "weight_source": constants.SOURCE_CODES[settings["weight_source"]],
-        "weight_layout": (constants.LAYOUT_CODES[(layout, indexing)]
-                          if settings["weight_source"] == "map" else constants.LAYOUT_1D_R2),
-        "weight_map_size": (settings["map_size"] if settings["weight_source"] == "map"
-                            else constants.DEFAULT_TABLE_SIZE),
-    }
-
-
-def weight_map_spec(settings):
-    """What to bake for the settings' weight map, or None when they use none."""
-    settings = validate(settings)
-    if settings["weight_source"] != "map":
-        return None
-    layout = settings["map_layout"]
-    return {"kernel": settings["map_kernel"], "params": _full_params(settings),
-            "layout": layout, "size": settings["map_size"],
-            "indexing": settings["map_indexing"] if layout == "1d" else None}
-
-
-def filter_settings(settings):
-    """The settings as ``footprint.FilterSettings``, for the NumPy reference filter."""
-    settings = validate(settings)
-    return footprint.FilterSettings(max_anisotropy=settings["max_anisotropy"],
-                                    min_minor_sigma_texels=settings["min_minor_sigma"],
-                                    texel_budget=settings["texel_budget"],
-                                    max_subsamples=settings["max_subsamples"],
-                                    fold=FOLD_CODES[settings["fold"]])
 
 
 def format_params(params):
@@ -459,6 +416,10 @@ def _from_document(document, path):
         raise PresetError(f"[weight_map] is given but weight_source is {source!r}, not 'map'")
     if "map_indexing" in settings and settings.get("map_layout", DEFAULTS["map_layout"]) != "1d":
         raise PresetError("weight_map.indexing applies to the 1d layout only")
+    if (settings.get("kernel_source", DEFAULTS["kernel_source"]) == "pixel_filter"
+            and ("map_kernel" in settings or "map_params" in settings)):
+        raise PresetError("weight_map.kernel and .params apply to kernel_source 'gaussian'; with "
+                          "'pixel_filter' the map holds the scene's pixel filter")
     settings = validate(settings)
     return Preset(name, description, settings, path, _in_shipped_folder(path))
 
@@ -569,7 +530,9 @@ def _to_toml(settings, name, description):
         lines += ["", "[weight_map]"]
         lines += [f"{field.key} = {_toml_value(settings[field.name])}" for field in FIELDS
                   if field.section == "weight_map"
-                  and (field.name != "map_indexing" or settings["map_layout"] == "1d")]
+                  and (field.name != "map_indexing" or settings["map_layout"] == "1d")
+                  and (field.name not in ("map_kernel", "map_params")
+                       or settings["kernel_source"] == "gaussian")]
     return "\n".join(lines) + "\n"
 
 

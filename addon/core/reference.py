@@ -76,7 +76,8 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     center = t0 / plan.texel_scale
 
     no_span = (np.array([], dtype=np.int64),) * 3 + (0,)
-    spans = [no_span if plan.coarsest[k] else _spans(center, plan.support, k) for k in range(n)]
+    spans = [no_span if plan.coarsest[k] or plan.point[k] else _spans(center, plan.support, k)
+             for k in range(n)]
     per_lookup = np.array([s[3] * plan.subsamples[k] ** 2 for k, s in enumerate(spans)])
     start = 0
     while start < n:
@@ -92,9 +93,10 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     weighted = totals != 0.0
     out[weighted] /= totals[weighted, None]
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
-    # under the centre; so does the coarsest level's single texel for huge footprints.
+    # under the centre; so do the coarsest level's single texel for huge footprints and
+    # the point samples of kernels finer than a texel.
     coarse = plan.coarsest
-    alone = ~weighted | coarse
+    alone = ~weighted | coarse | plan.point
     if alone.any():
         level = np.where(coarse, len(pyramid.sizes) - 1, plan.level)[alone]
         cells = np.floor(center[alone]).astype(np.int64)

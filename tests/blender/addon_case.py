@@ -253,6 +253,47 @@ def case_handler(args):
     return {"before": before, "after": after, "osl": scene.cycles.shading_system}
 
 
+def case_render_values(args):
+    """What the render tells the EWA nodes, with no step for the user: the scene's pixel
+    filter and sample count at each render, the per-scene override, scene edits between
+    renders, an animation's frames, and a save (the values a machine without the add-on
+    renders with)."""
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    api.bake_scene(scene, report=None)
+    scene.render.resolution_x = scene.render.resolution_y = 16
+    names = ("kernel", "radius", "kernel_scale", "row_order")
+
+    def values():
+        found = [nodes.input_values(g, names) for g in scan.ewa_trees(scene)]
+        return {name: [entry[name] for entry in found] for name in names}
+
+    seen = {}
+    for label, samples, pixel_filter, width, override in (
+            ("1 spp", 1, "BLACKMAN_HARRIS", 1.5, 0.0), ("64 spp", 64, "BLACKMAN_HARRIS", 1.5, 0.0),
+            ("box", 64, "BOX", 1.0, 0.0), ("override", 64, "BOX", 1.0, 0.5)):
+        scene.cycles.samples = samples
+        scene.cycles.pixel_filter_type = pixel_filter
+        scene.cycles.filter_width = width
+        scene.ewa_texture_filter.sample_scale = override
+        render_to(scene, f"{args['out']}/{label}.exr")
+        seen[label] = values()
+    scene.ewa_texture_filter.sample_scale = 0.0
+    scene.cycles.samples = 27
+    scene.render.resolution_x = 17  # a scene edit: the depsgraph handler follows it (the
+    bpy.context.view_layer.update()  # message bus, which tells of samples alone, needs the UI)
+    seen["edited"] = values()
+    scene.cycles.samples = 16
+    scene.frame_start, scene.frame_end = 1, 2
+    scene.render.filepath = f"{args['out']}/frame_"
+    bpy.ops.render.render(animation=True)
+    seen["animation"] = values()
+    scene.cycles.samples = 4
+    bpy.ops.wm.save_as_mainfile(filepath=f"{args['out']}/saved.blend")
+    seen["saved"] = values()
+    return {"seen": seen, "version": list(bpy.app.version)}
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)

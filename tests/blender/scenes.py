@@ -23,6 +23,7 @@ SETTINGS = {
     "Production": {},
     "Fast": {"min_minor_sigma": constants.FAST_MIN_MINOR_SIGMA_TEXELS,
              "cutoff": constants.FAST_CUTOFF_SIGMAS,
+             "radius": constants.DEFAULT_SIGMA_PX * constants.FAST_CUTOFF_SIGMAS,
              "kernel_sigma": math.sqrt(kernels.gaussian(
                  cutoff=constants.FAST_CUTOFF_SIGMAS).second_moment_px2())},
 }

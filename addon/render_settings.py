@@ -1,0 +1,82 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What a render tells the filter: the scene's pixel filter, its sample count and the
+Blender that renders, written into the EWA Script nodes before each render.
+
+The values live in the .blend (Script-node inputs), so a file opened without the
+add-on renders with what was last written: the final render's values, which
+``save_pre`` restores before every save. With the add-on, handlers keep them right:
+``render_pre`` for F12, animations and the command line, ``depsgraph_update_post``
+when the scene's samples or pixel filter change or a Cycles rendered viewport (its own
+sample count) is open.
+"""
+
+import bpy
+
+from . import nodes, properties, scan
+from .core import constants, filter_spec
+
+#: Script-node inputs that depend on the render rather than on the baked texture.
+RENDER_INPUTS = ("kernel", "radius", "cutoff", "kernel_sigma", "kernel_scale", "max_anisotropy",
+                 "min_minor_sigma", "texel_budget", "max_subsamples", "fold", "weight_source",
+                 "weight_layout", "weight_map_size", "row_order")
+#: A viewport set to render without limit ("0 samples") refines for ever: its samples
+#: are counted as this many.
+UNLIMITED_SAMPLES = 4096
+
+
+def pixel_filter(scene):
+    """The scene's Cycles pixel filter (Blackman-Harris 1.5 px unless the user changed it)."""
+    cycles = getattr(scene, "cycles", None)
+    if cycles is None:
+        return filter_spec.DEFAULT_PIXEL_FILTER
+    return filter_spec.PixelFilter(cycles.pixel_filter_type, float(cycles.filter_width))
+
+
+def samples(scene, viewport=False):
+    """Samples per pixel of the scene's final render (adaptive sampling's maximum), or of
+    its rendered viewport."""
+    cycles = getattr(scene, "cycles", None)
+    if cycles is None:
+        return 1
+    count = cycles.preview_samples if viewport else cycles.samples
+    return count if count > 0 else UNLIMITED_SAMPLES
+
+
+def row_order():
+    """How this Blender's OSL ``texture()`` counts rows (docs/shader.md): 5.2 from the bottom."""
+    return constants.ROWS_BOTTOM_UP if bpy.app.version >= (5, 2, 0) else constants.ROWS_TOP_DOWN
+
+
+def resolve(scene, viewport=False):
+    """The scene's FilterSpec for its final render (or its rendered viewport)."""
+    return filter_spec.resolve(properties.settings_dict(scene), pixel_filter(scene),
+                               samples(scene, viewport))
+
+
+def render_inputs(spec):
+    """The render-dependent Script-node inputs of a FilterSpec."""
+    inputs = dict(spec.shader_inputs(), row_order=row_order())
+    return {name: inputs[name] for name in RENDER_INPUTS}
+
+
+def viewport_renders(context=None):
+    """True while a 3D view shows Cycles' rendered viewport."""
+    window_manager = (context or bpy.context).window_manager
+    if window_manager is None:
+        return False
+    for window in window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D" and area.spaces.active.shading.type == "RENDERED":
+                return True
+    return False
+
+
+def sync(scene, viewport=False):
+    """Write the render-dependent inputs into every EWA node the scene renders; only
+    inputs that change are touched, so a second call costs no depsgraph update."""
+    trees = scan.ewa_trees(scene)
+    if not trees:
+        return
+    inputs = render_inputs(resolve(scene, viewport))
+    for tree in trees:
+        nodes.set_inputs(tree, inputs)
