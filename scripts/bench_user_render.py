@@ -1,0 +1,757 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Time to quality as a user renders: BENCHMARK.md tests 2 and 5 in one process.
+
+Test 2: three scenes (grazing plane, tilted plane, tunnel) with two textures (scikit-image's
+brick, a zone plate), an emission shader, Cycles CPU with its default pixel filter
+(Blackman-Harris 1.5) and jittered samples. Methods: the Image Texture node (Closest, Linear,
+Cubic with SVM; Linear with OSL shading) and the material converted through the public API
+(``api.convert_scene`` with a preset, ``api.bake_scene``, a plain render). For each sample
+count: NMSE over the covered pixels against a point-sampled (SVM Closest) reference of
+another seed, and the wall time of ``bpy.ops.render.render`` alone (median of the repeats,
+after a warm-up render that compiles the shaders). Then the time each method needs to reach
+NMSE 1e-3 and 1e-4 and, for each preset, the ratio to the best built-in, and the plateau
+check: the preset's NMSE over SVM Linear's at 64 and 256 spp (target <= 1.2).
+
+Test 5: the grazing plane lit by a sun and a grey world, a Principled BSDF with brick base
+colour, gravel roughness and a normal map derived from the brick, 4 bounces, adaptive
+sampling on, denoiser off and on (OpenImageDenoise, CPU). Render time and NMSE per method,
+the time relative to the OSL Image Texture node, and each built-in's NMSE at the time the
+preset takes (interpolated in log-log, or extrapolated with NMSE proportional to 1/time).
+
+    .venv/bin/python scripts/bench_user_render.py --quick          # well under 3 minutes
+    .venv/bin/python scripts/bench_user_render.py --json out.json  # the whole run
+    .venv/bin/python scripts/bench_user_render.py --res 96 --spp 1,4,16,64 --ref-spp 1024 \\
+        --scenes grazing --textures brick --repeats 1 --no-lit
+
+Tables go to stdout, progress to stderr. References and textures are cached under
+``$TMPDIR/bench_user_render``; delete it after changing how they are made.
+"""
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+CACHE = os.path.join(tempfile.gettempdir(), "bench_user_render")
+TEST_SEED, REFERENCE_SEED = 0, 12345
+THRESHOLDS = (1e-3, 1e-4)
+PLATEAU_SPP, PLATEAU_TARGET = (64, 256), 1.2
+#: how tables and the JSON name the denoiser setting
+DENOISE_KEY = {False: "off", True: "on"}
+#: alpha above which a reference pixel counts as covered by the geometry
+COVERED_ALPHA = 0.999
+
+#: scene name -> (geometry, camera location, camera rotation XYZ in degrees)
+SCENES = {
+    "grazing": ("plane", (0.0, -10.5, 1.2), (84.0, 0.0, 0.0)),
+    "tilted": ("plane", (2.0, -9.0, 2.0), (76.0, 8.0, 14.0)),
+    "tunnel": ("tunnel", (0.0, 0.5, 0.0), (90.0, 0.0, 0.0)),
+}
+TEXTURES = ("brick", "zoneplate")
+
+DEFAULTS = {"res": 128, "spp": "1,4,16,64,256", "ref_spp": 4096, "repeats": 3,
+            "scenes": "grazing,tilted,tunnel", "textures": "brick,zoneplate",
+            "lit_spp": "64,256"}
+QUICK = {"res": 48, "spp": "1,4,16", "ref_spp": 256, "repeats": 1,
+         "scenes": "grazing", "textures": "brick", "lit_spp": "16"}
+
+_START = time.perf_counter()
+
+
+class Method(NamedTuple):
+    """One way of filtering: Blender's Image Texture node, or the node converted to EWA."""
+    label: str
+    interpolation: str = "Linear"
+    osl: bool = False
+    preset: str | None = None  # the EWA preset ("default": the add-on's); None: Blender's node
+
+    @property
+    def is_ewa(self):
+        return self.preset is not None
+
+
+BUILT_INS = (Method("SVM Closest", "Closest"), Method("SVM Linear", "Linear"),
+             Method("SVM Cubic", "Cubic"), Method("OSL Linear", "Linear", osl=True))
+REFERENCE_METHOD, SVM_LINEAR, OSL_NODE = BUILT_INS[0], BUILT_INS[1], BUILT_INS[3]
+
+
+class ConversionFailed(Exception):
+    """The add-on could not convert or bake a scene: the benchmark stops with the reason."""
+
+
+def progress(message):
+    print(f"[{time.perf_counter() - _START:7.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+# --- textures ----------------------------------------------------------------------------
+
+def write_png(path, pixels):
+    """Write an 8- or 16-bit PNG atomically (a concurrent run never reads half a file)."""
+    import OpenImageIO as oiio
+    channels = 1 if pixels.ndim == 2 else pixels.shape[2]
+    depth = oiio.UINT16 if pixels.dtype == np.uint16 else oiio.UINT8
+    partial = f"{path}.partial.png"
+    output = oiio.ImageOutput.create(partial)
+    output.open(partial, oiio.ImageSpec(pixels.shape[1], pixels.shape[0], channels, depth))
+    output.write_image(np.ascontiguousarray(pixels))
+    output.close()
+    os.replace(partial, path)
+
+
+def zone_plate(size=512):
+    """cos(k r^2) in [0.1, 0.9]; its local frequency k r / pi reaches half a cycle per texel
+    at the corners, so the texture itself holds every frequency up to Nyquist unaliased."""
+    offsets = np.arange(size) - (size - 1) / 2
+    r2 = offsets[None, :] ** 2 + offsets[:, None] ** 2
+    k = math.pi / (math.sqrt(2.0) * size)
+    values = 0.5 + 0.4 * np.cos(k * r2)
+    return np.round(values * 65535).astype(np.uint16)
+
+
+def normal_map(height, strength=4.0):
+    """A tangent-space normal map of a height field (0..255), periodic like the tiled
+    texture; rows run down the image while V runs up, hence the sign of the V slope."""
+    h = height.astype(np.float64) / 255.0
+    slope_u = (np.roll(h, -1, axis=1) - np.roll(h, 1, axis=1)) / 2.0
+    slope_v = -(np.roll(h, -1, axis=0) - np.roll(h, 1, axis=0)) / 2.0
+    normal = np.stack([-strength * slope_u, -strength * slope_v, np.ones_like(h)], axis=-1)
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    return np.round((normal * 0.5 + 0.5) * 255).astype(np.uint8)
+
+
+def make_textures():
+    """The texture files, written once into the cache: name -> path."""
+    import skimage.data
+    os.makedirs(CACHE, exist_ok=True)
+    brick = skimage.data.brick()
+    sources = {"brick": lambda: brick, "zoneplate": zone_plate,
+               "gravel": skimage.data.gravel, "brick_normal": lambda: normal_map(brick)}
+    paths = {}
+    for name, make in sources.items():
+        paths[name] = os.path.join(CACHE, f"{name}.png")
+        if not os.path.exists(paths[name]):
+            write_png(paths[name], make())
+    return paths
+
+
+# --- scenes ------------------------------------------------------------------------------
+
+def new_scene(res, spp, seed):
+    """An empty Cycles CPU scene with the settings every render here shares; the pixel
+    filter is left at Cycles' default (Blackman-Harris 1.5), as a user leaves it."""
+    import bpy
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = spp
+    scene.cycles.seed = seed
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.use_denoising = False
+    scene.render.resolution_x = scene.render.resolution_y = res
+    scene.render.resolution_percentage = 100
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    return scene
+
+
+def add_camera(scene, location, rotation_deg):
+    import bpy
+    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(camera)
+    scene.camera = camera
+    camera.location = location
+    camera.rotation_euler = [math.radians(angle) for angle in rotation_deg]
+
+
+def add_plane():
+    """BENCHMARK's 20 x 20 plane with its UVs tiled 8 times."""
+    import bpy
+    bpy.ops.mesh.primitive_plane_add(size=20)
+    plane = bpy.context.active_object
+    for loop in plane.data.uv_layers.active.data:
+        loop.uv = (loop.uv[0] * 8, loop.uv[1] * 8)
+    return plane
+
+
+def add_tunnel(scene, radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
+    """The inside of a faceted cylinder along +Y (the geometry and UVs of the project's
+    benchmark tunnel): footprints elongated in every direction around the view axis."""
+    import bpy
+    step = 2.0 * math.pi / segments
+    ring = [(radius * math.cos(k * step), radius * math.sin(k * step)) for k in range(segments)]
+    vertices = [(x, 0.0, z) for x, z in ring] + [(x, length, z) for x, z in ring]
+    faces = [(k, (k + 1) % segments, segments + (k + 1) % segments, segments + k)
+             for k in range(segments)]
+    mesh = bpy.data.meshes.new("tunnel")
+    mesh.from_pydata(vertices, [], faces)
+    uv_layer = mesh.uv_layers.new(name="UVMap")
+    for face in mesh.polygons:
+        corners = ((face.index, 0.0), (face.index + 1, 0.0), (face.index + 1, 1.0),
+                   (face.index, 1.0))
+        for loop_index, (column, row) in zip(face.loop_indices, corners):
+            uv_layer.data[loop_index].uv = (column / segments * tiles_u, row * tiles_v)
+    tunnel = bpy.data.objects.new("tunnel", mesh)
+    scene.collection.objects.link(tunnel)
+    return tunnel
+
+
+def add_geometry(scene, scene_name):
+    geometry, location, rotation = SCENES[scene_name]
+    add_camera(scene, location, rotation)
+    return add_plane() if geometry == "plane" else add_tunnel(scene)
+
+
+def new_material(obj):
+    import bpy
+    material = bpy.data.materials.new("material")
+    if material.node_tree is None:  # Blender 4.x; 5.0 creates the tree already
+        material.use_nodes = True
+    material.node_tree.nodes.clear()
+    obj.data.materials.append(material)
+    return material.node_tree
+
+
+def image_node(tree, path, interpolation, non_color=False):
+    import bpy
+    node = tree.nodes.new("ShaderNodeTexImage")
+    node.image = bpy.data.images.load(path)
+    if non_color:
+        node.image.colorspace_settings.name = "Non-Color"
+    node.interpolation = interpolation
+    return node
+
+
+def emission_material(obj, texture, interpolation):
+    """Image Texture -> Emission: the texture's own values reach the pixels."""
+    tree = new_material(obj)
+    image = image_node(tree, texture, interpolation)
+    emission = tree.nodes.new("ShaderNodeEmission")
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(image.outputs["Color"], emission.inputs["Color"])
+    tree.links.new(emission.outputs["Emission"], output.inputs["Surface"])
+
+
+def lit_material(obj, textures, interpolation):
+    """Principled BSDF with brick base colour (sRGB), gravel roughness and the brick's
+    normal map (both Non-Color), every texture read with the same interpolation."""
+    tree = new_material(obj)
+    bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    base = image_node(tree, textures["brick"], interpolation)
+    roughness = image_node(tree, textures["gravel"], interpolation, non_color=True)
+    normals = image_node(tree, textures["brick_normal"], interpolation, non_color=True)
+    normal_map_node = tree.nodes.new("ShaderNodeNormalMap")
+    tree.links.new(base.outputs["Color"], bsdf.inputs["Base Color"])
+    tree.links.new(roughness.outputs["Color"], bsdf.inputs["Roughness"])
+    tree.links.new(normals.outputs["Color"], normal_map_node.inputs["Color"])
+    tree.links.new(normal_map_node.outputs["Normal"], bsdf.inputs["Normal"])
+    tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
+
+
+def add_lights(scene):
+    """A sun (strength 3, 0.5 degree wide) and a grey world."""
+    import bpy
+    world = bpy.data.worlds.new("world")
+    scene.world = world
+    if world.node_tree is None:
+        world.use_nodes = True
+    background = world.node_tree.nodes["Background"]
+    background.inputs["Color"].default_value = (0.3, 0.3, 0.3, 1.0)
+    background.inputs["Strength"].default_value = 1.0
+    light = bpy.data.lights.new("sun", "SUN")
+    light.energy = 3.0
+    light.angle = math.radians(0.5)
+    sun = bpy.data.objects.new("sun", light)
+    scene.collection.objects.link(sun)
+    sun.rotation_euler = [math.radians(angle) for angle in (50.0, 0.0, 30.0)]
+
+
+def apply_method(scene, method):
+    """Pick the shading system, or convert and bake through the public API as a user
+    would (the add-on then switches OSL on by itself)."""
+    from ewa_texture_filter import api
+    scene.cycles.shading_system = method.osl
+    if not method.is_ewa:
+        return None
+
+    def say(message):
+        progress(f"  add-on: {message}")
+
+    start = time.perf_counter()
+    try:
+        converted = api.convert_scene(scene, preset=None if method.preset == "default"
+                                      else method.preset, report=say)
+        if not converted:
+            raise ConversionFailed("convert_scene converted no node")
+        api.bake_scene(scene, report=say)
+    except api.EWAError as error:
+        raise ConversionFailed(str(error)) from None
+    return time.perf_counter() - start
+
+
+def build_test2(scene_name, texture, method, res, spp, seed):
+    scene = new_scene(res, spp, seed)
+    scene.render.film_transparent = True
+    scene.cycles.max_bounces = 0
+    emission_material(add_geometry(scene, scene_name), texture, method.interpolation)
+    return scene, apply_method(scene, method)
+
+
+def build_lit(textures, method, res, spp, seed, adaptive):
+    """Test 5's scene; the denoiser is chosen here and switched on per render."""
+    scene = new_scene(res, spp, seed)
+    scene.cycles.use_adaptive_sampling = adaptive  # Cycles' default threshold, min samples
+    scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    scene.cycles.denoising_use_gpu = False
+    scene.cycles.max_bounces = 4
+    add_lights(scene)
+    lit_material(add_geometry(scene, "grazing"), textures, method.interpolation)
+    return scene, apply_method(scene, method)
+
+
+def check_conversion(args, textures, methods):
+    """Convert and bake a tiny version of every scene material with each preset first, so
+    an add-on that cannot convert stops the run in seconds rather than after the
+    references; the bakes it makes are cached for the real runs."""
+    for method in (m for m in methods if m.is_ewa):
+        progress(f"checking that {method.label} converts and bakes")
+        if not args.lit_only:
+            for texture_name in args.textures:
+                build_test2("grazing", textures[texture_name], method, 8, 1, TEST_SEED)
+        if not args.no_lit:
+            build_lit(textures, method, 8, 1, TEST_SEED, adaptive=True)
+
+
+# --- rendering and measuring -------------------------------------------------------------
+
+def render(scene, path):
+    """Render and save the frame; returns (wall, CPU) seconds of the render call alone
+    (CPU time, summed over this process's threads, is less disturbed by other processes)."""
+    import bpy
+    wall, cpu = time.perf_counter(), time.process_time()
+    bpy.ops.render.render()
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    bpy.data.images["Render Result"].save_render(filepath=path, scene=scene)
+    return wall, cpu
+
+
+def load(path):
+    import OpenImageIO as oiio
+    return oiio.ImageBuf(path).get_pixels(oiio.FLOAT).astype(np.float64)
+
+
+def warm_up(scene, path, denoise):
+    """One cheap render of the same scene (1 spp) before the timed ones: it compiles the
+    OSL shaders and loads the images (and the denoiser) that every later render reuses."""
+    samples, denoising = scene.cycles.samples, scene.cycles.use_denoising
+    scene.cycles.samples, scene.cycles.use_denoising = 1, denoise
+    render(scene, path)
+    scene.cycles.samples, scene.cycles.use_denoising = samples, denoising
+
+
+def timed(scene, path, repeats, reference, mask):
+    """NMSE and timings of `repeats` renders (the same seed renders the same image)."""
+    times = [render(scene, path) for _ in range(repeats)]
+    walls = [wall for wall, _ in times]
+    return {"nmse": nmse(reference, load(path), mask), "seconds": statistics.median(walls),
+            "wall": walls, "cpu": [cpu for _, cpu in times]}
+
+
+def nmse(reference, image, mask):
+    """Sum of squared RGB differences over the sum of the squared reference, covered pixels."""
+    ref, img = reference[..., :3][mask], image[..., :3][mask]
+    return float(np.sum((img - ref) ** 2) / np.sum(ref ** 2))
+
+
+def cached_render(name, build):
+    """A reference render from the cache, rendered (and cached) if missing."""
+    path = os.path.join(CACHE, f"{name}.exr")
+    if not os.path.exists(path):
+        progress(f"reference {name}")
+        partial = os.path.join(CACHE, f"{name}.partial.exr")
+        render(build(), partial)
+        os.replace(partial, path)
+    return load(path)
+
+
+def test2_reference(scene_name, texture_name, textures, res, spp):
+    """Point-sampled (SVM Closest) at many samples, another seed than the test renders."""
+    return cached_render(
+        f"ref_{scene_name}_{texture_name}_{res}_{spp}",
+        lambda: build_test2(scene_name, textures[texture_name], REFERENCE_METHOD, res, spp,
+                            REFERENCE_SEED)[0])
+
+
+# --- analysis ----------------------------------------------------------------------------
+
+def time_to(points, threshold):
+    """Seconds to reach the NMSE threshold along the spp ladder [(seconds, nmse), ...]:
+    log NMSE interpolated linearly in log time between the points around its first
+    crossing. Returns (seconds, how) with how "interpolated", "at most" (met at the first
+    point already: its time bounds it) or "not reached" (seconds None)."""
+    for index, (seconds, error) in enumerate(points):
+        if error <= threshold:
+            if index == 0:
+                return seconds, "at most"
+            before_s, before_e = points[index - 1]
+            fraction = math.log(threshold / before_e) / math.log(error / before_e)
+            return before_s * (seconds / before_s) ** fraction, "interpolated"
+    return None, "not reached"
+
+
+def nmse_at(points, seconds, labels):
+    """A method's NMSE at a given time, from its ladder [(seconds, nmse), ...] (labels: the
+    ladder's spp): log-log interpolation between the points around it, or, outside the
+    ladder, NMSE proportional to 1/time from the nearest end. Returns (nmse, how)."""
+    if seconds <= points[0][0]:
+        return points[0][1] * points[0][0] / seconds, f"extrapolated 1/t below {labels[0]} spp"
+    for (s0, e0), (s1, e1), l0, l1 in zip(points, points[1:], labels, labels[1:]):
+        if min(s0, s1) <= seconds <= max(s0, s1) and s0 != s1:
+            fraction = math.log(seconds / s0) / math.log(s1 / s0)
+            return e0 * (e1 / e0) ** fraction, f"interpolated {l0}-{l1} spp"
+    return points[-1][1] * points[-1][0] / seconds, f"extrapolated 1/t above {labels[-1]} spp"
+
+
+def ratio_to(ewa, best):
+    """EWA's time to a threshold over the best built-in's, and the bound that makes it
+    ("≤", "≥", "~" when either time is only an "at most"); None if either never got there."""
+    (ewa_s, ewa_how), (best_s, best_how) = ewa, best
+    if ewa_s is None or best_s is None:
+        return {"ratio": None, "bound": ""}
+    bound = {(True, False): "≤", (False, True): "≥", (True, True): "~"}.get(
+        (ewa_how == "at most", best_how == "at most"), "")
+    return {"ratio": ewa_s / best_s, "bound": bound}
+
+
+def seconds_text(reached):
+    if reached["seconds"] is None:
+        return reached["how"]
+    return f"{'≤' if reached['how'] == 'at most' else ''}{reached['seconds']:.3f}"
+
+
+def ratio_text(ratio, reached):
+    if ratio["ratio"] is None:
+        return "—" if reached["seconds"] is None else "no built-in does"
+    return f"{ratio['bound']}{ratio['ratio']:.2f}×"
+
+
+def table(header, rows):
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+# --- running -----------------------------------------------------------------------------
+
+def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_denoise=False,
+             denoise_settings=(False,)):
+    """Every method at every spp: build the scene as a user would (the spp set before
+    converting), warm up, time the renders.
+    Returns {label: {"spp": {spp: {denoise: result}}, "convert_seconds": {spp: s}}}."""
+    results = {}
+    for method in methods:
+        entry = results.setdefault(method.label, {"spp": {}, "convert_seconds": {}})
+        for spp in spps:
+            progress(f"{tag}: {method.label}, {spp} spp")
+            scene, convert_seconds = build(method, spp)
+            if convert_seconds is not None:
+                entry["convert_seconds"][spp] = convert_seconds
+            path = os.path.join(workdir, "frame.exr")
+            warm_up(scene, path, warm_denoise)
+            by_denoise = entry["spp"].setdefault(spp, {})
+            for denoise in denoise_settings:
+                scene.cycles.use_denoising = denoise
+                by_denoise[denoise] = timed(scene, path, repeats, reference, mask)
+    return results
+
+
+def result_of(results, label, spp, denoise=False):
+    return results[label]["spp"][spp][denoise]
+
+
+def ladder(results, label, spps, denoise=False):
+    """The method's (seconds, nmse) points along the spp ladder."""
+    return [(result_of(results, label, spp, denoise)["seconds"],
+             result_of(results, label, spp, denoise)["nmse"]) for spp in spps]
+
+
+# --- test 2 ------------------------------------------------------------------------------
+
+
+def summarise_test2(results, methods, spps):
+    """Time to each threshold, the best built-in's, each preset's ratio, the plateau."""
+    built_in_labels = [method.label for method in BUILT_INS]
+    summary = {"time_to": {}, "best_built_in": {}, "ratio_to_best": {}, "plateau": {}}
+    for threshold in THRESHOLDS:
+        key = f"{threshold:.0e}"
+        reached = {method.label: time_to(ladder(results, method.label, spps), threshold)
+                   for method in methods}
+        for label, (seconds, how) in reached.items():
+            summary["time_to"].setdefault(label, {})[key] = {"seconds": seconds, "how": how}
+        best_label = min((label for label in built_in_labels if reached[label][0] is not None),
+                         key=lambda label: reached[label][0], default=None)
+        best = reached[best_label] if best_label else (None, "not reached")
+        summary["best_built_in"][key] = {"method": best_label, "seconds": best[0], "how": best[1]}
+        for method in methods:
+            if method.is_ewa:
+                summary["ratio_to_best"].setdefault(method.label, {})[key] = ratio_to(
+                    reached[method.label], best)
+    plateau_spps = [spp for spp in PLATEAU_SPP if spp in spps] or [max(spps)]
+    for method in methods:
+        if method.is_ewa:
+            for spp in plateau_spps:
+                summary["plateau"].setdefault(method.label, {})[spp] = (
+                    result_of(results, method.label, spp)["nmse"]
+                    / result_of(results, SVM_LINEAR.label, spp)["nmse"])
+    return summary
+
+
+def print_test2(out, name, title, results, summary, methods, spps):
+    print(f"\n### {title}\n", file=out)
+    header = ["method"] + [f"{spp} spp {what}" for spp in spps for what in ("NMSE", "s")]
+    rows = [[method.label] + [text for spp in spps for text in (
+        f"{result_of(results, method.label, spp)['nmse']:.2e}",
+        f"{result_of(results, method.label, spp)['seconds']:.3f}")] for method in methods]
+    print(table(header, rows), file=out)
+    print(f"\nTime to quality, {name} (≤: met at {spps[0]} spp already, whose time bounds it)\n",
+          file=out)
+    header = ["method"] + [text for threshold in THRESHOLDS for text in (
+        f"s to NMSE {threshold:.0e}", "× best built-in")]
+    rows = []
+    for method in methods:
+        row = [method.label]
+        for threshold in THRESHOLDS:
+            key = f"{threshold:.0e}"
+            reached = summary["time_to"][method.label][key]
+            row += [seconds_text(reached), ratio_text(summary["ratio_to_best"][method.label][key],
+                                                      reached) if method.is_ewa else ""]
+        rows.append(row)
+    best_row = ["best built-in"]
+    for threshold in THRESHOLDS:
+        best = summary["best_built_in"][f"{threshold:.0e}"]
+        best_row += [f"{seconds_text(best)} ({best['method']})" if best["method"]
+                     else "not reached", ""]
+    rows.append(best_row)
+    print(table(header, rows), file=out)
+    parts = []
+    for label, by_spp in summary["plateau"].items():
+        for spp, ratio in by_spp.items():
+            verdict = "ok" if ratio <= PLATEAU_TARGET else "FAIL"
+            parts.append(f"{label} at {spp} spp {ratio:.2f} {verdict}")
+    if parts:
+        print("\nPlateau (preset NMSE / SVM Linear NMSE at equal spp, target ≤ "
+              f"{PLATEAU_TARGET}): " + "; ".join(parts), file=out)
+
+
+def run_test2(args, textures, methods, workdir, out):
+    """Test 2 for every scene and texture asked for: one table each, as it is measured."""
+    report = {}
+    for scene_name in args.scenes:
+        for texture_name in args.textures:
+            tag = f"test 2 {scene_name}/{texture_name}"
+            reference = test2_reference(scene_name, texture_name, textures, args.res, args.ref_spp)
+            mask = reference[..., 3] > COVERED_ALPHA
+
+            def build(method, spp, scene_name=scene_name, texture_name=texture_name):
+                return build_test2(scene_name, textures[texture_name], method, args.res, spp,
+                                   TEST_SEED)
+
+            results = run_case(methods, args.spp, args.repeats, build, reference, mask,
+                               workdir, tag)
+            summary = summarise_test2(results, methods, args.spp)
+            title = (f"Test 2, {scene_name}, {texture_name}: {args.res}², Blackman-Harris 1.5, "
+                     f"NMSE vs {args.ref_spp}-spp SVM Closest ({int(mask.sum())} covered pixels), "
+                     f"render s (median of {args.repeats})")
+            print_test2(out, f"{scene_name}, {texture_name}", title, results, summary, methods,
+                        args.spp)
+            out.flush()
+            report[f"{scene_name}/{texture_name}"] = {
+                "covered_pixels": int(mask.sum()), "results": jsonable(results), "summary": summary}
+    return report
+
+
+# --- test 5 ------------------------------------------------------------------------------
+
+def denoiser_available():
+    import _cycles
+    return bool(getattr(_cycles, "with_openimagedenoise", False))
+
+
+def run_lit(args, textures, methods, workdir, out):
+    """Test 5: every method at the lit spp, denoiser off and on, against a reference with
+    adaptive sampling and the denoiser off."""
+    denoise = denoiser_available()
+    if not denoise:
+        progress("OpenImageDenoise is not in this build: test 5 runs with the denoiser off only")
+    denoise_settings = (False, True) if denoise else (False,)
+    reference = cached_render(
+        f"ref_lit_{args.res}_{args.ref_spp}",
+        lambda: build_lit(textures, REFERENCE_METHOD, args.res, args.ref_spp, REFERENCE_SEED,
+                          adaptive=False)[0])
+    # the plane covers the same pixels as in test 2's grazing scene, whose film is transparent
+    mask = test2_reference("grazing", "brick", textures, args.res,
+                           args.ref_spp)[..., 3] > COVERED_ALPHA
+
+    def build(method, spp):
+        return build_lit(textures, method, args.res, spp, TEST_SEED, adaptive=True)
+
+    results = run_case(methods, args.lit_spp, args.repeats, build, reference, mask, workdir,
+                       "test 5 lit", warm_denoise=denoise, denoise_settings=denoise_settings)
+    base_spp = args.lit_spp[0]
+    ratios = {method.label: {
+        DENOISE_KEY[d]: result_of(results, method.label, base_spp, d)["seconds"]
+        / result_of(results, OSL_NODE.label, base_spp, d)["seconds"] for d in denoise_settings}
+        for method in methods}
+    equal_time = {}
+    for method in (m for m in methods if m.is_ewa):
+        for d in denoise_settings:
+            mine = result_of(results, method.label, base_spp, d)
+            entry = {"seconds": mine["seconds"], "nmse": mine["nmse"], "built_ins": {}}
+            for built_in in BUILT_INS:
+                value, how = nmse_at(ladder(results, built_in.label, args.lit_spp, d),
+                                     mine["seconds"], args.lit_spp)
+                entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
+            equal_time.setdefault(method.label, {})[DENOISE_KEY[d]] = entry
+
+    title = (f"Test 5, lit grazing plane: {args.res}², 4 bounces, adaptive sampling on, NMSE vs "
+             f"{args.ref_spp}-spp SVM Closest (adaptive and denoiser off), {int(mask.sum())} plane "
+             f"pixels, render s (median of {args.repeats})")
+    print_lit(out, title, results, ratios, equal_time, methods, args.lit_spp, denoise_settings)
+    return {"denoiser_available": denoise, "plane_pixels": int(mask.sum()),
+            "results": jsonable(results), "time_ratio_to_osl_node": ratios,
+            "nmse_at_equal_time": equal_time}
+
+
+def print_lit(out, title, results, ratios, equal_time, methods, spps, denoise_settings):
+    print(f"\n### {title}\n", file=out)
+    if denoise_settings == (False,):
+        print("OpenImageDenoise is not available in this bpy: no denoised columns.\n", file=out)
+    suffix = {False: "", True: " OIDN"}
+    header = ["method"] + [f"{spp} spp{suffix[d]} {what}" for spp in spps
+                           for d in denoise_settings for what in ("s", "NMSE")]
+    header += [f"{spps[0]}-spp time{suffix[d]} × OSL node" for d in denoise_settings]
+    rows = []
+    for method in methods:
+        row = [method.label]
+        for spp in spps:
+            for d in denoise_settings:
+                result = result_of(results, method.label, spp, d)
+                row += [f"{result['seconds']:.3f}", f"{result['nmse']:.2e}"]
+        rows.append(row + [f"{ratios[method.label][DENOISE_KEY[d]]:.2f}×"
+                           for d in denoise_settings])
+    print(table(header, rows), file=out)
+    if not equal_time:
+        return
+    print(f"\nNMSE at equal time: each built-in's NMSE at the time T the preset takes at "
+          f"{spps[0]} spp (log-log between its spp points; outside them NMSE ∝ 1/time from the "
+          "nearest)\n", file=out)
+    rows = []
+    for label, by_denoise in equal_time.items():
+        for d in denoise_settings:
+            entry = by_denoise[DENOISE_KEY[d]]
+            at_t = [entry["built_ins"][m.label] for m in BUILT_INS]
+            rows.append([label, DENOISE_KEY[d], f"{entry['seconds']:.3f}", f"{entry['nmse']:.2e}"]
+                        + [f"{value['nmse']:.2e} ({value['how']})" for value in at_t])
+    print(table(["preset", "denoiser", f"T = its {spps[0]}-spp s", "its NMSE"]
+                + [f"{m.label} at T" for m in BUILT_INS], rows), file=out)
+    out.flush()
+
+
+# --- main --------------------------------------------------------------------------------
+
+def jsonable(value):
+    """Results with their spp and denoiser keys as strings, for JSON."""
+    if isinstance(value, dict):
+        return {(f"denoiser {DENOISE_KEY[key]}" if isinstance(key, bool) else str(key)):
+                jsonable(item) for key, item in value.items()}
+    return value
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--res", type=int, help="image side in pixels (128)")
+    parser.add_argument("--spp", help="test 2 sample counts (1,4,16,64,256)")
+    parser.add_argument("--ref-spp", type=int, help="samples of the references (4096)")
+    parser.add_argument("--repeats", type=int, help="timed renders per point, after a warm-up (3)")
+    parser.add_argument("--scenes", help="comma list of grazing,tilted,tunnel (all)")
+    parser.add_argument("--textures", help="comma list of brick,zoneplate (both)")
+    parser.add_argument("--presets", default="Production,Fast",
+                        help="EWA presets to convert with; 'default' is the add-on's default")
+    parser.add_argument("--lit-spp", help="test 5 sample counts (64,256)")
+    lit = parser.add_mutually_exclusive_group()
+    lit.add_argument("--no-lit", action="store_true", help="skip test 5")
+    lit.add_argument("--lit-only", action="store_true", help="run test 5 alone")
+    parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
+    parser.add_argument("--quick", action="store_true",
+                        help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit at 16 spp")
+    if "--quick" in argv:
+        parser.set_defaults(**QUICK)
+    else:
+        parser.set_defaults(**DEFAULTS)
+    args = parser.parse_args(argv)
+    args.spp = sorted(int(spp) for spp in args.spp.split(","))
+    args.lit_spp = sorted(int(spp) for spp in args.lit_spp.split(","))
+    args.scenes = [name for name in args.scenes.split(",") if name]
+    args.textures = [name for name in args.textures.split(",") if name]
+    args.presets = [name for name in args.presets.split(",") if name]
+    for name in args.scenes:
+        if name not in SCENES:
+            parser.error(f"unknown scene {name!r} (choose from {', '.join(SCENES)})")
+    for name in args.textures:
+        if name not in TEXTURES:
+            parser.error(f"unknown texture {name!r} (choose from {', '.join(TEXTURES)})")
+    return args
+
+
+def tables_stream():
+    """A stream on the original stdout for the tables alone: from here on, whatever Blender's
+    own code writes to stdout (Cycles' log lines) goes to stderr with the progress."""
+    sys.stdout.flush()
+    tables = os.fdopen(os.dup(1), "w", encoding="utf-8", buffering=1)
+    os.dup2(2, 1)
+    return tables
+
+
+def main(argv):
+    args = parse_args(argv)
+    out = tables_stream()
+    import bpy
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()  # before anything imports OpenImageIO
+    import ewa_texture_filter
+    ewa_texture_filter.register()
+    textures = make_textures()
+    methods = list(BUILT_INS) + [Method(f"EWA {preset}", preset=preset) for preset in args.presets]
+    print(f"bpy {bpy.app.version_string}, {os.cpu_count()} CPUs; seeds: tests {TEST_SEED}, "
+          f"references {REFERENCE_SEED}", file=out)
+    report = {"config": {key: value for key, value in vars(args).items() if key != "json"},
+              "bpy": bpy.app.version_string, "cpus": os.cpu_count()}
+    try:
+        check_conversion(args, textures, methods)
+        with tempfile.TemporaryDirectory() as workdir:
+            if not args.lit_only:
+                report["test2"] = run_test2(args, textures, methods, workdir, out)
+            if not args.no_lit:
+                report["lit"] = run_lit(args, textures, methods, workdir, out)
+    except ConversionFailed as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    report["seconds"] = time.perf_counter() - _START
+    progress("done")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(report, handle, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
