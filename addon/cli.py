@@ -233,13 +233,14 @@ def _add_blender_commands(commands):
 
     demo = commands.add_parser(
         "demo", help="render the embedded scene with Blender's filtering and with EWA, "
-                     "against the exact reference",
+                     "at equal render time, against a many-sample reference",
         description="The README's main job: BENCHMARK's grazing plane with scikit-image's "
-                    "brick photograph, rendered by Cycles with the Image Texture node "
-                    "(SVM, and OSL = OpenImageIO's filter) and with the EWA node (after "
-                    "convert and bake), compared per band with the exact Gaussian-pixel "
-                    "integral; writes the pictures, a side-by-side picture, demo.blend and "
-                    "the error table.")
+                    "brick photograph, rendered by Cycles as a user renders (its default "
+                    "pixel filter, Blackman-Harris 1.5 px): the EWA node (after convert and "
+                    "bake) at 1 sample, the Image Texture node (SVM, and OSL = OpenImageIO's "
+                    "filter) at the most samples that render no slower, each compared per "
+                    "band with the Image Texture node (Closest) at 4096 samples; writes the "
+                    "pictures, a side-by-side picture, demo.blend and the error table.")
     demo.add_argument("-o", "--output", type=_output_path, default="out/demo", metavar="DIR")
     demo.add_argument("--resolution", type=_counted(16, 4096, "resolution"), default=256,
                       metavar="PIXELS", help="square image size (default 256)")

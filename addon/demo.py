@@ -1,15 +1,24 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The README's main job: Blender's own texture filtering against EWA, in Cycles.
+"""The README's main job: Blender's own texture filtering against EWA, in Cycles,
+measured as a user renders.
 
 Scene: BENCHMARK.md's grazing plane (a 20 x 20 plane with its UVs tiled 8 times, the
 camera 1.2 above it, pitched 84 degrees), built in code; texture: scikit-image's brick
 photograph (installed with scikit-image, no download), written as a linear float EXR
-so that every method reads the same values. Cycles renders it at one sample per pixel
-through the pixel centres (as BENCHMARK does): with the Image Texture node (Linear,
-SVM), the same node with OSL shading (OpenImageIO's filter), and — after
-``api.convert_scene`` and ``api.bake_scene``, exactly what an artist's scene goes
-through — with the EWA node. The reference is the exact Gaussian-pixel integral of the
-same analytic scene (``core.synthetic`` footprints, ``core.exact``).
+so that every method reads the same values. Cycles renders it with the settings a user
+leaves alone: its default pixel filter (Blackman-Harris, 1.5 px), jittered samples,
+no denoising, no adaptive sampling. What a pixel should be is then the point-sampled
+texture integrated by that filter, so the reference is the Image Texture node (Closest,
+SVM) at ``REFERENCE_SPP`` samples, with another seed than the measured renders.
+
+The EWA node — after ``api.convert_scene`` and ``api.bake_scene``, exactly what an
+artist's scene goes through — renders at one sample, where its kernel (the scene's own
+pixel filter, set by the add-on's render handler) already integrates the pixel. Blender's
+own filtering (the Image Texture node, Linear, with SVM and with OSL shading, where
+OpenImageIO filters) gets the same render time: 1, 2, 4, ... samples, shown at the most
+whose render is no slower than EWA's. SVM also climbs on, to ``REACH_SPP``, to find the
+samples it needs to be as close to the reference as EWA. Every method renders once
+before it is timed (shader compile, image load), and only the render call is timed.
 
 Runs inside a bpy process with the add-on registered (``blender_cli.run_demo``).
 Writes into the output folder: one PNG per method and the reference, a labelled
@@ -21,6 +30,7 @@ import os
 import shutil
 import tempfile
 import time
+from typing import NamedTuple
 
 import blf
 import bpy
@@ -32,7 +42,7 @@ from . import api
 from .blender_cli import (blender_output_hidden, progress_bar, render_frame, replacing, say,
                           write_frame)
 from .cli import CliError
-from .core import constants, exact, synthetic
+from .core import synthetic
 
 #: BENCHMARK's grazing plane; the same numbers as tests/blender/scenes.py and the
 #: defaults of ``core.synthetic.plane_view``.
@@ -41,11 +51,29 @@ CAMERA_ROTATION_DEG = (84.0, 0.0, 0.0)
 PLANE_SIZE = 20.0
 UV_TILES = 8.0
 PRESET = "Production"
+#: Seeds of the measured renders and of the reference (independent noise).
+SEED, REFERENCE_SEED = 0, 1
+REFERENCE_SPP = 4096
+#: The equal-time ladders stop here even if EWA is slower still.
+MAX_SPP = 4096
+#: How far SVM climbs to be as close to the reference as EWA in REACH_BAND (at 256^2 it
+#: gets there at 256 samples; the bound keeps the demo under a minute and a half if not).
+REACH_SPP = 1024
+REACH_BAND = "near-horizon"
 #: (file stem, caption) of the renders, in the order of the table and the picture.
 METHODS = (("blender-svm", "Image Texture, Linear, SVM"),
            ("blender-osl", "Image Texture, Linear, OSL shading"),
            ("ewa", f"EWA Image Texture ({PRESET})"))
-REFERENCE = ("exact", "exact Gaussian pixel")
+REFERENCE = ("reference", "reference: Image Texture, Closest, SVM")
+
+
+class Render(NamedTuple):
+    """One measured render: samples per pixel, seconds of the render call, pixels."""
+
+    spp: int
+    seconds: float
+    pixels: np.ndarray
+    errors: dict  #: band -> NMSE against the reference (None for an empty band)
 
 
 def brick_texture(path):
@@ -68,7 +96,8 @@ def _write_atomically(buf, path):
 
 
 def build_scene(texture_path, resolution):
-    """The grazing plane with an emissive Image Texture material, lit by nothing else."""
+    """The grazing plane with an emissive Image Texture material, lit by nothing else;
+    Cycles' pixel filter and sampling pattern stay at their defaults."""
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
@@ -76,11 +105,10 @@ def build_scene(texture_path, resolution):
     cycles.device = "CPU"
     cycles.shading_system = False
     cycles.samples = 1
+    cycles.use_adaptive_sampling = False
     cycles.use_denoising = False
-    cycles.pixel_filter_type = "GAUSSIAN"
-    cycles.filter_width = 0.01  # the ray through the pixel centre: EWA filters the pixel
     cycles.max_bounces = 0
-    cycles.seed = 0
+    cycles.seed = SEED
     scene.render.resolution_x = scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform = "Standard"
@@ -124,8 +152,15 @@ def build_scene(texture_path, resolution):
     return scene
 
 
+def image_node(scene):
+    """The plane's Image Texture node."""
+    return next(node for node in scene.objects["plane"].data.materials[0].node_tree.nodes
+                if node.bl_idname == "ShaderNodeTexImage")
+
+
 def render_linear(scene, folder, name, verbose):
-    """Render the scene; its scene-linear pixels (the first channel: the texture is grey)."""
+    """Render the scene; its scene-linear pixels (the first channel: the texture is grey)
+    and the seconds of the render call alone."""
     path = os.path.join(folder, f"{name}.exr")
     started = time.perf_counter()
     render_frame(scene, verbose)
@@ -135,19 +170,42 @@ def render_linear(scene, folder, name, verbose):
     return pixels[:, :, 0].astype(np.float64), seconds
 
 
-def exact_reference(texture, view, progress, chunks=16):
-    """The exact Gaussian-pixel integral at every covered pixel (0 elsewhere)."""
-    covered = view.covered
-    t0, J = view.t0[covered], view.J[covered]
-    values = np.zeros(len(t0))
-    bounds = np.linspace(0, len(t0), chunks + 1).astype(int)
-    for k, (lo, hi) in enumerate(zip(bounds[:-1], bounds[1:])):
-        progress(k / chunks, "exact reference")
-        values[lo:hi] = exact.exact_filter(texture[:, :, None], t0[lo:hi], J[lo:hi],
-                                           sigma_px=constants.DEFAULT_SIGMA_PX)[:, 0]
-    image = np.zeros(covered.shape)
-    image[covered] = values
-    return image
+def reference_render(scene, folder, verbose):
+    """The point-sampled texture integrated by the scene's pixel filter: the Image
+    Texture node, Closest, at REFERENCE_SPP samples with the reference's seed."""
+    node = image_node(scene)
+    node.interpolation, scene.cycles.samples, scene.cycles.seed = ("Closest", REFERENCE_SPP,
+                                                                   REFERENCE_SEED)
+    pixels, _ = render_linear(scene, folder, "reference", verbose)
+    node.interpolation, scene.cycles.samples, scene.cycles.seed = "Linear", 1, SEED
+    return pixels
+
+
+def climb(scene, folder, stem, verbose, measure, enough):
+    """Render at 1, 2, 4, ... samples (after a warm-up render at one) until ``enough``
+    of the latest Render, or ``MAX_SPP``; returns the Renders."""
+    scene.cycles.samples = 1
+    render_linear(scene, folder, f"{stem}-warm-up", verbose)
+    renders, spp = [], 1
+    while True:
+        scene.cycles.samples = spp
+        pixels, seconds = render_linear(scene, folder, f"{stem}-{spp}", verbose)
+        renders.append(Render(spp, seconds, pixels, measure(pixels)))
+        if enough(renders[-1]) or spp >= MAX_SPP:
+            return renders
+        spp *= 2
+
+
+def equal_time(renders, seconds):
+    """The render at the most samples that took no longer than ``seconds`` (the first
+    render if none did)."""
+    within = [render for render in renders if render.seconds <= seconds]
+    return max(within, key=lambda render: render.spp) if within else renders[0]
+
+
+def as_close(render, target):
+    """True when ``render`` is as close to the reference as ``target`` in REACH_BAND."""
+    return render.errors[REACH_BAND] <= target.errors[REACH_BAND]
 
 
 def nmse(image, reference, mask):
@@ -210,15 +268,19 @@ def side_by_side(tiles, captions, rows, columns=2, gap=4):
 
 
 def error_table(rows, bands, resolution):
-    """The Markdown table the demo prints and writes."""
-    lines = [f"NMSE against the exact Gaussian-pixel integral: grazing plane, {resolution}^2, "
-             "1 sample per pixel, brick 512^2 tiled 8x; bands are pixels 4-20, 20-60 and "
-             "over 60 rows below the horizon", "",
-             "| method | " + " | ".join(bands) + " | render s |",
-             "|---|" + "---|" * (len(bands) + 1)]
-    for name, errors, seconds in rows:
+    """The Markdown table the demo prints and writes; ``rows`` are (method, spp or a
+    note, seconds, NMSE by band)."""
+    lines = [f"Grazing plane, {resolution}^2, Cycles CPU with its default pixel filter "
+             "(Blackman-Harris 1.5 px); NMSE against the Image Texture node (Closest, SVM) at "
+             f"{REFERENCE_SPP} samples, another seed; Blender's filtering at equal render "
+             "time: the most samples (1, 2, 4, ...) whose render is no slower than EWA's one; "
+             "render s: the render call alone, after a warm-up render; brick 512^2 tiled 8x; "
+             "bands are pixels 4-20, 20-60 and over 60 rows below the horizon", "",
+             "| method | spp | render s | " + " | ".join(bands) + " |",
+             "|---|---|---|" + "---|" * len(bands)]
+    for name, spp, seconds, errors in rows:
         cells = " | ".join("—" if errors[b] is None else f"{errors[b]:.2e}" for b in bands)
-        lines.append(f"| {name} | {cells} | {seconds:.2f} |")
+        lines.append(f"| {name} | {spp} | {seconds:.2f} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
@@ -251,53 +313,65 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
     os.makedirs(output_dir, exist_ok=True)
     bpy.context.preferences.filepaths.save_version = 0  # no demo.blend1 beside demo.blend
     blend = os.path.join(output_dir, "demo.blend")
-    renders, rows = {}, []
     with tempfile.TemporaryDirectory() as work, progress_bar("demo") as bar:
         bar(0.0, "scene")
         texture = brick_texture(os.path.join(output_dir, "brick.exr"))
         scene = build_scene(os.path.join(output_dir, "brick.exr"), resolution)
         _save_blend(blend, verbose)  # bakes then go to //ewa_textures beside it
-
-        bar(0.05, "Image Texture, SVM")
-        renders["blender-svm"], seconds_svm = render_linear(scene, work, "svm", verbose)
-        scene.cycles.shading_system = True
-        bar(0.1, "Image Texture, OSL")
-        renders["blender-osl"], seconds_osl = render_linear(scene, work, "osl", verbose)
-        scene.cycles.shading_system = False  # convert switches it on, and remembers
-
-        bar(0.15, "convert")
-        try:
-            converted = api.convert_scene(scene, preset=PRESET, report=None)
-            if not converted:
-                raise CliError("the demo scene's Image Texture node was not converted")
-            report = api.bake_scene(scene, progress=lambda f, text: bar(0.2 + 0.1 * f, f"bake {text}"),
-                                    report=None)
-        except api.EWAError as error:
-            raise CliError(str(error)) from None
-        bar(0.3, "EWA")
-        renders["ewa"], seconds_ewa = render_linear(scene, work, "ewa", verbose)
-        _save_blend(blend, verbose)
-
         view = synthetic.plane_view((resolution, resolution), texture.shape[::-1],
                                     camera=CAMERA_LOCATION, pitch_deg=CAMERA_ROTATION_DEG[0],
                                     roll_deg=CAMERA_ROTATION_DEG[1], yaw_deg=CAMERA_ROTATION_DEG[2],
                                     plane_half=PLANE_SIZE / 2.0, tiles=UV_TILES)
-        truth = exact_reference(texture.astype(np.float64), view,
-                                lambda f, text: bar(0.35 + 0.6 * f, text))
+        inner = synthetic.interior(view.covered)
+        bands = {band: mask & inner for band, mask in synthetic.bands(view).items()}
+
+        bar(0.02, f"reference, {REFERENCE_SPP} spp")
+        truth = reference_render(scene, work, verbose)
+
+        def measure(pixels):
+            return {band: nmse(pixels, truth, mask) for band, mask in bands.items()}
+
+        bar(0.4, "convert")
+        try:
+            converted = api.convert_scene(scene, preset=PRESET, report=None)
+            if not converted:
+                raise CliError("the demo scene's Image Texture node was not converted")
+            report = api.bake_scene(scene, progress=lambda f, text: bar(0.4 + 0.1 * f, f"bake {text}"),
+                                    report=None)
+        except api.EWAError as error:
+            raise CliError(str(error)) from None
+        bar(0.5, "EWA, 1 spp")
+        ewa, = climb(scene, work, "ewa", verbose, measure, lambda render: True)
+        _save_blend(blend, verbose)
+        api.revert_scene(scene, report=None)  # Blender's own node again, SVM
+
+        bar(0.55, "Image Texture, SVM")
+        svm = climb(scene, work, "svm", verbose, measure,
+                    lambda render: render.seconds > ewa.seconds
+                    and (as_close(render, ewa) or render.spp >= REACH_SPP))
+        scene.cycles.shading_system = True
+        bar(0.9, "Image Texture, OSL")
+        osl = climb(scene, work, "osl", verbose, measure,
+                    lambda render: render.seconds > ewa.seconds)
         bar(0.95, "pictures")
 
-    bands = synthetic.bands(view)
-    inner = synthetic.interior(view.covered)
-    for (stem, name), seconds in zip(METHODS, (seconds_svm, seconds_osl, seconds_ewa)):
-        rows.append((name, {band: nmse(renders[stem], truth, mask & inner)
-                            for band, mask in bands.items()}, seconds))
-    pictures = [srgb(renders[stem]) for stem, _ in METHODS] + [srgb(truth)]
+    picked = {"blender-svm": equal_time(svm, ewa.seconds),
+              "blender-osl": equal_time(osl, ewa.seconds), "ewa": ewa}
+    rows = [(name, picked[stem].spp, picked[stem].seconds, picked[stem].errors)
+            for stem, name in METHODS]
+    close = next((render for render in svm if as_close(render, ewa)), None)
+    rows.append((f"{METHODS[0][1]}, as close as EWA ({REACH_BAND})",
+                 close.spp if close else f"not reached by {svm[-1].spp}",
+                 (close or svm[-1]).seconds, (close or svm[-1]).errors))
+    pictures = [srgb(picked[stem].pixels) for stem, _ in METHODS] + [srgb(truth)]
+    captions = [f"{name} — {picked[stem].spp} spp, {picked[stem].seconds:.2f} s"
+                for stem, name in METHODS] + [f"{REFERENCE[1]} — {REFERENCE_SPP} spp"]
     for (stem, _), picture in zip(METHODS + (REFERENCE,), pictures):
         save_png(os.path.join(output_dir, f"{stem}.png"), picture)
     combined = os.path.join(output_dir, "side_by_side.png")
     plane_rows = np.flatnonzero(view.covered.any(axis=1))
     shown = slice(max(plane_rows[0] - 4, 0), plane_rows[-1] + 1) if len(plane_rows) else slice(None)
-    save_png(combined, side_by_side(pictures, [name for _, name in METHODS + (REFERENCE,)], shown))
+    save_png(combined, side_by_side(pictures, captions, shown))
     table = error_table(rows, list(bands), resolution)
     with replacing(os.path.join(output_dir, "errors.md")) as temporary:
         with open(temporary, "w", encoding="utf-8") as handle:

@@ -306,16 +306,25 @@ def test_the_blender_commands_need_bpy_and_the_others_do_not(tmp_path):
 def test_demo_writes_its_pictures_and_the_error_table(tmp_path):
     out = tmp_path / "demo"
     result = succeeded(cli("demo", "--resolution", 48, "-o", out))
-    for name in ("blender-svm.png", "blender-osl.png", "ewa.png", "exact.png",
+    for name in ("blender-svm.png", "blender-osl.png", "ewa.png", "reference.png",
                  "side_by_side.png", "errors.md", "demo.blend", "brick.exr"):
         assert (out / name).is_file(), name
     assert pixels(out / "ewa.png").shape[:2] == (48, 48)
     assert pixels(out / "side_by_side.png").shape[1] > 2 * 48
     table = (out / "errors.md").read_text()
     assert table in result.stdout
-    rows = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:]
+    rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ")[1:]
             for line in table.splitlines() if line.startswith("| ") and "---" not in line}
-    svm = float(rows["Image Texture, Linear, SVM"][0])
-    ewa = float(rows["EWA Image Texture (Production)"][0])
-    assert ewa < svm / 10  # near the horizon EWA is far closer to the exact integral
+    svm, osl = rows["Image Texture, Linear, SVM"], rows["Image Texture, Linear, OSL shading"]
+    ewa = rows["EWA Image Texture (Production)"]
+    close = rows["Image Texture, Linear, SVM, as close as EWA (near-horizon)"]
+    assert ewa[0] == "1"
+    for built_in in (svm, osl):  # equal time: no slower than EWA, or one sample already is
+        assert float(built_in[1]) <= float(ewa[1]) or built_in[0] == "1", table
+    # Near the horizon (the first band). At 48^2 measured: EWA 1.3e-4, SVM Linear
+    # 1.8e-4 at equal time (EWA's render has a fixed cost that a small frame does
+    # not amortise: no margin to assert), OSL 4.2e-3 (OpenImageIO's filter plateaus,
+    # whatever the samples); SVM Linear needs 512 samples to be as close as EWA.
+    assert float(ewa[2]) < float(osl[2]) / 10
+    assert not close[0].isdigit() or int(close[0]) >= 128, table
     assert not [name for name in os.listdir(out) if ".tmp" in name]
