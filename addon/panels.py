@@ -4,7 +4,8 @@ image, the operators, and what stands between the scene and a correct render."""
 
 import bpy
 
-from . import api, bake, nodes, preset_ui, scan
+from . import api, bake, nodes, preset_ui, render_settings, scan
+from .core import presets
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
 
@@ -38,7 +39,14 @@ class EWA_PT_texture_filter(bpy.types.Panel):
                 continue  # weight-map fields matter only when weights come from a map
             if name == "map_indexing" and settings.map_layout != "1d":
                 continue
+            if name == "sigma" and settings.kernel_source != "gaussian":
+                continue  # the scene's pixel filter brings its own size
             column.prop(settings, name)
+        try:
+            layout.label(text=render_settings.describe(render_settings.resolve(scene)),
+                         icon="INFO")
+        except presets.PresetError as error:
+            layout.label(text=str(error), icon="ERROR")
 
         node = context.active_node
         if node is not None and nodes.is_ewa_node(node):

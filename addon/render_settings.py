@@ -53,6 +53,18 @@ def resolve(scene, viewport=False):
                                samples(scene, viewport))
 
 
+def describe(spec):
+    """One line for the panel: the kernel the render will use and its share per sample."""
+    kernel = spec.kernel
+    if spec.settings["kernel_source"] == "gaussian":
+        name = f"Gaussian pixel model, sigma {spec.settings['sigma']:g} px"
+    else:
+        name = (f"{spec.pixel_filter.type.replace('_', '-').title()} "
+                f"{spec.pixel_filter.width:g} px (the scene's pixel filter)")
+    return (f"Kernel: {name}; radius {kernel.radius_px:.3g} px, x{spec.scale:.3g} per sample "
+            f"at {spec.samples} spp")
+
+
 def render_inputs(spec):
     """The render-dependent Script-node inputs of a FilterSpec."""
     inputs = dict(spec.shader_inputs(), row_order=row_order())

@@ -22,15 +22,22 @@ preset takes (interpolated in log-log, or extrapolated with NMSE proportional to
     .venv/bin/python scripts/bench_user_render.py --json out.json  # the whole run
     .venv/bin/python scripts/bench_user_render.py --res 96 --spp 1,4,16,64 --ref-spp 1024 \\
         --scenes grazing --textures brick --repeats 1 --no-lit
+    .venv/bin/python scripts/bench_user_render.py --from-json out.json --markdown doc/user.md
+
+``--from-json`` re-prints the tables of an earlier ``--json`` without rendering, so the
+document (``--markdown``: the tables, plots of NMSE against time from ``--plots`` and the
+acceptance checks against BENCHMARK's targets) can be remade from the numbers alone.
 
 Tables go to stdout, progress to stderr. References and textures are cached under
 ``$TMPDIR/bench_user_render``; delete it after changing how they are made.
 """
 
 import argparse
+import io
 import json
 import math
 import os
+import shlex
 import statistics
 import sys
 import tempfile
@@ -43,10 +50,21 @@ CACHE = os.path.join(tempfile.gettempdir(), "bench_user_render")
 TEST_SEED, REFERENCE_SEED = 0, 12345
 THRESHOLDS = (1e-3, 1e-4)
 PLATEAU_SPP, PLATEAU_TARGET = (64, 256), 1.2
+#: the grazing brick plane at 1 spp; the lit scene's render time over the OSL node's at 64 spp
+ONE_SPP_TARGET, LIT_SPP, LIT_TIME_TARGET = 1e-4, 64, 1.25
+PIXEL_FILTER = "Blackman-Harris 1.5"
 #: how tables and the JSON name the denoiser setting
 DENOISE_KEY = {False: "off", True: "on"}
+#: how the JSON names the denoiser keys of the results, back to the tables' booleans
+DENOISE_JSON = {f"denoiser {text}": denoise for denoise, text in DENOISE_KEY.items()}
 #: alpha above which a reference pixel counts as covered by the geometry
 COVERED_ALPHA = 0.999
+#: one colour per method in every plot: the presets strong, the built-ins muted
+COLOURS = {"SVM Closest": "#a3a3a3", "SVM Linear": "#8c9fb8", "SVM Cubic": "#b9ad85",
+           "OSL Linear": "#c29a9a", "EWA Production": "#1346d1", "EWA Fast": "#e0157f",
+           "EWA default": "#6a1b9a", "EWA Paper": "#00897b", "EWA Reference": "#e65100"}
+#: presets COLOURS does not name take these, in the order --presets gave them
+SPARE_COLOURS = ("#2e7d32", "#c62828", "#283593", "#f9a825")
 
 #: scene name -> (geometry, camera location, camera rotation XYZ in degrees)
 SCENES = {
@@ -80,6 +98,11 @@ class Method(NamedTuple):
 BUILT_INS = (Method("SVM Closest", "Closest"), Method("SVM Linear", "Linear"),
              Method("SVM Cubic", "Cubic"), Method("OSL Linear", "Linear", osl=True))
 REFERENCE_METHOD, SVM_LINEAR, OSL_NODE = BUILT_INS[0], BUILT_INS[1], BUILT_INS[3]
+
+
+def methods_of(presets):
+    """The methods of a run, in the order of its tables: the built-ins, then the presets."""
+    return list(BUILT_INS) + [Method(f"EWA {preset}", preset=preset) for preset in presets]
 
 
 class ConversionFailed(Exception):
@@ -552,6 +575,20 @@ def print_test2(out, name, title, results, summary, methods, spps):
               f"{PLATEAU_TARGET}): " + "; ".join(parts), file=out)
 
 
+def test2_title(args, scene_name, texture_name, covered_pixels):
+    return (f"Test 2, {scene_name}, {texture_name}: {args.res}², {PIXEL_FILTER}, NMSE vs "
+            f"{args.ref_spp}-spp SVM Closest ({covered_pixels} covered pixels), render s "
+            f"(median of {args.repeats})")
+
+
+def print_test2_case(out, args, key, case, methods):
+    """The tables of one scene and texture (key "scene/texture") of the report."""
+    scene_name, texture_name = key.split("/")
+    print_test2(out, f"{scene_name}, {texture_name}",
+                test2_title(args, scene_name, texture_name, case["covered_pixels"]),
+                case["results"], case["summary"], methods, args.spp)
+
+
 def run_test2(args, textures, methods, workdir, out):
     """Test 2 for every scene and texture asked for: one table each, as it is measured."""
     report = {}
@@ -567,15 +604,12 @@ def run_test2(args, textures, methods, workdir, out):
 
             results = run_case(methods, args.spp, args.repeats, build, reference, mask,
                                workdir, tag)
-            summary = summarise_test2(results, methods, args.spp)
-            title = (f"Test 2, {scene_name}, {texture_name}: {args.res}², Blackman-Harris 1.5, "
-                     f"NMSE vs {args.ref_spp}-spp SVM Closest ({int(mask.sum())} covered pixels), "
-                     f"render s (median of {args.repeats})")
-            print_test2(out, f"{scene_name}, {texture_name}", title, results, summary, methods,
-                        args.spp)
+            key = f"{scene_name}/{texture_name}"
+            case = {"covered_pixels": int(mask.sum()), "results": results,
+                    "summary": summarise_test2(results, methods, args.spp)}
+            print_test2_case(out, args, key, case, methods)
             out.flush()
-            report[f"{scene_name}/{texture_name}"] = {
-                "covered_pixels": int(mask.sum()), "results": jsonable(results), "summary": summary}
+            report[key] = jsonable(case)
     return report
 
 
@@ -592,7 +626,7 @@ def run_lit(args, textures, methods, workdir, out):
     denoise = denoiser_available()
     if not denoise:
         progress("OpenImageDenoise is not in this build: test 5 runs with the denoiser off only")
-    denoise_settings = (False, True) if denoise else (False,)
+    denoise_settings = denoise_settings_of(denoise)
     reference = cached_render(
         f"ref_lit_{args.res}_{args.ref_spp}",
         lambda: build_lit(textures, REFERENCE_METHOD, args.res, args.ref_spp, REFERENCE_SEED,
@@ -606,7 +640,16 @@ def run_lit(args, textures, methods, workdir, out):
 
     results = run_case(methods, args.lit_spp, args.repeats, build, reference, mask, workdir,
                        "test 5 lit", warm_denoise=denoise, denoise_settings=denoise_settings)
-    base_spp = args.lit_spp[0]
+    lit = {"denoiser_available": denoise, "plane_pixels": int(mask.sum()), "results": results,
+           **summarise_lit(results, methods, args.lit_spp, denoise_settings)}
+    print_lit_case(out, args, lit, methods)
+    return jsonable(lit)
+
+
+def summarise_lit(results, methods, spps, denoise_settings):
+    """Each method's time at the first spp over the OSL node's, and each built-in's NMSE at
+    the time each preset takes there."""
+    base_spp = spps[0]
     ratios = {method.label: {
         DENOISE_KEY[d]: result_of(results, method.label, base_spp, d)["seconds"]
         / result_of(results, OSL_NODE.label, base_spp, d)["seconds"] for d in denoise_settings}
@@ -617,18 +660,28 @@ def run_lit(args, textures, methods, workdir, out):
             mine = result_of(results, method.label, base_spp, d)
             entry = {"seconds": mine["seconds"], "nmse": mine["nmse"], "built_ins": {}}
             for built_in in BUILT_INS:
-                value, how = nmse_at(ladder(results, built_in.label, args.lit_spp, d),
-                                     mine["seconds"], args.lit_spp)
+                value, how = nmse_at(ladder(results, built_in.label, spps, d),
+                                     mine["seconds"], spps)
                 entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
             equal_time.setdefault(method.label, {})[DENOISE_KEY[d]] = entry
+    return {"time_ratio_to_osl_node": ratios, "nmse_at_equal_time": equal_time}
 
-    title = (f"Test 5, lit grazing plane: {args.res}², 4 bounces, adaptive sampling on, NMSE vs "
-             f"{args.ref_spp}-spp SVM Closest (adaptive and denoiser off), {int(mask.sum())} plane "
-             f"pixels, render s (median of {args.repeats})")
-    print_lit(out, title, results, ratios, equal_time, methods, args.lit_spp, denoise_settings)
-    return {"denoiser_available": denoise, "plane_pixels": int(mask.sum()),
-            "results": jsonable(results), "time_ratio_to_osl_node": ratios,
-            "nmse_at_equal_time": equal_time}
+
+def lit_title(args, plane_pixels):
+    return (f"Test 5, lit grazing plane: {args.res}², 4 bounces, adaptive sampling on, NMSE vs "
+            f"{args.ref_spp}-spp SVM Closest (adaptive and denoiser off), {plane_pixels} plane "
+            f"pixels, render s (median of {args.repeats})")
+
+
+def denoise_settings_of(denoiser_available):
+    return (False, True) if denoiser_available else (False,)
+
+
+def print_lit_case(out, args, lit, methods):
+    """Test 5's tables from its part of the report."""
+    print_lit(out, lit_title(args, lit["plane_pixels"]), lit["results"],
+              lit["time_ratio_to_osl_node"], lit["nmse_at_equal_time"], methods, args.lit_spp,
+              denoise_settings_of(lit["denoiser_available"]))
 
 
 def print_lit(out, title, results, ratios, equal_time, methods, spps, denoise_settings):
@@ -666,6 +719,315 @@ def print_lit(out, title, results, ratios, equal_time, methods, spps, denoise_se
     out.flush()
 
 
+# --- the report: tables again, plots, markdown -------------------------------------------
+
+def restored(value):
+    """The report as the tables read it: the inverse of `jsonable`, spp keys as numbers and
+    denoiser keys as booleans again."""
+    if isinstance(value, dict):
+        return {DENOISE_JSON.get(key, int(key) if key.isdigit() else key): restored(item)
+                for key, item in value.items()}
+    return value
+
+
+def config_of(report):
+    return argparse.Namespace(**report["config"])
+
+
+def header_line(report):
+    seeds = report.get("seeds")
+    seeds_text = (f"seeds: tests {seeds['tests']}, references {seeds['references']}" if seeds
+                  else "seeds not recorded")
+    return f"bpy {report['bpy']}, {report['cpus']} CPUs; {seeds_text}"
+
+
+def print_report(out, report):
+    """Every table of a run, as the run printed them while it measured."""
+    args = config_of(report)
+    methods = methods_of(args.presets)
+    print(header_line(report), file=out)
+    for key, case in report.get("test2", {}).items():
+        print_test2_case(out, args, key, case, methods)
+    if "lit" in report:
+        print_lit_case(out, args, report["lit"], methods)
+
+
+def colour_of(method, presets):
+    """The method's colour, the same in every plot of every run."""
+    if method.label in COLOURS:
+        return COLOURS[method.label]
+    unnamed = [preset for preset in presets if f"EWA {preset}" not in COLOURS]
+    return SPARE_COLOURS[unnamed.index(method.preset) % len(SPARE_COLOURS)]
+
+
+def plot_ladder(axis, points, spps, colour, **style):
+    """One method's (seconds, NMSE) points as a line with markers, each labelled with its spp."""
+    seconds, errors = zip(*points)
+    axis.plot(seconds, errors, color=colour, markersize=4, linewidth=1.3, **style)
+    for spp, x, y in zip(spps, seconds, errors):
+        axis.annotate(str(spp), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6,
+                      color=colour)
+
+
+def finish_plot(plt, figure, axis, title, args, path):
+    """Log axes (seconds labelled plainly at 1, 2, 5 x 10^n, which stay legible over a
+    narrow range too), title and legend, then the PNG, written atomically like the textures."""
+    from matplotlib import ticker
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.xaxis.set_major_formatter(ticker.FuncFormatter(lambda seconds, _: f"{seconds:g}"))
+    axis.xaxis.set_minor_formatter(ticker.NullFormatter())
+    axis.set_xlabel(f"render seconds (median of {args.repeats})")
+    axis.set_ylabel("NMSE")
+    axis.set_title(title, fontsize=9)
+    axis.grid(True, which="major", linewidth=0.4, alpha=0.5)
+    axis.legend(fontsize=7)
+    partial = f"{path}.partial.png"
+    figure.savefig(partial, dpi=110, bbox_inches="tight", format="png")
+    plt.close(figure)
+    os.replace(partial, path)
+
+
+def plot_test2(plt, path, args, key, case, methods):
+    scene_name, texture_name = key.split("/")
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    for method in methods:
+        plot_ladder(axis, ladder(case["results"], method.label, args.spp), args.spp,
+                    colour_of(method, args.presets), marker="o" if method.is_ewa else "s",
+                    label=method.label)
+    for threshold in THRESHOLDS:
+        axis.axhline(threshold, color="black", linestyle="--", linewidth=0.8)
+    finish_plot(plt, figure, axis, f"Test 2, {scene_name}, {texture_name}: {args.res}², "
+                f"{PIXEL_FILTER}, reference {args.ref_spp} spp", args, path)
+
+
+def plot_lit(plt, path, args, lit, methods):
+    """Denoiser off solid, on dashed; the legend names the methods once, by their solid line."""
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    settings = denoise_settings_of(lit["denoiser_available"])
+    for method in methods:
+        for denoise in settings:
+            plot_ladder(axis, ladder(lit["results"], method.label, args.lit_spp, denoise),
+                        args.lit_spp, colour_of(method, args.presets),
+                        marker="o" if method.is_ewa else "s", linestyle="--" if denoise else "-",
+                        label="_" if denoise else method.label)
+    if True in settings:
+        axis.plot([], [], color="black", linestyle="-", label="denoiser off")
+        axis.plot([], [], color="black", linestyle="--", label="denoiser on (OIDN)")
+    finish_plot(plt, figure, axis, f"Test 5, lit grazing plane: {args.res}², {PIXEL_FILTER}, "
+                f"4 bounces, adaptive sampling, reference {args.ref_spp} spp", args, path)
+
+
+def write_plots(report, directory):
+    """One PNG per test-2 scene and texture, one of the lit scene if it ran: {key: path},
+    "lit" the lit scene's key."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    os.makedirs(directory, exist_ok=True)
+    args = config_of(report)
+    methods = methods_of(args.presets)
+    paths = {}
+    for key, case in report.get("test2", {}).items():
+        paths[key] = os.path.join(directory, f"user-render-{key.replace('/', '-')}.png")
+        plot_test2(plt, paths[key], args, key, case, methods)
+    if "lit" in report:
+        paths["lit"] = os.path.join(directory, "user-render-lit.png")
+        plot_lit(plt, paths["lit"], args, report["lit"], methods)
+    progress(f"{len(paths)} plots in {directory}")
+    return paths
+
+
+def measured_text(report):
+    """How the run measured, from its own settings."""
+    args = config_of(report)
+    seeds = report.get("seeds")
+    machine = report.get("machine")
+    if machine:
+        load = machine["load_average_start"]
+        machine_text = (f"{machine['cpu']}, {machine['cores']} CPUs, {machine['system']}"
+                        + (f", load average {load:.2f} at the start" if load is not None else ""))
+    else:
+        machine_text = f"{report['cpus']} CPUs (the JSON records no more of the machine)"
+    argv = report.get("argv")
+    lit = (f"test 5 at {', '.join(map(str, args.lit_spp))} spp" if "lit" in report
+           else "test 5 not measured")
+    return (
+        f"Measured in one Blender (bpy {report['bpy']}) process by "
+        f"`scripts/bench_user_render.py`: Cycles on the CPU, {args.res}² pixels, Cycles' "
+        f"default pixel filter ({PIXEL_FILTER}) and jittered samples; "
+        + (f"test 2 at {', '.join(map(str, args.spp))} spp" if "test2" in report
+           else "test 2 not measured")
+        + f", {lit}. The EWA presets ({', '.join(args.presets)}) convert and bake the "
+        "material through the add-on's public API (`convert_scene`, `bake_scene`), then a plain "
+        f"render. NMSE is over the covered pixels against a {args.ref_spp}-spp point-sampled "
+        "(SVM Closest) reference of "
+        + (f"seed {seeds['references']} (test renders: seed {seeds['tests']})" if seeds
+           else "another seed than the test renders (seeds not recorded)")
+        + "; render time is the wall time of `bpy.ops.render.render` alone, the median of "
+        f"{args.repeats} timed render{'s' if args.repeats > 1 else ''} after a warm-up render"
+        + (" (BENCHMARK asks for at least 3)" if args.repeats < 3 else "")
+        + f". Machine: {machine_text}; the whole run took {report['seconds'] / 60:.1f} min. "
+        + (f"Command: `{shlex.join(argv)}`." if argv
+           else "Command: not recorded (the JSON predates `--json` storing it).")
+    )
+
+
+def verdict(met):
+    return "met" if met else "not met"
+
+
+def checks(title, header, rows):
+    """A heading with how many of the measured rows' checks (the last column) are met, and
+    the table."""
+    verdicts = [row[-1] for row in rows if row[-1] != "not measured"]
+    met = sum(text.startswith("met") for text in verdicts)
+    return [f"\n### {title}: met in {met} of {len(verdicts)}\n", table(header, rows)]
+
+
+def plateau_checks(test2, presets):
+    rows = []
+    for key, case in test2.items():
+        for label in presets:
+            for spp in PLATEAU_SPP:
+                ratio = case["summary"]["plateau"].get(label, {}).get(spp)
+                rows.append([key.replace("/", ", "), label, str(spp)] + (
+                    ["—", "not measured"] if ratio is None
+                    else [f"{ratio:.2f}", verdict(ratio <= PLATEAU_TARGET)]))
+    return checks(f"(a) Plateau: preset NMSE over SVM Linear's at equal spp, target ≤ "
+                  f"{PLATEAU_TARGET}", ["scene, texture", "preset", "spp", "ratio", "verdict"],
+                  rows)
+
+
+def time_checks(test2, presets, spps):
+    """The fastest preset to each threshold against the fastest built-in."""
+    rows = []
+    for key, case in test2.items():
+        summary = case["summary"]
+        for threshold in THRESHOLDS:
+            name = f"{threshold:.0e}"
+            best = summary["best_built_in"][name]
+            reached = {label: summary["time_to"][label][name] for label in presets}
+            fastest = min((label for label in presets if reached[label]["seconds"] is not None),
+                          key=lambda label: reached[label]["seconds"], default=None)
+            built_in = f"{seconds_text(best)} ({best['method']})" if best["method"] else "none"
+            if fastest is None:
+                rows.append([key.replace("/", ", "), name, "none", built_in, "—",
+                             f"not met: no preset reaches it by {spps[-1]} spp"
+                             + ("" if best["method"] else " (nor does any built-in)")])
+                continue
+            ratio = summary["ratio_to_best"][fastest][name]
+            if ratio["ratio"] is None:
+                outcome = f"met: no built-in reaches it by {spps[-1]} spp"
+            elif ratio["ratio"] < 1:
+                outcome = "met, " + ("under half" if ratio["ratio"] <= 0.5 else "not under half")
+            else:
+                outcome = "not met"
+            rows.append([key.replace("/", ", "), name,
+                         f"{seconds_text(reached[fastest])} ({fastest})", built_in,
+                         ratio_text(ratio, reached[fastest]), outcome])
+    return checks("(b) Time to NMSE, fastest preset against fastest built-in, target below "
+                  "(ideally half)", ["scene, texture", "NMSE", "preset s", "built-in s",
+                                     "ratio", "verdict"], rows)
+
+
+def one_spp_checks(test2, presets, spps):
+    case = test2.get("grazing/brick")
+    title = f"(c) Grazing brick plane at 1 spp, target NMSE ≤ {ONE_SPP_TARGET:.0e}"
+    if case is None or 1 not in spps:
+        return [f"\n### {title}: not measured (the run has no grazing brick 1-spp render)"]
+    rows = []
+    for label in presets:
+        error = result_of(case["results"], label, 1)["nmse"]
+        rows.append([label, f"{error:.2e}", verdict(error <= ONE_SPP_TARGET)])
+    return checks(title, ["preset", "1-spp NMSE", "verdict"], rows)
+
+
+def lit_checks(lit, presets, lit_spps):
+    """The lit scene's render time against the OSL node's, and its NMSE at equal time."""
+    title = (f"(d) Lit scene, {LIT_SPP}-spp render time over the OSL Image Texture node's, "
+             f"target ≤ {LIT_TIME_TARGET}")
+    if lit is None or LIT_SPP not in lit_spps:
+        return [f"\n### {title}: not measured", f"\n### (e) Lit scene, NMSE at equal time "
+                "against the best built-in: not measured"]
+    settings = denoise_settings_of(lit["denoiser_available"])
+    rows = []
+    for label in presets:
+        for denoise in settings:
+            mine = result_of(lit["results"], label, LIT_SPP, denoise)["seconds"]
+            osl = result_of(lit["results"], OSL_NODE.label, LIT_SPP, denoise)["seconds"]
+            rows.append([label, DENOISE_KEY[denoise], f"{mine:.3f}", f"{osl:.3f}",
+                         f"{mine / osl:.2f}×", verdict(mine / osl <= LIT_TIME_TARGET)])
+    lines = checks(title, ["preset", "denoiser", "preset s", "OSL node s", "ratio", "verdict"],
+                   rows)
+    rows = []
+    for label in presets:
+        for denoise in settings:
+            entry = lit["nmse_at_equal_time"][label][DENOISE_KEY[denoise]]
+            name, best = min(entry["built_ins"].items(), key=lambda item: item[1]["nmse"])
+            rows.append([label, DENOISE_KEY[denoise], f"{entry['seconds']:.3f}",
+                         f"{entry['nmse']:.2e}", f"{best['nmse']:.2e} ({name}, {best['how']})",
+                         verdict(entry["nmse"] < best["nmse"])])
+    return lines + checks(
+        f"(e) Lit scene, NMSE at the time T of the preset's {lit_spps[0]}-spp render against "
+        "the best built-in's at T, target lower",
+        ["preset", "denoiser", "T", "preset NMSE", "best built-in NMSE at T", "verdict"], rows)
+
+
+def acceptance(report):
+    """BENCHMARK's targets for these tests, each met or not, from the report's numbers."""
+    args = config_of(report)
+    presets = [method.label for method in methods_of(args.presets) if method.is_ewa]
+    lines = ["\n## Acceptance\n",
+             "Computed from the tables above. A time marked ≤ is the render time of the "
+             f"ladder's first rung ({args.spp[0]} spp), which meets the threshold already; "
+             "no render takes fewer samples, so the verdicts take it as the time."]
+    test2 = report.get("test2")
+    if test2:
+        lines += plateau_checks(test2, presets)
+        lines += time_checks(test2, presets, args.spp)
+        lines += one_spp_checks(test2, presets, args.spp)
+    else:
+        lines.append("\n### (a)-(c) Test 2: not measured")
+    return lines + lit_checks(report.get("lit"), presets, args.lit_spp)
+
+
+def write_markdown(path, report, plots):
+    """The whole document: how it was measured, every table (each test-2 case and the lit
+    scene followed by its plot, linked relative to the document), the acceptance checks."""
+    args = config_of(report)
+    methods = methods_of(args.presets)
+    folder = os.path.dirname(os.path.abspath(path))
+
+    def image(key, text):
+        return f"\n![{text}]({os.path.relpath(plots[key], folder).replace(os.sep, '/')})"
+
+    out = io.StringIO()
+    print("# Renders as a user renders (BENCHMARK tests 2 and 5)\n", file=out)
+    print(measured_text(report), file=out)
+    print("\n## Test 2: time to quality", file=out)
+    for key, case in report.get("test2", {}).items():
+        print_test2_case(out, args, key, case, methods)
+        print(image(key, f"NMSE against render time, {key.replace('/', ', ')}"), file=out)
+    if "test2" not in report:
+        print("\nNot measured in this run.", file=out)
+    print("\n## Test 5: lit scene", file=out)
+    if "lit" in report:
+        print_lit_case(out, args, report["lit"], methods)
+        print(image("lit", "NMSE against render time, lit scene"), file=out)
+    else:
+        print("\nNot measured in this run" + (" (`--no-lit`)." if args.no_lit else "."),
+              file=out)
+    print("\n".join(acceptance(report)), file=out)
+    os.makedirs(folder, exist_ok=True)
+    partial = f"{path}.partial"
+    with open(partial, "w", encoding="utf-8") as handle:
+        handle.write(out.getvalue())
+    os.replace(partial, path)
+    progress(f"wrote {path}")
+
+
 # --- main --------------------------------------------------------------------------------
 
 def jsonable(value):
@@ -691,6 +1053,12 @@ def parse_args(argv):
     lit.add_argument("--no-lit", action="store_true", help="skip test 5")
     lit.add_argument("--lit-only", action="store_true", help="run test 5 alone")
     parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
+    parser.add_argument("--from-json", metavar="PATH",
+                        help="render nothing: print the tables of an earlier --json from PATH")
+    parser.add_argument("--plots", metavar="DIR",
+                        help="write the plots there (with --markdown: its folder's images/)")
+    parser.add_argument("--markdown", metavar="PATH",
+                        help="write the tables, plots and acceptance checks as a document")
     parser.add_argument("--quick", action="store_true",
                         help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit at 16 spp")
     if "--quick" in argv:
@@ -698,6 +1066,10 @@ def parse_args(argv):
     else:
         parser.set_defaults(**DEFAULTS)
     args = parser.parse_args(argv)
+    if args.from_json and args.json:
+        parser.error("--from-json renders nothing, so there is nothing for --json to write")
+    if args.markdown and not args.plots:
+        args.plots = os.path.join(os.path.dirname(os.path.abspath(args.markdown)), "images")
     args.spp = sorted(int(spp) for spp in args.spp.split(","))
     args.lit_spp = sorted(int(spp) for spp in args.lit_spp.split(","))
     args.scenes = [name for name in args.scenes.split(",") if name]
@@ -721,20 +1093,24 @@ def tables_stream():
     return tables
 
 
-def main(argv):
-    args = parse_args(argv)
-    out = tables_stream()
+def measure(args, out):
+    """Render and measure everything asked for, each table printed to `out` once measured.
+    Returns the report --json writes, None if the add-on could not convert a material."""
     import bpy
     if hasattr(bpy.utils, "expose_bundled_modules"):
         bpy.utils.expose_bundled_modules()  # before anything imports OpenImageIO
     import ewa_texture_filter
+    from ewa_texture_filter.bench import machine
     ewa_texture_filter.register()
     textures = make_textures()
-    methods = list(BUILT_INS) + [Method(f"EWA {preset}", preset=preset) for preset in args.presets]
-    print(f"bpy {bpy.app.version_string}, {os.cpu_count()} CPUs; seeds: tests {TEST_SEED}, "
-          f"references {REFERENCE_SEED}", file=out)
-    report = {"config": {key: value for key, value in vars(args).items() if key != "json"},
-              "bpy": bpy.app.version_string, "cpus": os.cpu_count()}
+    methods = methods_of(args.presets)
+    report = {"config": {key: value for key, value in vars(args).items()
+                         if key not in ("json", "from_json", "plots", "markdown")},
+              "bpy": bpy.app.version_string, "cpus": os.cpu_count(),
+              "machine": machine.describe(), "seeds": {"tests": TEST_SEED,
+                                                       "references": REFERENCE_SEED},
+              "argv": sys.orig_argv}
+    print(header_line(report), file=out)
     try:
         check_conversion(args, textures, methods)
         with tempfile.TemporaryDirectory() as workdir:
@@ -744,12 +1120,30 @@ def main(argv):
                 report["lit"] = run_lit(args, textures, methods, workdir, out)
     except ConversionFailed as error:
         print(f"error: {error}", file=sys.stderr)
-        return 1
+        return None
     report["seconds"] = time.perf_counter() - _START
     progress("done")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as handle:
-            json.dump(report, handle, indent=1)
+    return report
+
+
+def main(argv):
+    args = parse_args(argv)
+    if args.from_json:
+        with open(args.from_json, encoding="utf-8") as handle:
+            report = restored(json.load(handle))
+        print_report(sys.stdout, report)
+    else:
+        report = measure(args, tables_stream())
+        if report is None:
+            return 1
+        if args.json:
+            with open(args.json, "w", encoding="utf-8") as handle:
+                json.dump(report, handle, indent=1)
+        report = restored(report)
+    if args.plots:
+        plots = write_plots(report, args.plots)
+        if args.markdown:
+            write_markdown(args.markdown, report, plots)
     return 0
 
 

@@ -191,7 +191,8 @@ def run_task(task):
     above = np.where(finite[:, None], out - high, 0.0)
     counts["out-of-range"] = int(((below > 1e-12) | (above > 1e-12)).any(axis=1).sum())
     excursion = float(max(below.max(), above.max(), 0.0))
-    counts["over-budget"] = int((stats["texels"] > settings.texel_budget).sum())
+    # the budget bounds the disc that holds the support: reach^2 times it for square kernels
+    counts["over-budget"] = int((stats["texels"] > settings.texel_budget * kernel.reach**2).sum())
     return family, counts, excursion, None
 
 

@@ -102,3 +102,37 @@ def test_zero_and_nan_derivatives_read_the_texel_under_the_centre():
     J = np.array([np.zeros((2, 2)), np.full((2, 2), np.nan)])
     out = reference.mirror_filter(levels, t0, J, GAUSS)
     assert out[:, 0] == pytest.approx([texture[200, 100, 0], texture[9, 7, 0]], rel=1e-6)
+
+
+def test_point_samples_of_many_sample_renders_average_to_the_exact_integral():
+    """One of many samples whose kernel is finer than half a texel reads the texel under
+    it (filter_spec, footprint point_below). Over a pixel's jittered samples — raster
+    offsets drawn from Cycles' Gaussian pixel filter, sigma 0.5 px — the mean of those
+    lookups must be the exact pixel integral: 10^4 magnified footprints, 64 samples each,
+    mean error within 3 standard errors of zero."""
+    from ewa_texture_filter.core import filter_spec
+
+    texture = TEXTURES["brick"]
+    rng = np.random.default_rng(11)
+    n, samples = 10_000, 64
+    t0 = rng.uniform(0, 512, (n, 2))
+    angle = rng.uniform(0, np.pi, n)
+    scale = rng.uniform(0.05, 0.3, (n, 2))  # texels per pixel: magnified
+    rotation = np.stack([np.stack([np.cos(angle), -np.sin(angle)], -1),
+                         np.stack([np.sin(angle), np.cos(angle)], -1)], -2)
+    J = rotation * scale[:, None, :]
+    spec = filter_spec.resolve({}, filter_spec.PixelFilter("GAUSSIAN", 2.0), samples)
+    levels = mip.build_levels(texture.astype(np.float32))
+    offsets = rng.normal(0.0, 0.5, (samples, n, 2))  # the pixel filter's raster offsets
+    positions = (t0[None] + np.einsum("nij,snj->sni", J, offsets)).reshape(-1, 2)
+    values, stats = reference.mirror_filter(levels, positions, np.tile(J, (samples, 1, 1)),
+                                            spec.sample_kernel, settings=spec.filter_settings(),
+                                            return_stats=True)
+    assert stats["texels"].max() == 1  # every lookup is one texel: the point path
+    per_pixel = values[:, 0].reshape(samples, n)
+    truth = exact.exact_filter(texture, t0, J, sigma_px=0.5)[:, 0]
+    error = per_pixel.mean(axis=0) - truth
+    standard_error = np.sqrt((per_pixel.var(axis=0, ddof=1) / samples).sum()) / n
+    assert abs(error.mean()) <= 3 * standard_error
+    # and per pixel: the spread of the errors is the samples' own noise
+    assert np.std(error) <= 1.2 * np.sqrt(per_pixel.var(axis=0, ddof=1).mean() / samples)

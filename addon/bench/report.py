@@ -447,11 +447,10 @@ def _quality(results):
            f"small; *µs per pixel without fixed costs* = spp × (a camera ray's cost + the "
            f"method's per-lookup cost), both from test 4's grazing frame: what the time per "
            f"pixel becomes in a frame large enough for the fixed cost not to count. "
-           f"**Policy for the EWA shader**: with "
-           f"jittered pixel samples a per-sample filter as wide as a pixel blurs twice, so "
-           f"its pixel σ is 0.5 px × max(1/8, 1/√spp) (pbrt-v4's scale of camera ray "
-           f"differentials); Blender's methods run unchanged (Cycles does not scale its "
-           f"differentials).\n"]
+           f"**The EWA presets render as the add-on resolves them** (`core.filter_spec`): "
+           f"the kernel is the scene's pixel filter (Blackman–Harris 1.5 px), scaled per "
+           f"sample by max(1/16, spp^(−1/3)) (math.md, \"Samples\"); Blender's methods run "
+           f"unchanged.\n"]
     for scene, found in results["quality"].items():
         ladders = found["methods"]
         rows = []

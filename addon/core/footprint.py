@@ -127,7 +127,8 @@ class Plan:
 
     ``to_kernel`` maps a texel offset (level-0 texels) to normalised kernel
     coordinates; ``support`` is the matrix P = E E^T of the support ellipse in
-    level-L texel units (eq. 12), whose rows give the exact texel spans.
+    level-L texel units (eq. 12), whose rows give the exact texel spans. ``point``
+    lookups read the one texel under the centre on ``level`` (one of many samples).
     """
 
     level: np.ndarray
@@ -166,11 +167,12 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
 
     sigma_k = math.sqrt(kernel.second_moment_px2())
     minor_sigma = minor * sigma_k
-    point = major * sigma_k < settings.point_below
     s_min = settings.min_minor_sigma_texels
     with np.errstate(divide="ignore"):
         level = np.floor(np.log2(np.maximum(minor_sigma / s_min, 1e-300)))
     level = np.clip(level, 0, top).astype(np.int64)
+    fine_point = major * sigma_k < settings.point_below
+    level = np.where(fine_point, 0, level)
 
     reach_px = kernel.radius_px * kernel.reach
 
@@ -196,10 +198,13 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
         return (fine, np.sqrt(major**2 + box_var), np.sqrt(mnr**2 + box_var), mnr,
                 np.where(fine, math.sqrt(0.5), 0.0))
 
+    point = fine_point
+    # the bound counts the disc that holds the support: reach^2 times the unit disc's
+    budget = int(settings.texel_budget * kernel.reach**2)
     for _ in range(top + 1):
         _, major_w, minor_w, _, grow = weighted_axes(level)
         count, _, _ = bound(level, major_w, minor_w, grow)
-        over = (count > settings.texel_budget) & (level < top)
+        over = (count > budget) & (level < top) & ~point
         if not over.any():
             break
         level = level + over
@@ -213,10 +218,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     to_kernel = _inverse2(jw) / kernel.radius_px
 
     count, support, texel_scale = bound(level, major_w, minor_w, grow)
-    coarsest = (level == top) & (count > settings.texel_budget) & ~point
-    level = np.where(point, 0, level)
-    scale = np.stack([np.full(len(level), 1.0), np.full(len(level), 1.0)], axis=-1)
-    texel_scale = np.where(point[..., None], scale, texel_scale)
+    coarsest = (level == top) & (count > budget) & ~point
     return Plan(level=level, subsamples=subsamples, major=major, minor=minor,
                 anisotropy=major / minor, clamped=clamped, to_kernel=to_kernel,
                 support=support, texel_scale=texel_scale, texel_bound=count,

@@ -94,7 +94,7 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     out[weighted] /= totals[weighted, None]
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
     # under the centre; so do the coarsest level's single texel for huge footprints and
-    # the point samples of kernels finer than a texel.
+    # the one-texel lookups of one of many samples (footprint.Plan.point).
     coarse = plan.coarsest
     alone = ~weighted | coarse | plan.point
     if alone.any():
