@@ -73,12 +73,22 @@ def render_done(scene, depsgraph=None):
         _sync(scene, viewport=True)
 
 
+#: What the nodes were last synced with, per scene: depsgraph updates come with every
+#: edit (a transform drag sends one per redraw), and most change nothing of it.
+_synced = {}
+
+
 @persistent
 def follow_scene(scene, depsgraph=None):
     """Scene edits (samples, pixel filter, settings) reach the nodes; the rendered
     viewport gets its own sample count."""
-    if not _rendering and nodes.any_ewa_trees():
-        _sync(scene, viewport=render_settings.viewport_renders())
+    if _rendering or not nodes.any_ewa_trees():
+        return
+    viewport = render_settings.viewport_renders()
+    signature = (viewport, len(bpy.data.node_groups), render_settings.signature(scene))
+    if _synced.get(scene.as_pointer()) != signature:
+        _synced[scene.as_pointer()] = signature
+        _sync(scene, viewport)
 
 
 #: Render settings Blender changes without a depsgraph update (no depsgraph_update_post):
@@ -104,6 +114,7 @@ def _subscribe():
 @persistent
 def after_load(*_args):
     """A file opened: subscriptions are per file, and its nodes follow this Blender."""
+    _synced.clear()
     _subscribe()
     if nodes.any_ewa_trees():
         for scene in bpy.data.scenes:
@@ -113,6 +124,7 @@ def after_load(*_args):
 @persistent
 def before_save(*_args):
     """A saved file holds the final render's values (for machines without the add-on)."""
+    _synced.clear()
     if nodes.any_ewa_trees():
         for scene in bpy.data.scenes:
             _sync(scene, viewport=False)

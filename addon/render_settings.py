@@ -13,7 +13,7 @@ sample count) is open.
 import bpy
 
 from . import nodes, properties, scan
-from .core import constants, filter_spec
+from .core import constants, filter_spec, presets
 
 #: Script-node inputs that depend on the render rather than on the baked texture.
 RENDER_INPUTS = ("kernel", "radius", "cutoff", "kernel_sigma", "kernel_scale", "max_anisotropy",
@@ -81,6 +81,15 @@ def viewport_renders(context=None):
             if area.type == "VIEW_3D" and area.spaces.active.shading.type == "RENDERED":
                 return True
     return False
+
+
+def signature(scene):
+    """Everything ``resolve`` reads from the scene, as a tuple to compare cheaply."""
+    cycles = getattr(scene, "cycles", None)
+    group = scene.ewa_texture_filter
+    render = () if cycles is None else (cycles.samples, cycles.preview_samples,
+                                        cycles.pixel_filter_type, cycles.filter_width)
+    return render + tuple(getattr(group, field.name) for field in presets.FIELDS)
 
 
 def sync(scene, viewport=False):

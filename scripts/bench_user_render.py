@@ -205,32 +205,14 @@ def add_plane():
     return plane
 
 
-def add_tunnel(scene, radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
-    """The inside of a faceted cylinder along +Y (the geometry and UVs of the project's
-    benchmark tunnel): footprints elongated in every direction around the view axis."""
-    import bpy
-    step = 2.0 * math.pi / segments
-    ring = [(radius * math.cos(k * step), radius * math.sin(k * step)) for k in range(segments)]
-    vertices = [(x, 0.0, z) for x, z in ring] + [(x, length, z) for x, z in ring]
-    faces = [(k, (k + 1) % segments, segments + (k + 1) % segments, segments + k)
-             for k in range(segments)]
-    mesh = bpy.data.meshes.new("tunnel")
-    mesh.from_pydata(vertices, [], faces)
-    uv_layer = mesh.uv_layers.new(name="UVMap")
-    for face in mesh.polygons:
-        corners = ((face.index, 0.0), (face.index + 1, 0.0), (face.index + 1, 1.0),
-                   (face.index, 1.0))
-        for loop_index, (column, row) in zip(face.loop_indices, corners):
-            uv_layer.data[loop_index].uv = (column / segments * tiles_u, row * tiles_v)
-    tunnel = bpy.data.objects.new("tunnel", mesh)
-    scene.collection.objects.link(tunnel)
-    return tunnel
-
-
 def add_geometry(scene, scene_name):
     geometry, location, rotation = SCENES[scene_name]
     add_camera(scene, location, rotation)
-    return add_plane() if geometry == "plane" else add_tunnel(scene)
+    if geometry == "plane":
+        return add_plane()
+    from ewa_texture_filter.bench.render_job import tunnel  # the benchmark's own tunnel
+
+    return tunnel()
 
 
 def new_material(obj):
