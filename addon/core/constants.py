@@ -52,6 +52,9 @@ SAMPLE_SCALE_MIN = 0.0625
 #: Texels one of many samples may weight: the texel budget times the kernel's area
 #: (the scale squared), and at least this many.
 MIN_SAMPLE_TEXEL_BUDGET = 64
+#: One of many samples takes the quality (texels of minor sigma on its level) times the
+#: kernel scale, so that it reads the level the whole pixel would; at least this.
+MIN_SAMPLE_QUALITY = 0.25
 
 #: Codes of the shader's enumerated inputs (its "mapper" widgets).
 KERNEL_GAUSSIAN, KERNEL_BOX, KERNEL_BLACKMAN_HARRIS = 0, 1, 2

@@ -128,16 +128,18 @@ class FilterSpec:
 
     def filter_settings(self):
         """The settings as ``footprint.FilterSettings`` for the NumPy reference filter, with
-        what the shader makes of one of many samples (its budget and point samples)."""
+        what the shader makes of one of many samples (its quality, budget and point samples)."""
         settings = self.settings
         many = self.scale < 1.0
+        quality = settings["min_minor_sigma"]
         return footprint.FilterSettings(
             max_anisotropy=settings["max_anisotropy"],
-            min_minor_sigma_texels=settings["min_minor_sigma"],
+            min_minor_sigma_texels=(max(constants.MIN_SAMPLE_QUALITY, quality * self.scale)
+                                    if many else quality),
             texel_budget=sample_budget(settings["texel_budget"], self.scale),
             max_subsamples=settings["max_subsamples"],
             fold=presets.FOLD_CODES[settings["fold"]],
-            point_below=0.5 * settings["min_minor_sigma"] if many else 0.0)
+            point_below=0.5 * quality if many else 0.0)
 
 
 def sample_budget(texel_budget, scale):
