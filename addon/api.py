@@ -34,13 +34,13 @@ def _say(report, message):
 def render_warnings(scene):
     """Why the scene's EWA nodes would not render as intended (engine, device)."""
     if scene.render.engine != "CYCLES":
-        return [f"render engine is {scene.render.engine}: EWA nodes need Cycles "
-                "(revert to get Image Texture nodes back)"]
+        return [f"render engine is {scene.render.engine}: showing Blender's filtering here; "
+                "EWA is active in Cycles (OSL)"]
     if scene.cycles.device == "GPU":
         device = bpy.context.preferences.addons["cycles"].preferences.compute_device_type
         if device != "OPTIX":
-            return [f"Cycles renders on the GPU with {device}: OSL runs only on the CPU or "
-                    "OptiX (set Device to CPU, or revert)"]
+            return [f"Cycles renders on the GPU with {device}: showing Blender's filtering "
+                    "here; EWA is active on the CPU or OptiX (OSL)"]
     return []
 
 

@@ -58,7 +58,8 @@ def straight_alpha_wanted(node):
 def convert_node(tree, image_node):
     """Replace ``image_node`` by an EWA node in ``tree``; returns the EWA node."""
     group = nodes.new_group()
-    nodes.bind(group, image_node.image, image_node.extension, straight_alpha_wanted(image_node))
+    nodes.bind(group, image_node.image, image_node.extension, straight_alpha_wanted(image_node),
+               image_node.interpolation, image_node.outputs["Alpha"].is_linked)
     ewa = tree.nodes.new("ShaderNodeGroup")
     ewa.node_tree = group
     ewa.parent = image_node.parent

@@ -1,6 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The "EWA Image Texture" node group: an OSL Script node behind artist-facing sockets.
 
+Beside the Script node the group holds Blender's own Image Texture node of the same
+image ("EWA Fallback"); two Mix nodes take the Script node's result where OSL runs and
+the fallback's everywhere else (EEVEE, Cycles with SVM, GPUs without OSL): a link from
+a Script node acts as absent where OSL does not run, so the Mix factor, linked from the
+Script's ``osl_active`` output (1) and 0 by default, selects in the graph itself,
+with no handler and no add-on needed.
+
 Each group node gets its own group tree (like a single-user datablock), because the
 texture it filters is a property of the tree: the Script node inside reads one baked
 atlas, and shader groups have no string sockets to pass a file name through. The
@@ -15,6 +22,7 @@ from .core import shader
 
 GROUP_NAME = "EWA Image Texture"
 SCRIPT_NODE_NAME = "EWA Script"
+FALLBACK_NODE_NAME = "EWA Fallback"
 TEXT_NAME = shader.SHADER_NAME
 #: ID property marking our group trees; its value is the binding's format version.
 MARKER = "ewa_texture_filter"
@@ -97,18 +105,42 @@ def new_group():
     script.mode = "INTERNAL"
     script.script = shader_text()
     compile_script(script)
-    group_in.location, script.location, group_out.location = (-300, 0), (0, 0), (300, 0)
+    fallback = tree.nodes.new("ShaderNodeTexImage")
+    fallback.name = fallback.label = FALLBACK_NODE_NAME
+    group_in.location, script.location, group_out.location = (-300, 0), (0, 0), (500, 0)
+    fallback.location = (0, -420)
     script.width = 220
     tree.links.new(group_in.outputs["Vector"], script.inputs["uv"])
-    tree.links.new(script.outputs["Color"], group_out.inputs["Color"])
-    tree.links.new(script.outputs["Alpha"], group_out.inputs["Alpha"])
+    tree.links.new(group_in.outputs["Vector"], fallback.inputs["Vector"])
+    for k, (name, kind) in enumerate((("Color", "RGBA"), ("Alpha", "FLOAT"))):
+        mix = tree.nodes.new("ShaderNodeMix")
+        mix.name = mix.label = f"EWA or Fallback {name}"
+        mix.data_type = kind
+        mix.location = (300, -120 * k)
+        suffix = "Color" if kind == "RGBA" else "Float"
+        factor = _socket(mix.inputs, "Factor_Float")
+        factor.default_value = 0.0  # where OSL does not run: the fallback
+        tree.links.new(script.outputs["osl_active"], factor)
+        tree.links.new(script.outputs[name], _socket(mix.inputs, f"B_{suffix}"))
+        if name == "Color":
+            tree.links.new(fallback.outputs["Color"], _socket(mix.inputs, "A_Color"))
+        else:
+            _socket(mix.inputs, "A_Float").default_value = 1.0
+        tree.links.new(_socket(mix.outputs, f"Result_{suffix}"), group_out.inputs[name])
     tree["ewa_extension"] = "REPEAT"
     tree["ewa_straight_alpha"] = 0
     return tree
 
 
-def bind(tree, image, extension="REPEAT", straight_alpha=False):
-    """Say which image the group filters and how it extends beyond [0, 1]."""
+def _socket(sockets, identifier):
+    """A node socket by identifier (Mix nodes have one A, B and Result per data type)."""
+    return next(socket for socket in sockets if socket.identifier == identifier)
+
+
+def bind(tree, image, extension="REPEAT", straight_alpha=False, interpolation="Linear",
+         alpha_used=False):
+    """Say which image the group filters, how it extends beyond [0, 1], and how the
+    converted node interpolated and whether its Alpha was used (the fallback's look)."""
     if extension not in EXTENSIONS:
         raise ValueError(f"extension {extension!r} is not one of {EXTENSIONS}")
     if image is None:
@@ -117,6 +149,33 @@ def bind(tree, image, extension="REPEAT", straight_alpha=False):
         tree["ewa_image"] = image
     tree["ewa_extension"] = extension
     tree["ewa_straight_alpha"] = int(bool(straight_alpha))
+    tree["ewa_interpolation"] = interpolation
+    tree["ewa_alpha_used"] = int(bool(alpha_used))
+    sync_fallback(tree)
+
+
+def sync_fallback(tree):
+    """Make the fallback Image Texture node show what the group is bound to: image,
+    extension, interpolation, and its Alpha used exactly when the converted node's was
+    (Blender's node decides from that whether to unassociate its colour)."""
+    fallback = tree.nodes.get(FALLBACK_NODE_NAME)
+    if fallback is None:  # a group made by an earlier version of the add-on
+        return
+    image = bound_image(tree)
+    if fallback.image != image:
+        fallback.image = image
+    if fallback.extension != bound_extension(tree):
+        fallback.extension = bound_extension(tree)
+    interpolation = tree.get("ewa_interpolation", "Linear")
+    if fallback.interpolation != interpolation:
+        fallback.interpolation = interpolation
+    mix = tree.nodes.get("EWA or Fallback Alpha")
+    alpha_in = _socket(mix.inputs, "A_Float")
+    if bool(tree.get("ewa_alpha_used", 0)) != alpha_in.is_linked:
+        if alpha_in.is_linked:
+            tree.links.remove(alpha_in.links[0])
+        else:
+            tree.links.new(fallback.outputs["Alpha"], alpha_in)
 
 
 def bound_image(tree):

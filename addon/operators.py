@@ -204,6 +204,7 @@ class EWA_OT_clean_cache(bpy.types.Operator):
 
 
 def _image_changed(tree, context):
+    nodes.sync_fallback(tree)
     image = tree.ewa_image
     for node in (n for m in bpy.data.materials if m.node_tree for n in m.node_tree.nodes):
         if node.bl_idname == "ShaderNodeGroup" and node.node_tree == tree and image is not None:
@@ -216,6 +217,7 @@ def _get_extension(tree):
 
 def _set_extension(tree, value):
     tree["ewa_extension"] = nodes.EXTENSIONS[value]
+    nodes.sync_fallback(tree)
 
 
 def draw_add_menu(menu, context):

@@ -22,10 +22,11 @@ class EWA_PT_texture_filter(bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         scene = context.scene
-        for warning in api.render_warnings(scene) if scan.ewa_trees(scene) else ():
-            box = layout.box()
-            box.label(text=warning, icon="ERROR")
-            box.operator(EWA_OT_revert.bl_idname, text="Revert Scene to Image Textures").scope = "SCENE"
+        warnings = api.render_warnings(scene) if scan.ewa_trees(scene) else ()
+        for warning in warnings:
+            layout.box().label(text=warning, icon="INFO")
+        if scan.ewa_trees(scene) and not warnings:
+            layout.label(text="EWA active in Cycles (OSL)", icon="CHECKMARK")
 
         preset_ui.draw_preset_header(layout, context)
         settings = scene.ewa_texture_filter

@@ -148,6 +148,16 @@ def test_every_render_tells_the_nodes_its_pixel_filter_and_samples(tmp_path, ble
     assert gaussian not in seen["1 spp"]["kernel"]
 
 
+def test_where_osl_does_not_run_the_group_shows_blenders_own_node(tmp_path):
+    """EEVEE, and Cycles with SVM in a file opened without the add-on, render a converted
+    scene as the unconverted one; with OSL the EWA path renders (it differs)."""
+    materials = gallery(tmp_path)[:4]
+    result = run_case("fallback", {"materials": materials, "out": str(tmp_path)}, tmp_path)
+    assert result["groups"] == 4
+    assert result["svm"] <= 1e-6 and result["eevee"] <= 1e-6, result
+    assert result["osl"] > 1e-5, result
+
+
 def test_bake_names_a_missing_texture_file(tmp_path):
     materials = gallery(tmp_path)[:2]
     result = run_case("missing", {"materials": materials}, tmp_path)

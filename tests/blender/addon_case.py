@@ -294,6 +294,52 @@ def case_render_values(args):
     return {"seen": seen, "version": list(bpy.app.version)}
 
 
+def case_fallback(args):
+    """Where OSL does not run, the EWA group shows Blender's own Image Texture node of
+    the same image: EEVEE, and Cycles with SVM in a file opened without the add-on (its
+    handler would switch OSL on). With OSL, the EWA result."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    def pixels(path):
+        return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)[..., :3].astype(np.float64)
+
+    scene = gallery(args)
+    out = args["out"]
+    scene.render.image_settings.color_depth = "32"
+    render_to(scene, f"{out}/svm-node.exr")
+    engines = {item.identifier for item in
+               bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
+    eevee_engine = "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in engines else "BLENDER_EEVEE"
+    scene.render.engine = eevee_engine
+    start = time.perf_counter()
+    render_to(scene, f"{out}/eevee-node.exr")
+    eevee_seconds = time.perf_counter() - start
+    scene.render.engine = "CYCLES"
+    api.convert_scene(scene, report=None)
+    api.bake_scene(scene, report=None)
+    render_to(scene, f"{out}/osl-ewa.exr")  # the handler keeps OSL on
+    scene.render.engine = eevee_engine
+    render_to(scene, f"{out}/eevee-ewa.exr")
+    scene.render.engine = "CYCLES"
+    scene.cycles.shading_system = False
+    bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
+    ewa_texture_filter.unregister()  # as a machine without the add-on: no handler
+    bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
+    render_to(bpy.context.scene, f"{out}/svm-ewa.exr")
+    ewa_texture_filter.register()
+    reference = pixels(f"{out}/svm-node.exr")
+
+    def nmse(name, against):
+        image = pixels(f"{out}/{name}.exr")
+        return float(((image - against) ** 2).sum() / (against**2).sum())
+
+    eevee = pixels(f"{out}/eevee-node.exr")
+    return {"svm": nmse("svm-ewa", reference), "eevee": nmse("eevee-ewa", eevee),
+            "osl": nmse("osl-ewa", reference), "eevee_seconds": eevee_seconds,
+            "groups": len([g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)])}
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
