@@ -128,7 +128,7 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     except OSError as error:
         raise BakeError(f"{folder}: cannot create the bake folder ({error.strerror})") from None
     resolved = render_settings.resolve(scene)
-    inputs = dict(resolved.shader_inputs(), row_order=render_settings.row_order())
+    inputs = render_settings.render_inputs(resolved)
     spec = resolved.weight_map_spec()
     jobs, report.failed, config = _texture_jobs(groups, folder)
     total = len(jobs) + (spec is not None)

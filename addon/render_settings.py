@@ -15,10 +15,6 @@ import bpy
 from . import nodes, properties, scan
 from .core import constants, filter_spec, presets
 
-#: Script-node inputs that depend on the render rather than on the baked texture.
-RENDER_INPUTS = ("kernel", "radius", "cutoff", "kernel_sigma", "kernel_scale", "max_anisotropy",
-                 "min_minor_sigma", "texel_budget", "max_subsamples", "fold", "weight_source",
-                 "weight_layout", "weight_map_size", "row_order")
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
 #: are counted as this many.
 UNLIMITED_SAMPLES = 4096
@@ -66,9 +62,9 @@ def describe(spec):
 
 
 def render_inputs(spec):
-    """The render-dependent Script-node inputs of a FilterSpec."""
-    inputs = dict(spec.shader_inputs(), row_order=row_order())
-    return {name: inputs[name] for name in RENDER_INPUTS}
+    """The Script-node inputs that depend on the render rather than on the baked texture:
+    the FilterSpec's and this Blender's row order."""
+    return dict(spec.shader_inputs(), row_order=row_order())
 
 
 def viewport_renders(context=None):

@@ -166,10 +166,9 @@ def resolve(settings, pixel_filter=DEFAULT_PIXEL_FILTER, samples=1):
             sigma_px=settings["sigma"], cutoff=settings["cutoff"])
     else:
         kernel = pixel_filter.kernel(settings["cutoff"])
-    if source == "table" and kernel.name != "gaussian":
-        source = "analytic"  # the compiled table is the Gaussian's; other kernels are closed forms
-    if source == "table" and kernel.params["cutoff"] != constants.DEFAULT_CUTOFF_SIGMAS:
-        source = "analytic"
+    if source == "table" and (kernel.name != "gaussian"
+                              or kernel.params["cutoff"] != constants.DEFAULT_CUTOFF_SIGMAS):
+        source = "analytic"  # the compiled table is the 3-sigma Gaussian's; others: closed forms
     return FilterSpec(settings=settings, pixel_filter=pixel_filter, samples=samples,
                       kernel=kernel, scale=sample_scale(samples, settings["sample_scale"]),
                       weight_source=source)

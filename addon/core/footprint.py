@@ -171,8 +171,8 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     with np.errstate(divide="ignore"):
         level = np.floor(np.log2(np.maximum(minor_sigma / s_min, 1e-300)))
     level = np.clip(level, 0, top).astype(np.int64)
-    fine_point = major * sigma_k < settings.point_below
-    level = np.where(fine_point, 0, level)
+    point = major * sigma_k < settings.point_below
+    level = np.where(point, 0, level)
 
     reach_px = kernel.radius_px * kernel.reach
 
@@ -198,7 +198,6 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
         return (fine, np.sqrt(major**2 + box_var), np.sqrt(mnr**2 + box_var), mnr,
                 np.where(fine, math.sqrt(0.5), 0.0))
 
-    point = fine_point
     # the bound counts the disc that holds the support: reach^2 times the unit disc's
     budget = int(settings.texel_budget * kernel.reach**2)
     for _ in range(top + 1):
