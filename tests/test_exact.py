@@ -217,3 +217,68 @@ def test_too_large_footprint_raises_with_its_size():
     J = np.array([[[0.8, -0.6], [0.6, 0.8]]]) @ np.array([[[3e4, 0.0], [0.0, 3e-5]]])
     with pytest.raises(ValueError, match=rf"corner grid .*MAX_CORNERS={MAX_CORNERS}"):
         exact_filter(texture, [[1.0, 1.0]], J, method="grid")
+
+
+def _magnified_footprints(rng, n, width, height):
+    """Footprints of 1/16 .. 1 texel per pixel, anisotropy up to 3, any rotation and centre."""
+    scale = np.exp(rng.uniform(np.log(1 / 16), 0.0, n))
+    angle = rng.uniform(0, np.pi, (n, 2))
+    rotation = lambda a: np.stack([np.stack([np.cos(a), -np.sin(a)], -1),
+                                   np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    axes = np.stack([scale, scale / rng.uniform(1, 3, n)], -1)
+    J = rotation(angle[:, 0]) @ (axes[:, :, None] * rotation(angle[:, 1]))
+    return rng.uniform([-2, -2], [width + 2, height + 2], (n, 2)), J
+
+
+def _sampled_reconstruction(texture, x, y, kind, wrap):
+    """The node's reading of the texture at points: Cycles' bilinear or cubic B-spline weights."""
+    from ewa_texture_filter.core.wrap import wrap_index
+    h, w = texture.shape[:2]
+    tx, ty = x - 0.5, y - 0.5
+    ix, iy = np.floor(tx).astype(int), np.floor(ty).astype(int)
+    fx, fy = tx - ix, ty - iy
+    if kind == "linear":
+        taps = lambda t: [(0, 1 - t), (1, t)]
+    else:  # Cycles' SET_CUBIC_SPLINE_WEIGHTS
+        taps = lambda t: [(-1, (((-t / 6 + 0.5) * t - 0.5) * t + 1 / 6)),
+                          (0, (0.5 * t - 1) * t * t + 2 / 3),
+                          (1, ((-0.5 * t + 0.5) * t + 0.5) * t + 1 / 6), (2, t**3 / 6)]
+    value = 0.0
+    for oy, wy in taps(fy):
+        rows = wrap_index(iy + oy, h, wrap)
+        for ox, wx in taps(fx):
+            cols = wrap_index(ix + ox, w, wrap)
+            texel = np.where((rows >= 0) & (cols >= 0), texture[rows, cols, 0], 0.0)
+            value = value + wx * wy * texel
+    return value
+
+
+@pytest.mark.parametrize("kind", ["linear", "cubic"])
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_smooth_reconstructions_match_a_dense_integral_of_the_nodes_reading(kind, wrap):
+    texture = np.random.default_rng(5).random((9, 7, 1))
+    rng = np.random.default_rng(6)
+    t0, J = _magnified_footprints(rng, 12, 7, 9)
+    J[:3] *= 8.0  # and a few minified ones
+    truth = exact_filter(texture, t0, J, sigma_px=0.5, wrap=wrap, reconstruction=kind)[:, 0]
+    q = np.linspace(-6, 6, 801)
+    weight = np.outer(np.exp(-0.5 * q**2), np.exp(-0.5 * q**2))
+    for f in range(len(t0)):
+        x = t0[f, 0] + 0.5 * (J[f, 0, 0] * q[None, :] + J[f, 0, 1] * q[:, None])
+        y = t0[f, 1] + 0.5 * (J[f, 1, 0] * q[None, :] + J[f, 1, 1] * q[:, None])
+        dense = (weight * _sampled_reconstruction(texture, x, y, kind, wrap)).sum() / weight.sum()
+        assert dense == pytest.approx(truth[f], abs=2e-6)
+    closest = exact_filter(texture, t0, J, sigma_px=0.5, wrap=wrap)[:, 0]
+    assert np.abs(closest - truth).max() > 0.05  # the reconstruction is not the cells'
+
+
+@pytest.mark.parametrize("kind", ["linear", "cubic"])
+@pytest.mark.parametrize("wrap", WRAPS)
+def test_smooth_reconstructions_agree_between_panels_and_fourier(kind, wrap):
+    texture = np.random.default_rng(8).random((12, 10, 2))
+    t0, J = _magnified_footprints(np.random.default_rng(9), 40, 10, 12)
+    J *= 2.0  # 1/8 texel per pixel and up: the padded series stays below its term limit
+    J[:10] *= 4.0
+    panels = exact_filter(texture, t0, J, wrap=wrap, method="grid", reconstruction=kind)
+    fourier = exact_filter(texture, t0, J, wrap=wrap, method="fourier", reconstruction=kind)
+    assert np.abs(panels - fourier).max() <= 1e-10

@@ -136,3 +136,51 @@ def test_point_samples_of_many_sample_renders_average_to_the_exact_integral():
     assert abs(error.mean()) <= 3 * standard_error
     # and per pixel: the spread of the errors is the samples' own noise
     assert np.std(error) <= 1.2 * np.sqrt(per_pixel.var(axis=0, ddof=1).mean() / samples)
+
+
+def _magnified(rng, n, width, height):
+    """1/16 .. 1 texel per pixel, anisotropy up to 3, any rotation."""
+    scale = np.exp(rng.uniform(np.log(1 / 16), 0.0, n))
+    a, b = rng.uniform(0, np.pi, (2, n))
+    rot = lambda t: np.stack([np.stack([np.cos(t), -np.sin(t)], -1),
+                              np.stack([np.sin(t), np.cos(t)], -1)], -2)
+    axes = np.stack([scale, scale / rng.uniform(1, 3, n)], -1)
+    return rng.uniform(0, [width, height], (n, 2)), rot(a) @ (axes[:, :, None] * rot(b)), scale
+
+
+@pytest.mark.parametrize("kind", ["linear", "cubic"])
+def test_smooth_reconstructions_match_the_exact_integral_magnified_and_minified(kind):
+    texture = TEXTURES["brick"]
+    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    settings = fp.FilterSettings(reconstruction=kind)
+    rng = np.random.default_rng(17)
+    t0, J, scale = _magnified(rng, 600, 512, 512)
+    truth = exact.exact_filter(texture, t0, J, reconstruction=kind)
+    mirrored, stats = reference.mirror_filter(levels, t0, J, GAUSS, settings=settings,
+                                              return_stats=True)
+    near = scale >= 1 / 8
+    assert nmse(mirrored[near], truth[near]) <= 1e-5
+    assert nmse(mirrored, truth) <= 1e-4
+    # the magnified lookups splat (several texels each), and cells would be wrong there
+    assert stats["texels"][near].mean() >= 4
+    cells = reference.mirror_filter(levels, t0, J, GAUSS)
+    assert nmse(cells[near], truth[near]) > 100 * nmse(mirrored[near], truth[near])
+    # minified bands: as accurate as the cells against their own integral
+    t0, J = random_footprints(np.random.default_rng(7), 600, 512, 512)
+    truth = exact.exact_filter(texture, t0, J, reconstruction=kind)
+    assert nmse(reference.mirror_filter(levels, t0, J, GAUSS, settings=settings), truth) <= 1e-4
+
+
+def test_one_of_many_samples_reads_the_reconstruction_at_its_centre():
+    texture = TEXTURES["grass"][:32, :32]
+    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    rng = np.random.default_rng(2)
+    t0 = rng.uniform(-4, 36, (200, 2))
+    J = np.tile(np.eye(2) * 0.01, (200, 1, 1))
+    for kind in ("closest", "linear", "cubic"):
+        settings = fp.FilterSettings(reconstruction=kind, point_below=0.5)
+        got, stats = reference.mirror_filter(levels, t0, J, GAUSS, settings=settings,
+                                             return_stats=True)
+        assert (stats["texels"] == 1).all()
+        exact_point = exact.exact_filter(texture, t0, J * 1e-6, reconstruction=kind)
+        assert np.abs(got - exact_point).max() <= 1e-6

@@ -63,10 +63,18 @@ KERNEL_GAUSSIAN, KERNEL_BOX, KERNEL_BLACKMAN_HARRIS = 0, 1, 2
 ROWS_PROBE, ROWS_TOP_DOWN, ROWS_BOTTOM_UP = -1, 0, 1
 WRAP_REPEAT, WRAP_EXTEND, WRAP_CLIP, WRAP_MIRROR = 0, 1, 2, 3
 SOURCE_ANALYTIC, SOURCE_TABLE, SOURCE_MAP = 0, 1, 2
+#: How the texture is reconstructed between texel centres, as the converted node
+#: interpolated: texel cells (Closest), bilinear (Linear), Cycles' cubic B-spline (Cubic,
+#: Smart). Their kernels are 1, 2 and 4 texel boxes convolved (docs/math.md, "Magnification").
+RECON_CLOSEST, RECON_LINEAR, RECON_CUBIC = 0, 1, 2
+#: Texels a magnified lookup of a smooth reconstruction may weight: the size of the
+#: shader's local weight array; larger footprints take moment-matched weights.
+RECON_MAX_TEXELS = 256
 LAYOUT_1D_R2, LAYOUT_1D_R, LAYOUT_2D, LAYOUT_QUARTER = 0, 1, 2, 3
 #: The same codes by the names the core and the presets use.
 WRAP_CODES = {"repeat": WRAP_REPEAT, "extend": WRAP_EXTEND, "clip": WRAP_CLIP,
               "mirror": WRAP_MIRROR}
+RECON_CODES = {"closest": RECON_CLOSEST, "linear": RECON_LINEAR, "cubic": RECON_CUBIC}
 SOURCE_CODES = {"analytic": SOURCE_ANALYTIC, "table": SOURCE_TABLE, "map": SOURCE_MAP}
 #: (layout, indexing) of ``core.weightmap`` -> the shader's layout code.
 LAYOUT_CODES = {("1d", "r2"): LAYOUT_1D_R2, ("1d", "r"): LAYOUT_1D_R, ("2d", None): LAYOUT_2D,

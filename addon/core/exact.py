@@ -28,6 +28,8 @@ import numpy as np
 from numpy.polynomial.legendre import leggauss
 from scipy.special import ndtr, ndtri
 
+from . import reconstruction as reconstruction_module
+from .reconstruction import check as check_reconstruction
 from .wrap import check as check_wrap
 from .wrap import wrap_index
 
@@ -300,8 +302,11 @@ def _fourier_count(sxx, syy, sxy, period):
     return np.where(det > 0, count, np.inf)
 
 
-def _fourier_value(that, period, t0, sxx, syy, sxy):
-    """Exact filtered value of one footprint on a periodic texture from its inverse DFT ``that``."""
+def _fourier_value(that, period, t0, sxx, syy, sxy, boxes=1):
+    """Exact filtered value of one footprint on a periodic texture from its inverse DFT ``that``.
+
+    ``boxes``: the reconstruction kernel is that many unit boxes convolved per axis
+    (1 cells, 2 bilinear, 4 cubic B-spline), whose transform is sinc^boxes."""
     pw, ph = period
     m00, m11, m01, q = _fourier_metric(sxx, syy, sxy, period)
     det = m00 * m11 - m01**2
@@ -321,7 +326,7 @@ def _fourier_value(that, period, t0, sxx, syy, sxy):
         fx, fy = aa / pw, bb / ph
         decay = np.exp(-2.0 * np.pi**2 * (m00 * aa * aa + 2.0 * m01 * aa * bb + m11 * bb * bb))
         phase = np.exp(1j * np.pi * ((fx + fy) - 2.0 * (fx * t0[0] + fy * t0[1])))
-        coef = decay * np.sinc(fx) * np.sinc(fy) * phase
+        coef = decay * (np.sinc(fx) * np.sinc(fy)) ** boxes * phase
         total += coef @ that[np.mod(bb, ph), np.mod(aa, pw)]
     return total.real
 
@@ -383,15 +388,25 @@ def _check_inputs(texture, t0, J, sigma_px, wrap):
     return texture, t0, J
 
 
-def exact_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", method="auto"):
-    """Exact Gaussian-footprint filter of a box-reconstructed texture, (N, C) float64.
+def exact_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", method="auto",
+                 reconstruction="closest"):
+    """Exact Gaussian-footprint filter of a reconstructed texture, (N, C) float64.
 
-    ``method`` is "auto" (the cheaper exact evaluation per footprint), "grid" or
-    "fourier" (periodic wraps only); forcing one is for cross-checks.
+    ``reconstruction`` is how the texture is read between texel centres, as Blender's
+    Image Texture node interpolates: "closest" (texel cells), "linear" (bilinear) or
+    "cubic" (Cycles' cubic B-spline; Smart is the same). ``method`` is "auto" (the
+    cheaper exact evaluation per footprint), "grid" or "fourier" (periodic wraps
+    only); forcing one is for cross-checks. Smooth reconstructions have their own two
+    (``_smooth_filter``): "grid" forces Gauss-Legendre panels, "fourier" the series
+    (any wrap).
     """
     texture, t0, J = _check_inputs(texture, t0, J, sigma_px, wrap)
     if method not in ("auto", "grid", "fourier"):
         raise ValueError(f"method must be 'auto', 'grid' or 'fourier', got {method!r}")
+    check_reconstruction(reconstruction)
+    if reconstruction != "closest":
+        return _smooth_filter(texture, t0, J, sigma_px, wrap,
+                              reconstruction_module.BOXES[reconstruction], method)
     height, width, channels = texture.shape
     sx, sy, rho = _moments(J, sigma_px)
     lox, hix = _cell_range(t0[:, 0], sx, width, wrap)
@@ -445,6 +460,97 @@ def exact_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", method="auto"):
             texels = texture[rows[:, :, None], cols[:, None, :]]
             np.add.at(out, tasks[m, 0], np.einsum("byx,byxc->bc", w, texels))
     return out
+
+
+def _smooth_filter(texture, t0, J, sigma_px, wrap, boxes, method="auto"):
+    """Exact filter of a bilinear or B-spline reconstruction, (N, C).
+
+    Per footprint the cheaper of two evaluations exact to about 1e-13:
+    - *panels*: the reconstruction is a polynomial between texel centres, so the
+      8.5-sigma box splits at those lines into panels where the integrand is a
+      Gaussian times a polynomial, each integrated by a Gauss-Legendre rule that
+      resolves the Gaussian's minor deviation (cheap for small footprints);
+    - *fourier*: the series of ``_fourier_value`` with sinc^boxes. Extend and clip
+      are made periodic by padding the texture (edge texels repeated, or zeros) past
+      every footprint's 8.5-sigma box and its reconstruction's reach: what wraps
+      around lies beyond 8.5 standard deviations (below 1e-16 of the mass).
+    """
+    height, width, channels = texture.shape
+    sigma2 = sigma_px**2
+    sxx = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 0])
+    syy = sigma2 * np.einsum("nj,nj->n", J[:, 1], J[:, 1])
+    sxy = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 1])
+    half = RADIUS_SIGMAS * np.sqrt(np.stack([sxx, syy], axis=1))
+    minor = np.sqrt(np.maximum(0.5 * (sxx + syy) - np.hypot(0.5 * (sxx - syy), sxy), 0.0))
+    # nodes per panel and axis: the panel's width over the minor deviation, twice
+    nodes = 6 + np.ceil(2.0 * np.minimum(1.0, 2 * half.max(axis=1)) / np.maximum(minor, 1e-300))
+    panels = np.floor(t0 + half + 0.5) - np.floor(t0 - half + 0.5) + 1
+    grid_cost = np.where(nodes <= _MAX_PANEL_NODES, panels.prod(axis=1) * nodes**2, np.inf)
+
+    if wrap in ("repeat", "mirror"):
+        tile, origin = _periodic_tile(texture, wrap), np.zeros(2)
+    else:
+        reach = half + boxes
+        lo = np.floor(np.minimum((t0 - reach).min(axis=0), 0.0)).astype(np.int64) - 1
+        hi = np.ceil(np.maximum((t0 + reach).max(axis=0), [width, height])).astype(np.int64) + 1
+        pad = ((-lo[1], hi[1] - height), (-lo[0], hi[0] - width), (0, 0))
+        tile = np.pad(texture, pad, mode="edge" if wrap == "extend" else "constant")
+        origin = -lo.astype(np.float64)
+    period = (tile.shape[1], tile.shape[0])
+    terms = _fourier_count(sxx, syy, sxy, period)
+    use_fourier = {"auto": terms < grid_cost, "fourier": np.ones(len(t0), dtype=bool),
+                   "grid": np.zeros(len(t0), dtype=bool)}[method]
+    cost = np.where(use_fourier, terms / MAX_FOURIER_TERMS, grid_cost / MAX_CORNERS)
+    if (cost > 1).any():
+        f = int(np.flatnonzero(cost > 1)[0])
+        raise ValueError(f"footprint {f} is too large to integrate: {grid_cost[f]:.3g} panel "
+                         f"nodes (limit MAX_CORNERS={MAX_CORNERS}) or ~{terms[f]:.3g} Fourier "
+                         f"terms (limit MAX_FOURIER_TERMS={MAX_FOURIER_TERMS})")
+    out = np.zeros((len(t0), channels))
+    if use_fourier.any():
+        that = np.fft.ifft2(tile, axes=(0, 1))
+        for f in np.flatnonzero(use_fourier):
+            out[f] = _fourier_value(that, period, t0[f] + origin, sxx[f], syy[f], sxy[f], boxes)
+    for f in np.flatnonzero(~use_fourier):
+        out[f] = _panel_value(texture, t0[f], half[f], (sxx[f], syy[f], sxy[f]), int(nodes[f]),
+                              wrap, boxes)
+    return out
+
+
+#: Gauss-Legendre nodes per panel and axis, at most (panels: see ``_smooth_filter``).
+_MAX_PANEL_NODES = 256
+
+
+def _panel_nodes(lo, hi, n):
+    """Gauss-Legendre nodes and weights on [lo, hi] split at the texel centres k + 0.5."""
+    cuts = np.arange(np.floor(lo - 0.5) + 1.5, hi, 1.0)
+    edges = np.concatenate([[lo], cuts[cuts > lo], [hi]])
+    x, w = leggauss(n)
+    mid, span = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
+    return (mid[:, None] + span[:, None] * x).ravel(), (span[:, None] * w).ravel()
+
+
+def _panel_value(texture, t0, half, cov, n, wrap, boxes):
+    """Filtered value of one footprint by Gauss-Legendre panels (see ``_smooth_filter``)."""
+    sxx, syy, sxy = cov
+    height, width = texture.shape[:2]
+    (x, wx), (y, wy) = (_panel_nodes(t0[a] - half[a], t0[a] + half[a], n) for a in (0, 1))
+    dx, dy = np.meshgrid(x - t0[0], y - t0[1], indexing="xy")
+    det = sxx * syy - sxy * sxy
+    density = np.exp(-0.5 * (syy * dx * dx - 2 * sxy * dx * dy + sxx * dy * dy) / det)
+    density *= np.outer(wy, wx) / (2.0 * np.pi * np.sqrt(det))
+    name = {2: "linear", 4: "cubic"}[boxes]
+    (fx, ax), (fy, ay) = reconstruction_module.weights(x, name), reconstruction_module.weights(y, name)
+    value = np.zeros(texture.shape[2])
+    for b in range(ay.shape[1]):
+        rows, valid_y = _wrap_index(fy + b, height, wrap)
+        for a in range(ax.shape[1]):
+            cols, valid_x = _wrap_index(fx + a, width, wrap)
+            texels = texture[rows[:, None], cols[None, :]]
+            if valid_x is not None:
+                texels = texels * (valid_y[:, None] & valid_x[None, :])[..., None]
+            value += np.einsum("yx,yxc->c", density * np.outer(ay[:, b], ax[:, a]), texels)
+    return value
 
 
 def supersampled_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", n=256):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import constants
+from . import constants, reconstruction
 
 
 @dataclass(frozen=True)
@@ -33,8 +33,12 @@ class FilterSettings:
     #: One of many samples (docs/math.md, "Samples"): a kernel whose major deviation is
     #: below this many level-0 texels reads the texel under the centre (0: never).
     point_below: float = 0.0
+    #: How the texture is read between texel centres, as the converted node interpolated:
+    #: "closest", "linear" or "cubic" (docs/math.md, "Magnification").
+    reconstruction: str = "closest"
 
     def __post_init__(self):
+        reconstruction.check(self.reconstruction)
         if not (math.isfinite(self.max_anisotropy) and self.max_anisotropy >= 1.0):
             raise ValueError(f"max_anisotropy must be >= 1, got {self.max_anisotropy!r}")
         if not (math.isfinite(self.min_minor_sigma_texels) and self.min_minor_sigma_texels > 0):
@@ -128,7 +132,9 @@ class Plan:
     ``to_kernel`` maps a texel offset (level-0 texels) to normalised kernel
     coordinates; ``support`` is the matrix P = E E^T of the support ellipse in
     level-L texel units (eq. 12), whose rows give the exact texel spans. ``point``
-    lookups read the one texel under the centre on ``level`` (one of many samples).
+    lookups read the reconstruction at the centre on ``level`` (one of many samples).
+    ``splat`` lookups (magnified, smooth reconstruction) spread sub-sampled kernel
+    weights over the texels of their reconstruction (docs/math.md, "Magnification").
     """
 
     level: np.ndarray
@@ -143,6 +149,12 @@ class Plan:
     texel_bound: np.ndarray
     coarsest: np.ndarray
     point: np.ndarray
+    splat: np.ndarray
+
+
+def splat_box(extent, kind):
+    """Texels per axis a splat may weight, for the support's half extents (any centre)."""
+    return np.floor(2.0 * extent) + 2 + 2 * reconstruction.REACH[kind]
 
 
 def plan(J, kernel, width, height, settings=FilterSettings()):
@@ -186,17 +198,26 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
         return _lattice_bound(p), p, np.stack([scale_u, scale_v], axis=-1)
 
     floor_minor = s_min / settings.max_subsamples / sigma_k
+    smooth = settings.reconstruction != "closest"
+    recon_var = reconstruction.variance(settings.reconstruction)
 
     def weighted_axes(lv):
         """Axes the weights use on level ``lv``: sub-sampled cells below s_min on
-        level 0 (minor floored, support grown by half a cell diagonal), otherwise
-        Sheppard's correction (eq. 11): weights read at texel centres carry the
-        box reconstruction's 1/12 texel^2 per axis themselves."""
+        level 0 (minor floored; for cells the support grows by half a cell diagonal,
+        smooth reconstructions splat while their texels fit RECON_MAX_TEXELS),
+        otherwise Sheppard's correction (eq. 11): weights read at texel centres carry
+        the reconstruction's variance per axis themselves (docs/math.md)."""
         fine = (lv == 0) & (minor_sigma < s_min)
         mnr = np.where(fine, np.minimum(np.maximum(minor, floor_minor), major), minor)
-        box_var = np.where(fine, 0.0, 1.0 / 12.0) / sigma_k**2
+        if smooth:
+            e = compose(major * reach_px, mnr * reach_px, phi, theta)
+            extent = np.sqrt(np.sum(e * e, axis=-1))
+            box = splat_box(extent, settings.reconstruction)
+            fine = fine & (box[..., 0] * box[..., 1] <= constants.RECON_MAX_TEXELS)
+            mnr = np.where(fine, mnr, minor)
+        box_var = np.where(fine, 0.0, recon_var) / sigma_k**2
         return (fine, np.sqrt(major**2 + box_var), np.sqrt(mnr**2 + box_var), mnr,
-                np.where(fine, math.sqrt(0.5), 0.0))
+                np.where(fine & ~smooth, math.sqrt(0.5), 0.0))
 
     # the bound counts the disc that holds the support: reach^2 times the unit disc's
     budget = int(settings.texel_budget * kernel.reach**2)
@@ -221,7 +242,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     return Plan(level=level, subsamples=subsamples, major=major, minor=minor,
                 anisotropy=major / minor, clamped=clamped, to_kernel=to_kernel,
                 support=support, texel_scale=texel_scale, texel_bound=count,
-                coarsest=coarsest, point=point)
+                coarsest=coarsest, point=point, splat=fine & smooth & ~point)
 
 
 def _inverse2(m):

@@ -12,7 +12,7 @@ texture under the untruncated Gaussian pixel.
 
 import numpy as np
 
-from . import footprint
+from . import footprint, reconstruction
 from .wrap import check as check_wrap
 from .wrap import wrap_index
 
@@ -76,8 +76,8 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     center = t0 / plan.texel_scale
 
     no_span = (np.array([], dtype=np.int64),) * 3 + (0,)
-    spans = [no_span if plan.coarsest[k] or plan.point[k] else _spans(center, plan.support, k)
-             for k in range(n)]
+    skip = plan.coarsest | plan.point | plan.splat
+    spans = [no_span if skip[k] else _spans(center, plan.support, k) for k in range(n)]
     per_lookup = np.array([s[3] * plan.subsamples[k] ** 2 for k, s in enumerate(spans)])
     start = 0
     while start < n:
@@ -89,14 +89,21 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
         _accumulate(range(start, stop), spans, plan, t0, pyramid, wrap, weigh, out, totals,
                     counts, settings.fold)
         start = stop
+    for k in np.flatnonzero(plan.splat):
+        out[k], totals[k], counts[k] = _splat(t0[k], plan.support[k], plan.to_kernel[k],
+                                              int(plan.subsamples[k]), pyramid, wrap, weigh,
+                                              settings)
 
     weighted = totals != 0.0
     out[weighted] /= totals[weighted, None]
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
-    # under the centre; so do the coarsest level's single texel for huge footprints and
-    # the one-texel lookups of one of many samples (footprint.Plan.point).
+    # under the centre; so do the coarsest level's single texel for huge footprints.
+    # One of many samples (footprint.Plan.point) reads the reconstruction at its centre.
     coarse = plan.coarsest
-    alone = ~weighted | coarse | plan.point
+    point = plan.point
+    alone = (~weighted | coarse) & ~point
+    if point.any():
+        out[point] = reconstruct(pyramid, 0, t0[point], wrap, settings.reconstruction)
     if alone.any():
         level = np.where(coarse, len(pyramid.sizes) - 1, plan.level)[alone]
         cells = np.floor(center[alone]).astype(np.int64)
@@ -106,6 +113,58 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
         return out, {"level": plan.level, "texels": counts, "anisotropy": plan.anisotropy,
                      "subsamples": plan.subsamples, "coarsest": coarse}
     return out
+
+
+def reconstruct(pyramid, level, position, wrap, kind):
+    """The texture of ``level`` read at level-texel positions (N, 2) as the node would."""
+    (fx, wx), (fy, wy) = (reconstruction.weights(position[:, a], kind) for a in (0, 1))
+    n = wx.shape[-1]
+    out = np.zeros((position.shape[0], pyramid.channels))
+    for b in range(n):
+        for a in range(n):
+            out += (wx[:, a] * wy[:, b])[:, None] * pyramid.gather(level, fx + a, fy + b, wrap)
+    return out
+
+
+def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
+    """One magnified lookup of a smooth reconstruction (docs/math.md, "Magnification").
+
+    Kernel weights at sub x sub points per level-0 cell of the support's bounding box,
+    each spread over the texels its reconstruction reads; then the texels' weighted
+    sum, fetched in pairs (fold 1) or folded 2 x 2 blocks (fold 2), as the shader does.
+    Returns (weighted sum, total weight, texels weighted).
+    """
+    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
+    lo = np.floor(t0 - ext).astype(np.int64)
+    hi = np.floor(t0 + ext).astype(np.int64)
+    offsets, _ = cell_rule(sub)
+    px = (np.arange(lo[0], hi[0] + 1)[:, None] + offsets).ravel()
+    py = (np.arange(lo[1], hi[1] + 1)[:, None] + offsets).ravel()
+    gx, gy = np.meshgrid(px, py, indexing="xy")
+    dx, dy = gx - t0[0], gy - t0[1]
+    k = weigh(to_kernel[0, 0] * dx + to_kernel[0, 1] * dy, to_kernel[1, 0] * dx + to_kernel[1, 1] * dy)
+    (fx, wx), (fy, wy) = (reconstruction.weights(g, settings.reconstruction) for g in (gx, gy))
+    reach = reconstruction.REACH[settings.reconstruction]
+    box0 = lo - reach
+    shape = (hi[1] - lo[1] + 1 + 2 * reach, hi[0] - lo[0] + 1 + 2 * reach)
+    texel_weight = np.zeros(shape)
+    n = wx.shape[-1]
+    for b in range(n):
+        for a in range(n):
+            np.add.at(texel_weight, (fy + b - box0[1], fx + a - box0[0]), k * wx[..., a] * wy[..., b])
+    rows, cols = np.nonzero(texel_weight != 0.0)
+    weight = texel_weight[rows, cols]
+    col, row = cols + box0[0], rows + box0[1]
+    total = weight.sum()
+    if total == 0.0:
+        return np.zeros(pyramid.channels), 0.0, 0
+    level = np.zeros(col.size, dtype=np.int64)
+    if settings.fold == 2:
+        _, weight, values = _fold_blocks(np.zeros(col.size, dtype=np.int64), col, row, weight,
+                                         level, pyramid, wrap)
+    else:
+        values = pyramid.gather(level, col, row, wrap)
+    return weight @ values, total, col.size
 
 
 def cell_rule(sub):

@@ -1,0 +1,50 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""How a texture is read between texel centres: Blender's Image Texture interpolations.
+
+Closest reads texel cells, Linear is bilinear, Cubic (and Smart) is Cycles' uniform
+cubic B-spline. Each is a stack of unit boxes convolved per axis (1, 2 and 4), which
+gives their variance and their Fourier transform sinc^boxes (docs/math.md,
+"Magnification"). The filter, its NumPy mirror and the exact oracle read them here.
+"""
+
+import numpy as np
+
+from . import constants
+
+#: Unit boxes convolved per axis.
+BOXES = {"closest": 1, "linear": 2, "cubic": 4}
+#: Texels the kernel reaches on each side of the cell holding a point.
+REACH = {"closest": 0, "linear": 1, "cubic": 2}
+assert set(BOXES) == set(constants.RECON_CODES)
+
+
+def check(reconstruction):
+    """Refuse an unknown reconstruction with the list of valid ones."""
+    if reconstruction not in BOXES:
+        raise ValueError(f"unknown reconstruction {reconstruction!r}; choose one of "
+                         f"{', '.join(BOXES)}")
+
+
+def variance(reconstruction):
+    """Per-axis variance of the reconstruction kernel, in texels^2 (1/12 per box)."""
+    return BOXES[reconstruction] / 12.0
+
+
+def weights(position, reconstruction):
+    """Texels and weights of the reconstruction at texel-coordinate positions, per axis.
+
+    Returns (first, weights (..., n)): texels first .. first + n - 1 carry the weights;
+    n = 1 cells, 2 bilinear, 4 cubic B-spline (Cycles' SET_CUBIC_SPLINE_WEIGHTS).
+    """
+    position = np.asarray(position, dtype=np.float64)
+    if reconstruction == "closest":
+        return np.floor(position).astype(np.int64), np.ones(position.shape + (1,))
+    shifted = position - 0.5
+    base = np.floor(shifted)
+    t = shifted - base
+    if reconstruction == "linear":
+        return base.astype(np.int64), np.stack([1.0 - t, t], axis=-1)
+    u = 1.0 - t
+    spline = np.stack([u**3, 3 * t**3 - 6 * t**2 + 4, -3 * t**3 + 3 * t**2 + 3 * t + 1, t**3],
+                      axis=-1) / 6.0
+    return base.astype(np.int64) - 1, spline
