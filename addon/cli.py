@@ -147,7 +147,9 @@ def _blender_command(args):
 
 
 def _gen_osl_header(args):
-    text = constants.osl_header()
+    from .core import osl_header
+
+    text = osl_header.text()
     if args.check:
         try:
             with open(args.output, encoding="utf-8") as handle:

@@ -164,10 +164,10 @@ def check_osl_header(root):
         submodule_search_locations=[package])
     sys.modules[spec.name] = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(sys.modules[spec.name])  # this checkout's copy, whatever is installed
-    constants = importlib.import_module(f"{spec.name}.core.constants")
+    osl_header = importlib.import_module(f"{spec.name}.core.osl_header")
     path = os.path.join(root, "osl", "ewa_constants.h")
     with open(path, encoding="utf-8") as handle:
-        if handle.read() != constants.osl_header():
+        if handle.read() != osl_header.text():
             raise BuildError(f"{path} is out of date: run `make osl-header`")
 
 

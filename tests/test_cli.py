@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from ewa_texture_filter.core import constants, weightmap
+from ewa_texture_filter.core import constants, osl_header, weightmap
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -64,8 +64,8 @@ def test_bake_mip_of_a_missing_texture_is_one_line(tmp_path):
 def test_osl_header_is_generated_from_the_constants():
     path = os.path.join(ROOT, "osl", "ewa_constants.h")
     with open(path, encoding="utf-8") as handle:
-        assert handle.read() == constants.osl_header()
-    assert f"#define EWA_DEFAULT_TABLE_SIZE {constants.DEFAULT_TABLE_SIZE}" in constants.osl_header()
+        assert handle.read() == osl_header.text()
+    assert f"#define EWA_DEFAULT_TABLE_SIZE {constants.DEFAULT_TABLE_SIZE}" in osl_header.text()
     result = run("gen-osl-header", "--check", "-o", path)
     assert result.returncode == 0, result.stderr
 

@@ -12,7 +12,7 @@ import pytest
 
 from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets,
                                      reference, shader)
-from ewa_texture_filter.core import weightmap
+from ewa_texture_filter.core import osl_header, weightmap
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
@@ -25,7 +25,7 @@ SHIPPED = ("Fast", "Production", "Reference", "Paper", "Gaussian Pixel")
 def shader_parameters():
     """name -> (default value, metadata text) of the shader's inputs, defaults resolved
     through the generated constants header."""
-    defines = dict(re.findall(r"#define (EWA_\w+) (\S+)\n", constants.osl_header()))
+    defines = dict(re.findall(r"#define (EWA_\w+) (\S+)\n", osl_header.text()))
     source = shader.source()
     body = source[source.index("shader ewa_texture("):source.index("output color Color")]
     params = {}

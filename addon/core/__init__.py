@@ -1,10 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Pure Python + NumPy core of the EWA Texture Filter: no bpy import anywhere below.
 
-Modules: ``constants`` (numbers shared with the OSL shader), ``kernels``,
-``weightmap``, ``footprint``, ``mip``, ``exr``, ``wrap``, ``reference`` and ``exact``
-(the filter the shader mirrors and its ground truth), ``synthetic`` (analytic test
-scenes), ``shader`` (the OSL source as Cycles compiles it).
+Modules: ``constants`` (numbers shared with the OSL shader, which ``osl_header``
+writes out for it), ``kernels``, ``weightmap``, ``footprint``, ``mip``, ``exr``,
+``wrap``, ``reference`` and ``exact`` (the filter the shader mirrors and its ground
+truth), ``synthetic`` (analytic test scenes), ``shader`` (the OSL source as Cycles
+compiles it).
 
 ``mip`` imports OpenImageIO: inside Blender 5.x call
 ``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one

@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Numbers shared by the Python core and the OSL shader.
 
-This module is the single source of truth: ``osl_header()`` renders it as
+This module is the single source of truth: ``osl_header`` renders it as
 ``osl/ewa_constants.h`` (written by ``python -m ewa_texture_filter gen-osl-header``
-and checked by the tests), so no number is typed twice.
+and checked by the tests), so no number is typed twice. It imports nothing, so that
+every other module can read it.
 """
 
 #: Gaussian pixel model: sigma in screen pixels. 0.5 px equals Cycles' Gaussian
@@ -72,36 +73,3 @@ SOURCE_CODES = {"analytic": SOURCE_ANALYTIC, "table": SOURCE_TABLE, "map": SOURC
 LAYOUT_CODES = {("1d", "r2"): LAYOUT_1D_R2, ("1d", "r"): LAYOUT_1D_R, ("2d", None): LAYOUT_2D,
                 ("quarter", None): LAYOUT_QUARTER}
 
-
-def shared_constants():
-    """The constants above as a name -> value mapping (the OSL header's content)."""
-    return {
-        name: value
-        for name, value in globals().items()
-        if name.isupper() and isinstance(value, (int, float))
-    }
-
-
-def osl_header():
-    """Text of ``osl/ewa_constants.h``, generated from this module."""
-    lines = [
-        "// SPDX-License-Identifier: GPL-3.0-or-later",
-        "// Generated from addon/core/constants.py by",
-        "// `python -m ewa_texture_filter gen-osl-header`: do not edit by hand.",
-        "#pragma once",
-        "",
-    ]
-    from .kernels import gaussian  # the kernels module itself reads these constants
-    from .weightmap import bake
-
-    values = dict(shared_constants(),
-                  DEFAULT_KERNEL_RADIUS_PX=DEFAULT_SIGMA_PX * DEFAULT_CUTOFF_SIGMAS,
-                  DEFAULT_KERNEL_SIGMA_PX=round(gaussian().second_moment_px2() ** 0.5, 9))
-    for name, value in values.items():
-        literal = repr(float(value)) if isinstance(value, float) else str(value)
-        lines.append(f"#define EWA_{name} {literal}")
-    # the default 1D weight table (r^2 indexing), compiled into the shader as an array
-    table = bake(gaussian(), "1d", DEFAULT_TABLE_SIZE).values
-    entries = ", ".join(f"{float(v)!r}" for v in table)
-    lines.append(f"#define EWA_GAUSSIAN_TABLE {{{entries}}}")
-    return "\n".join(lines) + "\n"

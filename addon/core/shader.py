@@ -3,13 +3,13 @@
 generated constants header inlined.
 
 Cycles compiles an internal Script node from its text alone, so no ``#include``
-can be resolved there; the header's content (``constants.osl_header``, the single
+can be resolved there; the header's content (``osl_header.text``, the single
 source of the shared numbers) replaces the include line instead.
 """
 
 import os
 
-from . import constants
+from . import osl_header
 
 SHADER_NAME = "ewa_texture.osl"
 HEADER_NAME = "ewa_constants.h"
@@ -31,5 +31,5 @@ def source():
         text = handle.read()
     if _INCLUDE not in text:
         raise ValueError(f"{SHADER_NAME} does not include {HEADER_NAME}")
-    header = constants.osl_header().replace("#pragma once\n", "")
+    header = osl_header.text().replace("#pragma once\n", "")
     return text.replace(_INCLUDE, header, 1)
