@@ -7,9 +7,9 @@ keeps every number in ``results.json`` of the work folder, writes the report and
 its figures, then checks the accuracy ordering the report claims: a broken claim is
 a ``BenchError`` (the command exits non-zero), timings are reported and never checked.
 
-Modules: ``config`` (what each mode measures), ``scenes``, ``methods``, ``measure``
-(the tests), ``metrics``, ``render``/``jobs``/``render_job`` (Blender), ``report``,
-``plots``, ``machine``.
+Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods``,
+``measure`` (the tests), ``metrics``, ``render``/``jobs``/``render_job`` (Blender),
+``report``, ``plots``, ``machine``.
 """
 
 import json
@@ -18,11 +18,7 @@ import tempfile
 import time
 
 from .config import MODES
-
-
-class BenchError(ValueError):
-    """The benchmark could not run, or ran and a claim of its report does not hold; the
-    message says which."""
+from .errors import BenchError
 
 
 def run(mode, output, work=None, report_only=False, log=print):

@@ -17,7 +17,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..core import exact, filter_spec, mip
-from . import BenchError, methods, metrics, scenes
+from . import methods, metrics, scenes
+from .errors import BenchError
 from .methods import BASELINE, BUILTIN, CONSTANTS
 
 #: The temporal test's Production with its pixel sigma not scaled for the samples.

@@ -32,7 +32,7 @@ def _pyplot():
     try:
         import matplotlib
     except ImportError:
-        from . import BenchError
+        from .errors import BenchError
 
         raise BenchError("the figures need matplotlib (pip install -e '.[test]')") from None
 
