@@ -1,34 +1,22 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Command line: ``python -m ewa_texture_filter COMMAND ...``.
+"""The command line's parser: every sub-command, its arguments and their checks.
 
-Every command either finishes its output or leaves none (writes are atomic), and
-a failure prints one line to stderr and exits non-zero (2 for bad usage).
-
-``render``, ``bake``, ``info`` and ``demo`` run Blender (the ``bpy`` module, see
-``blender_cli``); ``bpy`` is imported for them only, and before anything imports
-OpenImageIO or OpenEXR (Blender 5.x must expose its own OpenImageIO first, NOTES.md):
-so this module imports only NumPy-level core modules at the top, and ``main``
-starts Blender before it builds the parser.
+A bad argument is refused here, before Blender starts or any file is touched; each
+sub-command's ``run`` is in ``commands``.
 """
 
 import argparse
 import ast
 import os
 import re
-import sys
 
-from .core import constants, kernels
-from .core.wrap import WRAPS
+from ..core import constants, kernels
+from ..core.wrap import WRAPS
+from . import commands
+from .image_formats import IMAGE_FORMATS
 
-#: Commands that need Blender; each is run by ``blender_cli``.
+#: Commands that need Blender: ``main`` starts it before parsing (``commands.in_blender``).
 BLENDER_COMMANDS = ("render", "bake", "info", "demo")
-#: Image files ``render -o`` can write, by extension (Blender's format names).
-IMAGE_FORMATS = {".png": "PNG", ".exr": "OPEN_EXR", ".jpg": "JPEG", ".jpeg": "JPEG",
-                 ".tif": "TIFF", ".tiff": "TIFF"}
-
-
-class CliError(Exception):
-    """A failure worth one line to the user."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -54,7 +42,7 @@ def _param(text):
 
 
 def _size(text):
-    from .core import weightmap
+    from ..core import weightmap
 
     try:
         value = int(text)
@@ -116,65 +104,6 @@ def _render_output(text):
     return text
 
 
-def _bake_weights(args):
-    from .core import weightmap
-
-    kernel = kernels.make(args.kernel, **dict(args.param))
-    table = weightmap.bake(kernel, args.layout, args.size, indexing=args.indexing)
-    meta = weightmap.save(table, args.output)
-    print(f"wrote {args.output}: {args.layout} map of {kernel.name} "
-          f"({weightmap.describe_nodes(args.layout, table.indexing, args.size)}), "
-          f"{table.nbytes} bytes, hash {meta['content_hash'][:12]}")
-
-
-def _bake_mip(args):
-    from .core import mip
-
-    def progress(fraction):
-        print(f"\rbaking {args.texture}: {fraction:4.0%}", end="", file=sys.stderr, flush=True)
-
-    meta = mip.bake_mip(args.texture, args.output, args.wrap, colorspace=args.colorspace,
-                        progress=progress)
-    print(file=sys.stderr)
-    print(f"wrote {args.output}: {meta['width']} x {meta['height']}, {meta['levels']} levels, "
-          f"{meta['wrap']}, from {meta['colorspace']}")
-
-
-def _blender_command(args):
-    from . import blender_cli
-
-    blender_cli.run(args)
-
-
-def _gen_osl_header(args):
-    from .core import osl_header
-
-    text = osl_header.text()
-    if args.check:
-        try:
-            with open(args.output, encoding="utf-8") as handle:
-                current = handle.read()
-        except OSError as error:
-            raise CliError(f"{args.output}: {error.strerror}") from None
-        if current != text:
-            raise CliError(f"{args.output} is out of date: run "
-                           "`python -m ewa_texture_filter gen-osl-header`")
-        print(f"{args.output} is up to date")
-        return
-    temporary = args.output + ".tmp"
-    with open(temporary, "w", encoding="utf-8") as handle:
-        handle.write(text)
-    os.replace(temporary, args.output)
-    print(f"wrote {args.output}")
-
-
-def _bench(args):
-    from . import bench
-
-    bench.run(args.mode, args.output, work=args.work, report_only=args.report_only,
-              log=lambda line: print(line, file=sys.stderr, flush=True))
-
-
 RENDER_OUTPUT_HELP = """\
 where the frames go. A file (frame.png) takes one frame; put '#' in its name for
 the frame number, zero-padded to as many digits as there are '#' (out/f_####.exr),
@@ -195,8 +124,8 @@ def _add_scene_arguments(command, convert_help):
                          help="show Blender's own messages")
 
 
-def _add_blender_commands(commands):
-    render = commands.add_parser(
+def _add_blender_commands(subcommands):
+    render = subcommands.add_parser(
         "render", help="render a .blend in the background (never saves it)",
         description="Render SCENE.blend with Cycles in the background: optionally convert "
                     "its Image Texture nodes to EWA nodes, bake what the EWA nodes need "
@@ -212,7 +141,7 @@ def _add_blender_commands(commands):
     render.add_argument("-o", "--output", type=_render_output, required=True, metavar="OUT",
                         help=RENDER_OUTPUT_HELP)
 
-    bake = commands.add_parser(
+    bake = subcommands.add_parser(
         "bake", help="bake the mip atlases and weight maps a .blend's EWA nodes need",
         description="Bake what the EWA nodes of SCENE.blend need into its bake folder "
                     "(//ewa_textures beside the .blend); unchanged textures are found in "
@@ -225,7 +154,7 @@ def _add_blender_commands(commands):
                       help="save the .blend if its EWA nodes changed (Blender keeps the "
                            "previous version as SCENE.blend1)")
 
-    info = commands.add_parser(
+    info = subcommands.add_parser(
         "info", help="what a bake of a .blend would bake, and what is already cached",
         description="List the EWA nodes of SCENE.blend, the textures a bake would bake "
                     "and which of them are cached, the Image Texture nodes --convert "
@@ -233,7 +162,7 @@ def _add_blender_commands(commands):
     _add_scene_arguments(info, "show the scene as `render --convert` would see it")
     info.add_argument("--json", action="store_true", help="print JSON, for scripts")
 
-    demo = commands.add_parser(
+    demo = subcommands.add_parser(
         "demo", help="render the embedded scene with Blender's filtering and with EWA, "
                      "at equal render time, against a many-sample reference",
         description="The README's main job: BENCHMARK's grazing plane with scikit-image's "
@@ -252,18 +181,17 @@ def _add_blender_commands(commands):
     demo.add_argument("-v", "--verbose", action="store_true",
                       help="show Blender's own messages")
     for command in (render, bake, info, demo):
-        command.set_defaults(run=_blender_command)
+        command.set_defaults(run=commands.in_blender)
 
 
 def parser():
-    from .core import weightmap
+    from ..core import weightmap
 
-    top = Parser(prog="python -m ewa_texture_filter",
-                                  description="EWA Texture Filter tools")
-    commands = top.add_subparsers(dest="command", required=True)
-    _add_blender_commands(commands)
+    top = Parser(prog="python -m ewa_texture_filter", description="EWA Texture Filter tools")
+    subcommands = top.add_subparsers(dest="command", required=True)
+    _add_blender_commands(subcommands)
 
-    bake = commands.add_parser("bake-weights", help="bake a kernel into a weight-map EXR")
+    bake = subcommands.add_parser("bake-weights", help="bake a kernel into a weight-map EXR")
     bake.add_argument("--kernel", default="gaussian", choices=sorted(kernels.KERNELS))
     bake.add_argument("--layout", default="1d", choices=weightmap.LAYOUTS)
     bake.add_argument("--size", type=_size, default=constants.DEFAULT_TABLE_SIZE)
@@ -272,30 +200,31 @@ def parser():
     bake.add_argument("--param", type=_param, action="append", default=[],
                       metavar="NAME=VALUE", help="kernel parameter, e.g. sigma_px=0.5")
     bake.add_argument("-o", "--output", type=_output_path, required=True, metavar="FILE.exr")
-    bake.set_defaults(run=_bake_weights)
+    bake.set_defaults(run=commands.bake_weights)
 
-    mip = commands.add_parser("bake-mip", help="bake a texture's mip atlas EXR")
+    mip = subcommands.add_parser("bake-mip", help="bake a texture's mip atlas EXR")
     mip.add_argument("texture")
     mip.add_argument("--wrap", default="repeat", choices=WRAPS)
     mip.add_argument("--colorspace", help="source colour space (default: sRGB for 8/16-bit "
                                           "files, linear for float files)")
     mip.add_argument("-o", "--output", type=_output_path, required=True, metavar="FILE.exr")
-    mip.set_defaults(run=_bake_mip)
+    mip.set_defaults(run=commands.bake_mip)
 
-    header = commands.add_parser("gen-osl-header", help="write osl/ewa_constants.h from "
-                                                        "the shared constants")
+    header = subcommands.add_parser("gen-osl-header", help="write osl/ewa_constants.h from "
+                                                           "the shared constants")
     header.add_argument("-o", "--output", type=_output_path,
                         default=os.path.join("osl", "ewa_constants.h"))
     header.add_argument("--check", action="store_true", help="only check it is up to date")
-    header.set_defaults(run=_gen_osl_header)
+    header.set_defaults(run=commands.gen_osl_header)
 
-    bench = commands.add_parser(
+    bench = subcommands.add_parser(
         "bench", help="benchmark every method against the exact reference (docs/benchmarks.md)",
         description="BENCHMARK.md's tests 1-4, temporal stability and numerical stress for "
                     "Blender's Image Texture node and the EWA shader (every preset and weight "
                     "source), rendered by Cycles in Blender subprocesses; writes "
                     "DIR/benchmarks.md and DIR/images/bench-*.png. Exits non-zero when the "
-                    "accuracy ordering the report claims no longer holds.")
+                    "accuracy ordering the report claims no longer holds. Runs from a source "
+                    "checkout only: the extension zip leaves the benchmark out.")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", dest="mode", action="store_const", const="quick",
                       help="tiny renders, a few minutes (CI; the default)")
@@ -308,28 +237,6 @@ def parser():
                             "them (default: a temporary folder)")
     bench.add_argument("--report-only", action="store_true",
                        help="rewrite the report from --work's results.json, measuring nothing")
-    bench.set_defaults(run=_bench, mode="quick")
+    bench.set_defaults(run=commands.bench, mode="quick")
     return top
 
-
-def _command_name(argv):
-    """The sub-command in ``argv`` (the first word that is not an option), or None."""
-    return next((word for word in argv if not word.startswith("-")), None)
-
-
-def main(argv=None):
-    argv = sys.argv[1:] if argv is None else list(argv)
-    try:
-        if _command_name(argv) in BLENDER_COMMANDS:
-            from . import blender_cli
-
-            blender_cli.start()  # bpy first: it must expose its OpenImageIO (NOTES.md)
-        args = parser().parse_args(argv)
-        args.run(args)
-    except (CliError, ValueError, OSError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
-    return 0

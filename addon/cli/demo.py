@@ -20,7 +20,7 @@ whose render is no slower than EWA's. SVM also climbs on, to ``REACH_SPP``, to f
 samples it needs to be as close to the reference as EWA. Every method renders once
 before it is timed (shader compile, image load), and only the render call is timed.
 
-Runs inside a bpy process with the add-on registered (``blender_cli.run_demo``).
+Runs inside a bpy process with the add-on registered (``blender_commands.run_demo``).
 Writes into the output folder: one PNG per method and the reference, a labelled
 side-by-side picture, the error table (errors.md), brick.exr, and demo.blend with its
 ``ewa_textures/`` (the converted scene: open it in Blender to see the node).
@@ -38,11 +38,12 @@ import imbuf
 import numpy as np
 import OpenImageIO as oiio
 
-from . import api
-from .blender_cli import (blender_output_hidden, progress_bar, render_frame, replacing, say,
-                          write_frame)
-from .cli import CliError
-from .core import synthetic
+from .. import api
+from ..core import synthetic
+from .atomic import replacing
+from .blender import render_frame, write_frame
+from .console import blender_output_hidden, progress_bar, say
+from .errors import CliError
 
 #: BENCHMARK's grazing plane; the same numbers as tests/blender/scenes.py and the
 #: defaults of ``core.synthetic.plane_view``.
@@ -285,9 +286,9 @@ def error_table(rows, bands, resolution):
 
 
 def docs_image_path():
-    """docs/images/demo.png of the checkout this package lives in."""
-    folder = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                          "docs", "images")
+    """docs/images/demo.png of the checkout this package lives in (addon/cli/demo.py)."""
+    checkout = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    folder = os.path.join(checkout, "docs", "images")
     if not os.path.isdir(folder):
         raise CliError(f"--update-docs: {folder} does not exist (it works in a checkout)")
     return os.path.join(folder, "demo.png")

@@ -1,0 +1,183 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blender in this process, as the Blender commands and the demo use it: start it,
+register the add-on, open a .blend, prepare, bake and render its scene.
+
+``cli.main`` calls ``start()`` before anything else is imported, because Blender 5.x
+must expose its own OpenImageIO before a pip build is loaded (NOTES.md). bpy and the
+add-on's Blender modules are imported inside the functions, after ``start()``.
+"""
+
+import contextlib
+import os
+import re
+
+from .atomic import replacing
+from .console import blender_output_hidden, progress_bar, say
+from .errors import CliError
+
+#: The first bytes of a .blend: plain, gzip-compressed (before 3.0) or zstd (3.0+).
+BLEND_MAGICS = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+def start():
+    """Import bpy and expose Blender's bundled modules, before OpenImageIO is imported."""
+    try:
+        import bpy
+    except ImportError as error:
+        raise CliError(f"this command needs Blender as a Python module (pip install "
+                       f"bpy; see the README): {error}") from None
+    from .. import bundled
+
+    bundled.expose()
+    return bpy
+
+
+@contextlib.contextmanager
+def addon_registered():
+    """The add-on registered in this process for the duration of one command."""
+    from .. import register, unregister
+
+    register()
+    try:
+        yield
+    finally:
+        unregister()
+
+
+def blender_message(error):
+    """Blender's operator error ("Error: ...\\n") as one line without the prefix."""
+    text = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
+    return re.sub(r"^(Error|RuntimeError):\s*", "", text)
+
+
+def open_blend(path):
+    """Open ``path`` (scripts in it are not run); returns its active scene."""
+    import bpy
+
+    if not os.path.exists(path):
+        raise CliError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise CliError(f"{path}: is a folder, not a .blend file")
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(8)
+    except OSError as error:
+        raise CliError(f"{path}: {error.strerror}") from None
+    if not head.startswith(BLEND_MAGICS):
+        raise CliError(f"{path}: not a .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False,
+                                 use_scripts=False)
+    except RuntimeError as error:
+        raise CliError(f"{path}: {blender_message(error)}") from None
+    return bpy.context.scene
+
+
+def prepare_scene(scene, convert, preset, report=say):
+    """Apply ``--preset`` and ``--convert`` (in memory); returns the converted nodes."""
+    from .. import api
+
+    try:
+        if convert:
+            return api.convert_scene(scene, preset=preset, report=report)
+        if preset is not None:
+            api.use_preset(scene, preset)
+    except api.EWAError as error:
+        raise CliError(str(error)) from None
+    return []
+
+
+def _image_trees(tree, seen):
+    """``tree`` and the user node groups inside it, not the EWA groups, each once."""
+    from .. import nodes
+
+    if tree is None or tree.as_pointer() in seen or nodes.is_ewa_tree(tree):
+        return
+    seen.add(tree.as_pointer())
+    yield tree
+    for node in tree.nodes:
+        if node.bl_idname == "ShaderNodeGroup" and not node.mute:
+            yield from _image_trees(node.node_tree, seen)
+
+
+def image_texture_nodes(scene):
+    """(where, node) for every Image Texture node that renders (not muted, an output
+    linked); ``where`` names the material or world and the groups it sits in."""
+    from .. import scan
+
+    owners = [(material.name, material.node_tree) for material in scan.rendered_materials(scene)]
+    if scene.world is not None:
+        owners.append((f"world {scene.world.name}", scene.world.node_tree))
+    seen, found = set(), []
+    for owner, tree in owners:
+        for sub in _image_trees(tree, seen):
+            where = owner if sub == tree else f"{owner} > {sub.name}"
+            for node in sub.nodes:
+                if (node.bl_idname == "ShaderNodeTexImage" and not node.mute
+                        and any(output.is_linked for output in node.outputs)):
+                    found.append((where, node))
+    return found
+
+
+def image_file(image):
+    """The absolute file an image reads, or None when it reads no file (packed, generated)."""
+    import bpy
+
+    if image is None or image.packed_file is not None or image.source not in ("FILE", "SEQUENCE",
+                                                                               "MOVIE", "TILED"):
+        return None
+    return os.path.normpath(bpy.path.abspath(image.filepath, library=image.library))
+
+
+def check_textures(scene):
+    """Stop before any work when an Image Texture node that renders has lost its file
+    (Cycles would render it pink): one line naming the image and the file."""
+    for _where, node in image_texture_nodes(scene):
+        image = node.image
+        path = image_file(image)
+        if path is None or image.source in ("SEQUENCE", "TILED"):
+            continue
+        if not os.path.isfile(path):
+            raise CliError(f"texture {image.name!r}: {path}: no such file")
+
+
+def bake(scene, verbose):
+    """``api.bake_scene`` with a progress bar; one line for any failure."""
+    from .. import api
+
+    with progress_bar("baking") as bar, blender_output_hidden(verbose):
+        try:
+            return api.bake_scene(scene, progress=bar, report=None)
+        except api.EWAError as error:
+            raise CliError(str(error)) from None
+
+
+def write_frame(scene, path):
+    """Save the render result to ``path`` through a temporary file in the same folder."""
+    import bpy
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with replacing(path) as temporary:
+        try:
+            bpy.data.images["Render Result"].save_render(filepath=temporary, scene=scene)
+        except RuntimeError as error:
+            raise CliError(f"{path}: {blender_message(error)}") from None
+        if not os.path.isfile(temporary):
+            raise CliError(f"{path}: Blender wrote no image")
+
+
+def render_frame(scene, verbose):
+    """Render the current frame; a render the add-on's handler stopped is an error."""
+    import bpy
+
+    from .. import handlers
+
+    with blender_output_hidden(verbose):
+        try:
+            result = bpy.ops.render.render(write_still=False, scene=scene.name)
+        except RuntimeError as error:
+            raise CliError(f"render failed: {blender_message(error)}") from None
+    if handlers.last_failure:
+        raise CliError(f"render failed: {handlers.last_failure}")
+    if "FINISHED" not in result:
+        raise CliError("render failed: Blender cancelled it")
