@@ -7,15 +7,15 @@ Blender, from ``register()``. ``python -m ewa_texture_filter`` is the command li
 (``cli``); ``api`` is the scripting interface.
 """
 
-import importlib
-
-#: The Blender modules, in registration order; each has ``CLASSES`` and may have
-#: ``register()``/``unregister()`` for what is not a class (properties, menus, handlers).
-_MODULES = ("properties", "preferences", "preset_ui", "operators", "panels", "handlers")
-
 
 def _modules():
-    return [importlib.import_module(f".{name}", __name__) for name in _MODULES]
+    """The Blender modules, in registration order; each has ``CLASSES`` and may have
+    ``register()``/``unregister()`` for what is not a class (properties, menus, handlers).
+    Imported here, not at the top, because they import bpy: the core and the command
+    line import this package outside Blender."""
+    from . import handlers, operators, panels, preferences, preset_ui, properties
+
+    return [properties, preferences, preset_ui, operators, panels, handlers]
 
 
 def register():
