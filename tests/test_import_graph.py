@@ -1,0 +1,27 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The package's modules import each other one way only: no circle (``import_graph``
+reads the imports, those inside functions included)."""
+
+from import_graph import PACKAGE, find_cycle, import_graph, package_modules
+
+
+def test_the_reader_sees_lazy_relative_and_absolute_imports(tmp_path):
+    """The reader itself: a circle made only of imports inside functions, one of them
+    absolute and one through ``from . import``, is found."""
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "__init__.py").write_text("")
+    (tmp_path / "a.py").write_text("def f():\n    from .sub import b\n")
+    (tmp_path / "sub" / "__init__.py").write_text("")
+    (tmp_path / "sub" / "b.py").write_text("def g():\n    import pkg.sub.c\n")
+    (tmp_path / "sub" / "c.py").write_text("from .. import a\nfrom ..a import f\n")
+    graph = import_graph(package_modules(str(tmp_path), "pkg"))
+    assert graph["pkg.a"] == {"pkg.sub.b"} and graph["pkg.sub.b"] == {"pkg.sub.c"}
+    assert graph["pkg.sub.c"] == {"pkg.a"}
+    assert find_cycle(graph) == ["pkg.a", "pkg.sub.b", "pkg.sub.c", "pkg.a"]
+
+
+def test_the_package_imports_without_a_circle():
+    graph = import_graph(package_modules())
+    assert len(graph) > 30 and graph[f"{PACKAGE}.core.weightmap"], "the reader found no modules"
+    cycle = find_cycle(graph)
+    assert cycle is None, "import circle: " + " -> ".join(cycle)
