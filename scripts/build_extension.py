@@ -4,10 +4,10 @@
 Blender's builder stores paths relative to the folder holding the manifest and needs
 ``__init__.py`` at the zip root, while this repository keeps the manifest at its root
 and the package in ``addon/``; so the extension is first staged (manifest with the
-wheels it ships, the package, ``osl/``, ``presets/``, ``wheels/``) and Blender's CLI
-builds the stage. Wheels are the run-time imports Blender does not bundle (OpenEXR
-everywhere, OpenImageIO on 4.2), fetched once with pip into a cache: the add-on itself
-never runs pip.
+wheels it ships, the package without what only a checkout runs, ``osl/``, ``presets/``,
+``wheels/``) and Blender's CLI builds the stage. Wheels are the run-time imports Blender
+does not bundle (OpenEXR everywhere, OpenImageIO on 4.2), fetched once with pip into a
+cache: the add-on itself never runs pip.
 
     python scripts/build_extension.py [--platforms linux-x64 windows-x64 ...]
 """
@@ -42,6 +42,11 @@ PIP_PLATFORMS = {
     "macos-x64": ("macosx_11_0_x86_64",),
 }
 PACKAGE_EXCLUDE = shutil.ignore_patterns("__pycache__", "*.pyc", ".*")
+# What of the package only a source checkout runs, left out of the zip: the benchmark
+# (`python -m ewa_texture_filter bench` says so) and the filter's test oracles, the NumPy
+# mirror of the shader and the exact integral (which needs SciPy, that Blender lacks).
+# No module the zip ships imports them (tests/test_extension.py).
+CHECKOUT_ONLY = ("bench", os.path.join("core", "exact.py"), os.path.join("core", "reference.py"))
 OSL_FILES = ("ewa_texture.osl", "ewa_constants.h")
 
 
@@ -171,10 +176,22 @@ def check_osl_header(root):
             raise BuildError(f"{path} is out of date: run `make osl-header`")
 
 
+def _not_shipped(package):
+    """A ``copytree`` ignore for ``package``: what the zip leaves out (caches, hidden
+    files, ``CHECKOUT_ONLY``)."""
+    def ignore(folder, names):
+        relative = os.path.relpath(folder, package)
+        checkout_only = {name for name in names
+                         if os.path.normpath(os.path.join(relative, name)) in CHECKOUT_ONLY}
+        return set(PACKAGE_EXCLUDE(folder, names)) | checkout_only
+    return ignore
+
+
 def stage(root, stage_dir, manifest_text, platforms, wheels):
     """Lay out the extension in ``stage_dir`` (emptied first) as it will sit in the zip."""
     shutil.rmtree(stage_dir, ignore_errors=True)
-    shutil.copytree(os.path.join(root, "addon"), stage_dir, ignore=PACKAGE_EXCLUDE)
+    package = os.path.join(root, "addon")
+    shutil.copytree(package, stage_dir, ignore=_not_shipped(package))
     os.makedirs(os.path.join(stage_dir, "osl"))
     for name in OSL_FILES:
         shutil.copy2(os.path.join(root, "osl", name), os.path.join(stage_dir, "osl", name))

@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import sysconfig
 import zipfile
 
 import pytest
@@ -16,6 +17,7 @@ import tomllib
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import build_extension  # noqa: E402
+import import_graph  # noqa: E402
 from conftest import bpy42_python, bpy52_python  # noqa: E402
 
 JOB = os.path.join(ROOT, "tests", "blender", "extension_job.py")
@@ -95,6 +97,48 @@ def test_zip_holds_the_package_at_its_root_with_its_wheels_declared(package):
     for wheel in wheels:
         project, version = os.path.basename(wheel).split("-")[:2]
         assert pins[{"openexr": "OpenEXR", "openimageio": "OpenImageIO"}[project.lower()]] == version
+
+
+def test_zip_ships_what_its_modules_import_and_no_benchmark(package):
+    """bench/ and the test oracles stay in the checkout; every module the zip ships is
+    imported by the add-on or its command line, and finds what it imports in the zip,
+    but for the ``bench`` command, which says it needs a checkout (next test)."""
+    with zipfile.ZipFile(package) as archive:
+        names = set(archive.namelist())
+    assert not [name for name in names if name.startswith("bench/")]
+    modules = import_graph.package_modules()
+    shipped = {module for module, path in modules.items()
+               if os.path.relpath(path, import_graph.SOURCE).replace(os.sep, "/") in names}
+    graph = import_graph.import_graph(modules)
+    package_name = import_graph.PACKAGE
+    missing = sorted(f"{module} -> {target}" for module in shipped
+                     for target in graph[module] - shipped)
+    assert missing == [f"{package_name}.cli.commands -> {package_name}.bench"]
+    reached, todo = set(), [package_name, f"{package_name}.__main__"]
+    while todo:
+        module = todo.pop()
+        if module in shipped and module not in reached:
+            reached.add(module)
+            parents = [module.rsplit(".", depth)[0] for depth in range(1, module.count("."))]
+            todo += sorted(graph[module]) + parents
+    assert shipped - reached == set(), "shipped but imported by nothing the zip runs"
+
+
+def test_bench_from_the_zip_says_it_needs_a_checkout(package, tmp_path):
+    """The command line of the unpacked zip refuses ``bench`` in one line. Python runs
+    without site (-S) and gets site-packages from PYTHONPATH: the editable install's
+    finder (a .pth) would find this checkout's bench/ for any ``ewa_texture_filter``."""
+    with zipfile.ZipFile(package) as archive:
+        archive.extractall(tmp_path / "ewa_texture_filter")
+    site_packages = sysconfig.get_paths()
+    result = subprocess.run(
+        [sys.executable, "-S", "-m", "ewa_texture_filter", "bench", "--report-only",
+         "--work", str(tmp_path / "work")], cwd=tmp_path, capture_output=True, text=True,
+        env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+            dict.fromkeys((site_packages["purelib"], site_packages["platlib"])))))
+    assert result.returncode == 1, result.stderr
+    assert result.stderr.startswith("error: bench runs from a source checkout only")
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
 
 
 @pytest.mark.parametrize("version", sorted(BLENDERS))

@@ -73,8 +73,9 @@ def bench(args):
     except ModuleNotFoundError as error:
         if error.name != f"{__package__.rpartition('.')[0]}.bench":
             raise  # the benchmark is there but misses one of its own imports
-        raise CliError("bench runs from a source checkout only (`pip install -e .` in the "
-                       "repository, see the README): this copy has no bench package") from None
+        raise CliError("bench runs from a source checkout only (`make setup`, or `pip install "
+                       "-e .` in the repository): the extension zip leaves the benchmark "
+                       "out") from None
 
     run(args.mode, args.output, work=args.work, report_only=args.report_only,
         log=lambda line: print(line, file=sys.stderr, flush=True))

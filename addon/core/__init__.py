@@ -4,8 +4,8 @@
 Modules: ``constants`` (numbers shared with the OSL shader, which ``osl_header``
 writes out for it), ``kernels``, ``weightmap``, ``footprint``, ``mip``, ``exr``,
 ``wrap``, ``reference`` and ``exact`` (the filter the shader mirrors and its ground
-truth), ``synthetic`` (analytic test scenes), ``shader`` (the OSL source as Cycles
-compiles it).
+truth: test oracles, which the extension zip leaves out), ``synthetic`` (analytic test
+scenes), ``shader`` (the OSL source as Cycles compiles it).
 
 ``mip`` imports OpenImageIO: inside Blender 5.x call
 ``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one
