@@ -133,7 +133,8 @@ def scene_info(scene):
     for group in scan.ewa_trees(scene):
         image = nodes.bound_image(group)
         entry = {"group": group.name, "image": image.name if image else None,
-                 "extension": nodes.bound_extension(group), "source": None,
+                 "extension": nodes.bound_extension(group),
+                 "interpolation": nodes.bound_interpolation(group), "source": None,
                  "cached": False, "atlas": None, "problem": None}
         if image is None:
             entry["problem"] = "no image"

@@ -55,6 +55,11 @@ def asset_folder(context=None):
     return chosen, os.path.normpath(bpy.path.abspath(chosen))
 
 
+#: The colour space whose integer images Cycles keeps encoded and interpolates encoded
+#: (ImageMetaData::detect_colorspace), so magnified reconstructions blend encoded values.
+SRGB = "sRGB"
+
+
 def blender_colour_config():
     """Blender's own OCIO config, so every colour-space name Blender offers resolves."""
     path = os.path.join(bpy.utils.resource_path("LOCAL"), "datafiles", "colormanagement",
@@ -164,10 +169,13 @@ def bake_steps(scene, report, context=None, texture_progress=None):
         (report.baked if asset.baked else report.cached).append(asset.path)
         atlas = _shader_path(asset.path, shown_folder, folder)
         for group in members:
+            image = nodes.bound_image(group)
             nodes.set_inputs(group, dict(
                 inputs, atlas=atlas, width=asset.meta["width"], height=asset.meta["height"],
+                srgb_encoded=int(space == SRGB and image is not None and not image.is_float),
                 has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap],
-                straight_alpha=int(group.get("ewa_straight_alpha", 0))))
+                straight_alpha=int(group.get("ewa_straight_alpha", 0)),
+                interpolation=nodes.interpolation_code(group)))
         done += 1
     yield done, total, "done"
 

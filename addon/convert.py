@@ -102,6 +102,7 @@ def revert_node(tree, ewa):
         original.location = ewa.location
         original.image = nodes.bound_image(group)
         original.extension = nodes.bound_extension(group)
+        original.interpolation = nodes.bound_interpolation(group)
     for name in ("Color", "Alpha"):
         for link in list(ewa.outputs[name].links):
             tree.links.new(original.outputs[name], link.to_socket)

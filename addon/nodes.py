@@ -18,7 +18,7 @@ Cycles needs: the shader is an internal text, the atlas path a ``//`` path.
 
 import bpy
 
-from .core import shader
+from .core import constants, shader
 
 GROUP_NAME = "EWA Image Texture"
 SCRIPT_NODE_NAME = "EWA Script"
@@ -143,6 +143,8 @@ def bind(tree, image, extension="REPEAT", straight_alpha=False, interpolation="L
     converted node interpolated and whether its Alpha was used (the fallback's look)."""
     if extension not in EXTENSIONS:
         raise ValueError(f"extension {extension!r} is not one of {EXTENSIONS}")
+    if interpolation not in INTERPOLATIONS:
+        raise ValueError(f"interpolation {interpolation!r} is not one of {tuple(INTERPOLATIONS)}")
     if image is None:
         tree.pop("ewa_image", None)
     else:
@@ -151,6 +153,7 @@ def bind(tree, image, extension="REPEAT", straight_alpha=False, interpolation="L
     tree["ewa_straight_alpha"] = int(bool(straight_alpha))
     tree["ewa_interpolation"] = interpolation
     tree["ewa_alpha_used"] = int(bool(alpha_used))
+    set_inputs(tree, {"interpolation": interpolation_code(tree)})
     sync_fallback(tree)
 
 
@@ -166,7 +169,7 @@ def sync_fallback(tree):
         fallback.image = image
     if fallback.extension != bound_extension(tree):
         fallback.extension = bound_extension(tree)
-    interpolation = tree.get("ewa_interpolation", "Linear")
+    interpolation = bound_interpolation(tree)
     if fallback.interpolation != interpolation:
         fallback.interpolation = interpolation
     mix = tree.nodes.get("EWA or Fallback Alpha")
@@ -181,6 +184,21 @@ def sync_fallback(tree):
 def bound_image(tree):
     image = tree.get("ewa_image")
     return image if isinstance(image, bpy.types.Image) else None
+
+
+#: The Image Texture node's interpolations, and how the filter reconstructs each between
+#: texel centres (docs/math.md, "Magnification"; Smart reads as Cubic in Cycles).
+INTERPOLATIONS = {"Closest": "closest", "Linear": "linear", "Cubic": "cubic", "Smart": "cubic"}
+
+
+def bound_interpolation(tree):
+    interpolation = tree.get("ewa_interpolation", "Linear")
+    return interpolation if interpolation in INTERPOLATIONS else "Linear"
+
+
+def interpolation_code(tree):
+    """The Script node's ``interpolation`` input for the tree's bound interpolation."""
+    return constants.RECON_CODES[INTERPOLATIONS[bound_interpolation(tree)]]
 
 
 def bound_extension(tree):

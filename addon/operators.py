@@ -220,6 +220,16 @@ def _set_extension(tree, value):
     nodes.sync_fallback(tree)
 
 
+def _get_interpolation(tree):
+    return list(nodes.INTERPOLATIONS).index(nodes.bound_interpolation(tree))
+
+
+def _set_interpolation(tree, value):
+    tree["ewa_interpolation"] = list(nodes.INTERPOLATIONS)[value]
+    nodes.set_inputs(tree, {"interpolation": nodes.interpolation_code(tree)})
+    nodes.sync_fallback(tree)
+
+
 def draw_add_menu(menu, context):
     menu.layout.operator(EWA_OT_add_texture.bl_idname, text="EWA Image Texture",
                          icon="TEXTURE")
@@ -237,10 +247,16 @@ def register():
     bpy.types.ShaderNodeTree.ewa_extension_mode = bpy.props.EnumProperty(
         name="Extension", items=[(e, e.title(), f"{e.title()} outside [0, 1]") for e in nodes.EXTENSIONS],
         get=_get_extension, set=_set_extension)
+    bpy.types.ShaderNodeTree.ewa_interpolation_mode = bpy.props.EnumProperty(
+        name="Interpolation",
+        items=[(name, name, f"Between texel centres the texture reads as {kind}, as the Image "
+                "Texture node's " + name) for name, kind in nodes.INTERPOLATIONS.items()],
+        get=_get_interpolation, set=_set_interpolation)
     bpy.types.NODE_MT_category_shader_texture.append(draw_add_menu)
 
 
 def unregister():
     bpy.types.NODE_MT_category_shader_texture.remove(draw_add_menu)
+    del bpy.types.ShaderNodeTree.ewa_interpolation_mode
     del bpy.types.ShaderNodeTree.ewa_extension_mode
     del bpy.types.ShaderNodeTree.ewa_image

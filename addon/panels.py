@@ -55,6 +55,7 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             box.label(text="Active EWA node", icon="NODE")
             box.template_ID(node.node_tree, "ewa_image", open="image.open")
             box.prop(node.node_tree, "ewa_extension_mode")
+            box.prop(node.node_tree, "ewa_interpolation_mode")
 
         layout.operator(EWA_OT_add_texture.bl_idname, icon="ADD")
         row = layout.row(align=True)

@@ -158,6 +158,22 @@ def test_where_osl_does_not_run_the_group_shows_blenders_own_node(tmp_path):
     assert result["osl"] > 1e-5, result
 
 
+@pytest.mark.parametrize("samples", [256])
+def test_magnified_textures_look_as_the_converted_nodes_interpolation(tmp_path, samples):
+    """8 pixels per texel: a converted Linear, Cubic or Closest node renders as that node
+    did (the filter reconstructs as it interpolated), not as any other interpolation."""
+    image = write_png(tmp_path / "small.png", 4, size=(8, 8))
+    kinds = ["Closest", "Linear", "Cubic"]
+    result = run_case("magnified", {"image_path": image, "interpolations": kinds,
+                                    "samples": samples, "out": str(tmp_path)}, tmp_path)
+    for kind in kinds:
+        assert result[kind]["osl"]
+        assert result[kind]["nmse"][kind] <= 1e-4, result
+        for other in kinds:
+            if other != kind:
+                assert result[kind]["nmse"][other] > 30 * result[kind]["nmse"][kind], result
+
+
 def test_bake_names_a_missing_texture_file(tmp_path):
     materials = gallery(tmp_path)[:2]
     result = run_case("missing", {"materials": materials}, tmp_path)

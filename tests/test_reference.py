@@ -30,20 +30,23 @@ def test_mirror_mode_is_within_1e_4_of_the_exact_integral(name):
     assert stats["level"].max() >= 3 and (stats["subsamples"] > 1).mean() > 0.2
 
 
-def test_grazing_plane_matches_the_exact_reference_in_every_band():
+@pytest.mark.parametrize("kind", ["closest", "linear", "cubic"])
+def test_grazing_plane_matches_the_exact_reference_in_every_band(kind):
     texture = TEXTURES["brick"]
     view = synthetic.plane_view((256, 256), (texture.shape[1], texture.shape[0]))
     columns = np.zeros_like(view.covered)
-    columns[:, ::6] = True  # every sixth column: all bands, a sixth of the time
+    # every sixth column (twelfth for the slower smooth oracle): all bands, in a fraction
+    columns[:, ::6 if kind == "closest" else 12] = True
     mask = view.covered & columns
-    truth = exact.exact_filter(texture, view.t0[mask], view.J[mask])
+    truth = exact.exact_filter(texture, view.t0[mask], view.J[mask], reconstruction=kind)
     levels = mip.build_levels(texture.astype(np.float32))
-    mirrored = reference.mirror_filter(levels, view.t0[mask], view.J[mask], GAUSS)
+    mirrored = reference.mirror_filter(levels, view.t0[mask], view.J[mask], GAUSS,
+                                       settings=fp.FilterSettings(reconstruction=kind))
     point = texture[np.floor(view.t0[mask][:, 1]).astype(int) % 512,
                     np.floor(view.t0[mask][:, 0]).astype(int) % 512]
     for band in synthetic.bands(view).values():
         inside = band[mask]
-        assert inside.sum() >= 200
+        assert inside.sum() >= 100
         assert nmse(mirrored[inside], truth[inside]) <= 1e-4
         assert nmse(point[inside], truth[inside]) > 100 * nmse(mirrored[inside], truth[inside])
 

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The OSL shader rendered by Cycles (bpy, headless) against the NumPy reference."""
 
+import dataclasses
 import os
 import re
 import sys
@@ -11,7 +12,7 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import (exact, filter_spec, kernels, mip, presets, probe, reference,
+from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets, probe, reference,
                                      shader, weightmap)
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
@@ -120,6 +121,53 @@ def test_the_scenes_pixel_filter_and_samples_match_the_reference(tmp_path, name)
     # magnified, one of many samples reads the texel under it with one fetch
     point = (images["fetches"][mask][:, 0] == 1) & (images["texels"][mask][:, 0] == 1)
     assert (0.3 < point.mean() < 0.99) if tiles < 1 else point.mean() < 0.01
+
+
+#: Magnified renders of smooth reconstructions: (interpolation, samples, fold, sRGB-encoded
+#: blending as Cycles does for 8-bit sRGB images).
+SMOOTH_RENDERS = {"Linear, 1 spp": ("linear", 1, "blocks", False),
+                  "Cubic, 1 spp": ("cubic", 1, "blocks", False),
+                  "Linear, 1 spp, pairs": ("linear", 1, "pairs", False),
+                  "Linear, 256 spp": ("linear", 256, "blocks", False),
+                  "Cubic, 256 spp": ("cubic", 256, "blocks", False),
+                  "Linear, 1 spp, sRGB": ("linear", 1, "blocks", True),
+                  "Cubic, 256 spp, sRGB": ("cubic", 256, "blocks", True)}
+
+
+@pytest.mark.parametrize("name", sorted(SMOOTH_RENDERS))
+def test_magnified_smooth_reconstructions_match_the_reference(tmp_path, name):
+    """Linear and Cubic as the converted node read them: splats at one sample per pixel,
+    the reconstruction at the centre for one of many samples, moment-matched weights far
+    off (the plane runs from 8 pixels per texel to minification)."""
+    kind, samples, fold, encoded = SMOOTH_RENDERS[name]
+    settings = dict(presets.find("Production").settings, fold=fold)
+    spec = filter_spec.resolve(settings, filter_spec.PixelFilter("BLACKMAN_HARRIS", 1.5), samples)
+    atlas, levels = brick_atlas(tmp_path, "repeat")
+    inputs = dict(spec.shader_inputs(), atlas=atlas, width=512, height=512,
+                  interpolation=constants.RECON_CODES[kind], srgb_encoded=int(encoded))
+    job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
+           "plane": {"size": 4, "uv_tiles": 0.25}, "shader": inputs, "outputs": OUTPUTS}
+    images = render(job, tmp_path)
+    mask, t0, J = footprints(images)
+    settings = dataclasses.replace(spec.filter_settings(), reconstruction=kind,
+                                   srgb_encoded=encoded)
+    expected, stats = reference.mirror_filter(levels, t0, J, spec.sample_kernel,
+                                              settings=settings, return_stats=True)
+    got = images["Color"][mask][:, :1]
+    assert mask.sum() > 1500
+    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, name
+    assert np.abs(got - expected).max() <= 2e-3
+    assert np.array_equal(images["level"][mask][:, 0], stats["level"])
+    texels = images["texels"][mask][:, 0]
+    if samples == 1:  # magnified pixels splat over several texels
+        splat = fp.plan(J, spec.sample_kernel, 512, 512, settings).splat
+        assert 0.2 < splat.mean() < 0.95
+        assert (texels[splat] >= 4).all()
+        # float32 may zero a weight at the support's edge that float64 keeps
+        assert np.mean(texels[splat] == stats["texels"][splat]) > 0.95
+    else:  # one fetch (Linear) or four (Cubic) at the centre
+        point = texels == 1
+        assert 0.2 < point.mean() < 0.99
 
 
 @pytest.mark.parametrize("option", ["periodic", "black"])

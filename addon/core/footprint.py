@@ -36,6 +36,9 @@ class FilterSettings:
     #: How the texture is read between texel centres, as the converted node interpolated:
     #: "closest", "linear" or "cubic" (docs/math.md, "Magnification").
     reconstruction: str = "closest"
+    #: Magnified smooth reconstructions blend the texels' sRGB-encoded values and decode
+    #: the blend, as Cycles does for the 8-bit sRGB images it keeps encoded.
+    srgb_encoded: bool = False
 
     def __post_init__(self):
         reconstruction.check(self.reconstruction)

@@ -48,3 +48,15 @@ def weights(position, reconstruction):
     spline = np.stack([u**3, 3 * t**3 - 6 * t**2 + 4, -3 * t**3 + 3 * t**2 + 3 * t + 1, t**3],
                       axis=-1) / 6.0
     return base.astype(np.int64) - 1, spline
+
+
+def srgb_encode(linear):
+    """The sRGB transfer curve (IEC 61966-2-1), negative values as 0."""
+    linear = np.maximum(linear, 0.0)
+    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded):
+    """Inverse of ``srgb_encode`` (Cycles' color_srgb_to_linear)."""
+    encoded = np.maximum(encoded, 0.0)
+    return np.where(encoded < 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)

@@ -96,6 +96,9 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
 
     weighted = totals != 0.0
     out[weighted] /= totals[weighted, None]
+    if settings.srgb_encoded:
+        encoded = plan.splat & weighted
+        out[encoded] = _decode_colour(out[encoded])
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
     # under the centre; so do the coarsest level's single texel for huge footprints.
     # One of many samples (footprint.Plan.point) reads the reconstruction at its centre.
@@ -103,7 +106,8 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     point = plan.point
     alone = (~weighted | coarse) & ~point
     if point.any():
-        out[point] = reconstruct(pyramid, 0, t0[point], wrap, settings.reconstruction)
+        out[point] = reconstruct(pyramid, 0, t0[point], wrap, settings.reconstruction,
+                                 settings.srgb_encoded)
     if alone.any():
         level = np.where(coarse, len(pyramid.sizes) - 1, plan.level)[alone]
         cells = np.floor(center[alone]).astype(np.int64)
@@ -115,14 +119,32 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     return out
 
 
-def reconstruct(pyramid, level, position, wrap, kind):
-    """The texture of ``level`` read at level-texel positions (N, 2) as the node would."""
+def reconstruct(pyramid, level, position, wrap, kind, srgb_encoded=False):
+    """The texture of ``level`` read at level-texel positions (N, 2) as the node would
+    (``srgb_encoded``: colour blended as encoded values, the blend decoded)."""
     (fx, wx), (fy, wy) = (reconstruction.weights(position[:, a], kind) for a in (0, 1))
     n = wx.shape[-1]
+    encode = srgb_encoded and kind != "closest"
     out = np.zeros((position.shape[0], pyramid.channels))
     for b in range(n):
         for a in range(n):
-            out += (wx[:, a] * wy[:, b])[:, None] * pyramid.gather(level, fx + a, fy + b, wrap)
+            texels = pyramid.gather(level, fx + a, fy + b, wrap)
+            if encode:
+                texels = _encode_colour(texels)
+            out += (wx[:, a] * wy[:, b])[:, None] * texels
+    return _decode_colour(out) if encode else out
+
+
+def _encode_colour(values):
+    """sRGB-encode the colour channels (alpha, a fourth channel, stays linear)."""
+    out = values.copy()
+    out[..., :3] = reconstruction.srgb_encode(values[..., :3])
+    return out
+
+
+def _decode_colour(values):
+    out = values.copy()
+    out[..., :3] = reconstruction.srgb_decode(values[..., :3])
     return out
 
 
@@ -159,6 +181,8 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     if total == 0.0:
         return np.zeros(pyramid.channels), 0.0, 0
     level = np.zeros(col.size, dtype=np.int64)
+    if settings.srgb_encoded:  # each texel alone, encoded: the caller's mean is decoded
+        return weight @ _encode_colour(pyramid.gather(level, col, row, wrap)), total, col.size
     if settings.fold == 2:
         _, weight, values = _fold_blocks(np.zeros(col.size, dtype=np.int64), col, row, weight,
                                          level, pyramid, wrap)

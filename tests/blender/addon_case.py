@@ -340,6 +340,37 @@ def case_fallback(args):
             "groups": len([g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)])}
 
 
+def case_magnified(args):
+    """One 8 x 8 texture over a 64 x 64 frame (8 pixels per texel), per interpolation:
+    Blender's node (SVM) and the converted EWA group (OSL), the same samples and seed."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    def pixels(path):
+        return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)[..., :3].astype(np.float64)
+
+    out, result = args["out"], {}
+    for interpolation in args["interpolations"]:
+        args = dict(args, materials=[{"image_path": args["image_path"],
+                                      "interpolation": interpolation}])
+        scene = gallery(args)
+        scene.render.image_settings.color_depth = "32"
+        bpy.data.objects["quad0"].scale = (2.0 / 1.8, 2.0 / 1.8, 1.0)  # fills the frame
+        scene.cycles.shading_system = False
+        render_to(scene, f"{out}/node-{interpolation}.exr")
+        api.convert_scene(scene, report=None)
+        api.bake_scene(scene, report=None)
+        render_to(scene, f"{out}/ewa-{interpolation}.exr")  # the handler switches OSL on
+        result[interpolation] = {"osl": scene.cycles.shading_system}
+    for interpolation in args["interpolations"]:
+        ewa = pixels(f"{out}/ewa-{interpolation}.exr")
+        result[interpolation]["nmse"] = {
+            other: float(((ewa - node) ** 2).sum() / (node**2).sum())
+            for other in args["interpolations"]
+            for node in [pixels(f"{out}/node-{other}.exr")]}
+    return result
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
