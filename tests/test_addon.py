@@ -158,14 +158,14 @@ def test_where_osl_does_not_run_the_group_shows_blenders_own_node(tmp_path):
     assert result["osl"] > 1e-5, result
 
 
-@pytest.mark.parametrize("samples", [256])
-def test_magnified_textures_look_as_the_converted_nodes_interpolation(tmp_path, samples):
-    """8 pixels per texel: a converted Linear, Cubic or Closest node renders as that node
-    did (the filter reconstructs as it interpolated), not as any other interpolation."""
+def test_magnified_textures_look_as_the_converted_nodes_interpolation(tmp_path, blender):
+    """8 pixels per texel, 256 spp: a converted Linear, Cubic or Closest node renders as
+    that node did (the filter reconstructs as it interpolated; an 8-bit sRGB PNG, whose
+    texels Cycles blends encoded), not as any other interpolation."""
     image = write_png(tmp_path / "small.png", 4, size=(8, 8))
     kinds = ["Closest", "Linear", "Cubic"]
     result = run_case("magnified", {"image_path": image, "interpolations": kinds,
-                                    "samples": samples, "out": str(tmp_path)}, tmp_path)
+                                    "samples": 256, "out": str(tmp_path)}, tmp_path, **blender)
     for kind in kinds:
         assert result[kind]["osl"]
         assert result[kind]["nmse"][kind] <= 1e-4, result
@@ -199,7 +199,7 @@ def test_sidebar_panel_and_add_menu_draw(tmp_path):
                    "ewa_texture_filter.clean_cache"):
         assert idname in operators
     props = [call[1][1] for call in result["calls"] if call[0] == "prop"]
-    assert "ewa_extension_mode" in props
+    assert "ewa_extension_mode" in props and "ewa_interpolation_mode" in props
     assert props.count("map_kernel") == 1  # weight-map fields only when weights come from a map
     assert result["in_menu"]
 

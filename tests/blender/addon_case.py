@@ -357,11 +357,13 @@ def case_magnified(args):
         scene.render.image_settings.color_depth = "32"
         bpy.data.objects["quad0"].scale = (2.0 / 1.8, 2.0 / 1.8, 1.0)  # fills the frame
         scene.cycles.shading_system = False
-        render_to(scene, f"{out}/node-{interpolation}.exr")
+        node_seconds = render_to(scene, f"{out}/node-{interpolation}.exr")
         api.convert_scene(scene, report=None)
         api.bake_scene(scene, report=None)
         render_to(scene, f"{out}/ewa-{interpolation}.exr")  # the handler switches OSL on
-        result[interpolation] = {"osl": scene.cycles.shading_system}
+        result[interpolation] = {
+            "osl": scene.cycles.shading_system, "node_seconds": node_seconds,
+            "ewa_seconds": render_to(scene, f"{out}/ewa-{interpolation}.exr")}
     for interpolation in args["interpolations"]:
         ewa = pixels(f"{out}/ewa-{interpolation}.exr")
         result[interpolation]["nmse"] = {
