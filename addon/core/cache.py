@@ -9,6 +9,8 @@ wrap, OCIO config, format version, gutter, pixel type and compression. The file 
 ``ewa:meta``. "Cached" means a complete file of that name whose header says the same
 key (``exr.read_meta``: the header and chunk table only, no pixel decoded); anything
 else under the name -- a truncated copy, a foreign or older file -- is baked over.
+A UDIM image's baked tiles share one atlas, keyed by each tile's number and content,
+with its tile table beside it (``<name>-tiles.exr``, same key).
 
 Bakes are atomic (temporary file + rename, ``exr.write``) and serialised per asset by
 an OS lock on ``.<name>.lock`` beside it: a second process wanting the same asset
@@ -48,6 +50,8 @@ KEY_FIELD = "cache_key"
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
 _LOCK_SUFFIX = ".lock"
+#: A UDIM atlas's tile table is named after it with this ending.
+TABLE_SUFFIX = "-tiles.exr"
 
 
 class CacheError(ValueError):
@@ -156,6 +160,76 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
     return _ensure(folder, _asset_name(stem, key), mip.KIND, key, bake, progress, started)
 
 
+def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+    """SHA-256 (hex) of everything that decides a UDIM atlas's bytes: each tile's
+    number and file content, and the texture settings."""
+    _check_settings(wrap, alpha)
+    hashes = {number: _file_hash(os.path.abspath(os.fspath(path)), f"tile {number}'s file")
+              for number, path in tiles.items()}
+    return _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+
+
+def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+    return _digest({
+        "kind": mip.TILES_KIND,
+        "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
+        "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
+        "colorspace": colorspace,
+        "alpha": alpha,
+        "wrap": wrap,
+        "ocio": _ocio_identity(ocio_config),
+        "format_version": constants.FORMAT_VERSION,
+        "gutter": constants.ATLAS_GUTTER,
+        "dtype": ATLAS_DTYPE,
+        "compression": ATLAS_COMPRESSION,
+    })
+
+
+def table_path(atlas_path):
+    """Where the tile table of a cached UDIM atlas is: beside it, named after it."""
+    return os.path.splitext(os.fspath(atlas_path))[0] + TABLE_SUFFIX
+
+
+def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
+                 progress=None, stem=None):
+    """The cached atlas of a UDIM image's tiles ({tile number: image path}) and its tile
+    table (``table_path``), baked into ``folder`` first if need be (``mip.bake_tiles``).
+
+    As ``ensure_atlas``; the asset is cached when both files are complete, hold the key
+    and the atlas names the table's content. ``stem`` starts the file names (default:
+    the first tile's file name).
+    """
+    started = time.perf_counter()
+    _check_settings(wrap, alpha)
+    if not tiles:
+        raise ValueError("a UDIM atlas needs at least one tile")
+    tiles = {number: os.path.abspath(os.fspath(path)) for number, path in tiles.items()}
+    hashes = {number: _file_hash(path, f"tile {number}'s file") for number, path in tiles.items()}
+    key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    stem = stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]
+
+    def bake(target):
+        meta = mip.bake_tiles(tiles, target, table_path(target), wrap, colorspace=colorspace,
+                              dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
+                              ocio_config=ocio_config, progress=progress,
+                              extra_meta={KEY_FIELD: key})
+        changed = [tile["number"] for tile in meta["tiles"]
+                   if tile["source_hash"] != hashes[tile["number"]]]
+        if changed:
+            _remove(target)
+            _remove(table_path(target))
+            raise CacheError(f"{tiles[changed[0]]}: the file changed while it was being baked; "
+                             "bake again")
+        return meta
+
+    def table_matches(target, meta):
+        table = _cached_meta(table_path(target), mip.TABLE_KIND, key)
+        return table is not None and table.get("content_hash") == meta.get("table_hash")
+
+    return _ensure(folder, _asset_name(stem, key), mip.TILES_KIND, key, bake, progress,
+                   started, table_matches)
+
+
 def weight_map_key(spec):
     """SHA-256 (hex) of a weight map spec's baked bytes, and the spec made complete:
     (key, kernel, layout, size, indexing)."""
@@ -198,16 +272,22 @@ def ensure_weight_map(folder, spec, progress=None):
     return _ensure(folder, _asset_name(name, key), weightmap.KIND, key, bake, progress, started)
 
 
-def _ensure(folder, name, kind, key, bake, progress, started):
-    """The shared cache protocol: look, lock, look again, bake."""
+def _ensure(folder, name, kind, key, bake, progress, started, complete=None):
+    """The shared cache protocol: look, lock, look again, bake. ``complete(target,
+    meta)`` checks what else a cached asset needs (a UDIM atlas: its tile table)."""
     folder = os.path.abspath(os.fspath(folder))
     target = os.path.join(folder, name)
     report = progress or (lambda fraction: None)
-    meta = _cached_meta(target, kind, key)
+
+    def cached():
+        meta = _cached_meta(target, kind, key)
+        return meta if meta is not None and (complete is None or complete(target, meta)) else None
+
+    meta = cached()
     if meta is None:
         _make_folder(folder)
         with _locked(target):
-            meta = _cached_meta(target, kind, key)  # another process may have baked it
+            meta = cached()  # another process may have baked it
             if meta is None:
                 try:
                     meta = bake(target)

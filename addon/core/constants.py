@@ -41,6 +41,17 @@ FORMAT_VERSION = 1
 #: Texels of wrapped border around each level in the mip atlas, so that a
 #: bilinear fetch anywhere in [-0.5, size + 0.5] reads correct neighbours.
 ATLAS_GUTTER = 2
+#: UDIM tiles (docs/mip-layout.md, "UDIM tiles"): tile 1001 + u + 10 v for u in
+#: 0 .. UDIM_COLUMNS - 1 and v in 0 .. UDIM_ROWS - 1 (Blender's 1001 .. 2000). The tile
+#: table holds each tile's entry as a UDIM_BLOCK x UDIM_BLOCK block of equal texels,
+#: so that a bilinear fetch at the block's centre reads the entry exactly whatever
+#: the renderer's interpolation weights.
+UDIM_COLUMNS = 10
+UDIM_ROWS = 100
+UDIM_BLOCK = 3
+#: What Cycles' Image Texture node reads where an image has no pixels, a UDIM tile it
+#: lacks among them: magenta, opaque (Cycles' util/texture.h, TEX_IMAGE_MISSING_*).
+MISSING_R, MISSING_G, MISSING_B, MISSING_A = 1.0, 0.0, 1.0, 1.0
 
 #: Cycles' Blackman-Harris pixel filter, a0 - a1 cos(2 pi t) + a2 cos(4 pi t) - a3 cos(6 pi t)
 #: over t in [0, 1] across its support (intern/cycles/scene/film.cpp).
