@@ -12,7 +12,7 @@ from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core import (exact, filter_spec, kernels, mip, presets, probe, reference,
-                                     shader, weightmap)
+                                     shader, udim, weightmap)
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -128,8 +128,8 @@ def test_no_fetch_depends_on_the_renderers_wrap_option(tmp_path, option):
     option must not change the frame, since all fetches stay inside the atlas."""
     atlas, _ = brick_atlas(tmp_path, "repeat")
     source = shader.source()
-    calls = re.findall(r"\btexture\((?:atlas|map|orientation_probe),", source)
-    assert len(calls) == source.count('"wrap", "clamp"') == 4  # every fetch says clamp
+    calls = re.findall(r"\btexture\((?:atlas|map|orientation_probe|tiles),", source)
+    assert len(calls) == source.count('"wrap", "clamp"') == 5  # every fetch says clamp
     variant = tmp_path / "variant.osl"
     variant.write_text(source.replace('"wrap", "clamp"', f'"wrap", "{option}"'))
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
@@ -368,3 +368,109 @@ def test_rebuilt_footprints_equal_the_analytic_scene(tmp_path, scene):
     # the shader shifts centres by whole texture periods (repeat): compare modulo 512
     offset = images["center"][..., :2][mask] - view.t0[mask]
     assert np.abs(offset - 512.0 * np.round(offset / 512.0)).max() < 0.1
+
+
+# --- UDIM tiles ---------------------------------------------------------------
+
+def udim_scene(folder, wrap, res, outputs):
+    """A plane with its UVs over tiles 1001-1012 (1012 missing), seen at an angle, the
+    tiles baked into one atlas: (job, levels per tile, view in UV units)."""
+    tiles = scenes.udim_exrs(str(folder))
+    atlas, table = str(folder / "udim-mip.exr"), str(folder / "udim-tiles.exr")
+    meta = mip.bake_tiles(tiles, atlas, table, wrap, dtype="float")
+    levels, _ = mip.read_tiles(atlas)
+    view, geometry = scenes.uv_view("udim", res, 2, 4.0)
+    job = dict(geometry, resolution=res, outputs=outputs, shader={
+        "atlas": atlas, "tiles": table, "atlas_width": meta["width"],
+        "atlas_height": meta["height"], "wrap": WRAP_CODES[wrap]})
+    return job, levels, view
+
+
+def per_tile(view, mask, levels):
+    """Per pixel of ``mask``: the tile it reads, and its centre and Jacobian in that
+    tile's texels."""
+    uv = np.stack([view.t0[..., 0], 1.0 - view.t0[..., 1]], axis=-1)[mask]
+    numbers, local = udim.tile_of(uv)
+    size = np.array([levels[n][0].shape[1::-1] if n in levels else (1, 1) for n in numbers],
+                    dtype=np.float64)
+    t0 = np.stack([local[:, 0], 1.0 - local[:, 1]], axis=1) * size
+    return numbers, uv, t0, view.J[mask] * size[:, :, None]
+
+
+def magenta(pixels):
+    return np.all(pixels[:, :3] == (1.0, 0.0, 1.0), axis=1)
+
+
+@pytest.mark.parametrize("wrap", ["repeat", "clip"])
+def test_udim_tiles_render_as_the_reference_of_the_tile_under_each_point(tmp_path, wrap):
+    """Each point filters the tile Cycles' node picks, in that tile's own texels and
+    extension mode (the shader's footprints fed to the NumPy mirror of that tile);
+    where the image has no tile, magenta as Blender's node."""
+    job, levels, view = udim_scene(tmp_path, wrap, 96, OUTPUTS)
+    images = render(job, tmp_path)
+    mask = scenes.interior(view.covered)
+    numbers, uv, _, _ = per_tile(view, mask, levels)
+    away = np.abs(uv - np.round(uv)).min(axis=1) > 1e-3  # the tile is certain here
+    color = images["Color"][mask]
+    counts = {n: int(((numbers == n) & away).sum()) for n in (1001, 1002, 1011, 1012)}
+    assert min(counts.values()) > 300, counts
+    assert magenta(color[(numbers == 1012) & away]).all()
+    assert not magenta(color[(numbers != 1012) & away]).any()
+    center = images["center"][mask][:, :2]
+    J = np.stack([images["footprint_x"][mask][:, :2], images["footprint_y"][mask][:, :2]], axis=-1)
+    for number in (1001, 1002, 1011):
+        sel = (numbers == number) & away
+        expected, stats = reference.mirror_filter(levels[number], center[sel], J[sel],
+                                                  kernels.gaussian(), wrap=wrap, return_stats=True)
+        got = color[sel][:, :3]
+        assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, number
+        assert np.abs(got - expected).max() <= 2e-3, number
+        assert np.array_equal(images["level"][mask][sel][:, 0], stats["level"]), number
+        assert stats["level"].max() >= 1, number  # coarser levels of each tile are read
+    assert images["level"][mask][:, 0].max() >= 2
+
+
+def test_udim_filter_accuracy_against_the_exact_per_tile_integral(tmp_path):
+    """Issue 10's acceptance, in the shader: within NMSE 1e-4 of the exact integral of
+    the tile under each pixel, on every tile and next to the seams, where the Image
+    Texture node (Cycles SVM, one tile per point as here) is further off."""
+    job, levels, view = udim_scene(tmp_path, "repeat", 128, ["Color"])
+    ewa = render(dict(job, material={"kind": "ewa"}), tmp_path / "ewa")["Color"]
+    node = render(dict(job, material={"kind": "image", "image": str(tmp_path / "udim.1001.exr"),
+                                      "interpolation": "Linear", "udim": True}),
+                  tmp_path / "node")["Color"]
+    mask = scenes.interior(view.covered)
+    numbers, uv, t0, J = per_tile(view, mask, levels)
+    truth = np.zeros((int(mask.sum()), 3))
+    for number in (1001, 1002, 1011):
+        sel = numbers == number
+        truth[sel] = exact.exact_filter(levels[number][0].astype(np.float64), t0[sel], J[sel])
+    truth[numbers == 1012] = (1.0, 0.0, 1.0)
+    ours, theirs = ewa[mask][:, :3], node[mask][:, :3]
+    # near a seam: the pixel's footprint (3 sigma) reaches across u = 1 or v = 1
+    reach = 1.5 * np.abs(view.J[mask]).sum(axis=2).max(axis=1)
+    seam = (np.abs(uv - 1.0) < reach[:, None]).any(axis=1)
+
+    def nmse(a, sel):
+        return float(((a[sel] - truth[sel]) ** 2).sum() / (truth[sel] ** 2).sum())
+
+    for number in (1001, 1002, 1011):
+        assert nmse(ours, numbers == number) <= 1e-4, (number, nmse(ours, numbers == number))
+    assert nmse(ours, np.ones_like(seam)) <= 1e-4
+    assert seam.sum() > 200 and nmse(ours, seam) <= 1e-4, nmse(ours, seam)
+    assert nmse(theirs, seam) > 10 * nmse(ours, seam), (nmse(ours, seam), nmse(theirs, seam))
+    assert np.array_equal(magenta(ours), numbers == 1012)
+
+
+@pytest.mark.parametrize("version", ["4.2", "5.2"])
+def test_udim_tiles_render_the_same_on_other_blenders(tmp_path, version):
+    """The tile table is read as the atlas is: rows from the top on 4.2, from the bottom
+    on 5.2 (the orientation probe)."""
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[version]()
+    job, _, _ = udim_scene(tmp_path, "mirror", 64, ["Color"])
+    job["shader"]["orientation_probe"] = probe.ensure_probe(tmp_path)
+    jobs.run(job, tmp_path / "other", python=python)
+    current = render(job, tmp_path / "v50")["Color"]
+    other = jobs.image(tmp_path / "other", "Color")
+    assert magenta(current.reshape(-1, 4)).sum() > 100
+    assert np.abs(other - current).max() <= 1e-4

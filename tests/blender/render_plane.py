@@ -6,7 +6,7 @@ process). The scene is built in code, so it reads the same on Blender 4.2 and 5.
 JOB keys: resolution; camera {location, rotation_deg, type, ortho_scale, panorama}; plane {size,
 uv_tiles, uv_offset}; tunnel {radius, length, segments, tiles_u, tiles_v}; mirror
 {height}; material {kind: ewa | image | osl_texture | constant, image, interpolation,
-osl, extension}; shader {atlas, width, height, ...EWA inputs}; shader_file (the EWA
+osl, extension, udim}; shader {atlas, width, height, ...EWA inputs}; shader_file (the EWA
 shader's source, filled in by jobs.run); outputs [socket names]; bake {size} (bake
 instead of render); samples; filter_width; seed; out_dir. Prints one line
 ``RENDER-TIMES [[output, seconds], ...]``.
@@ -123,6 +123,8 @@ def build(job):
         scene.cycles.shading_system = material.get("osl", False)
         source = tree.nodes.new("ShaderNodeTexImage")
         source.image = bpy.data.images.load(material["image"])
+        if material.get("udim"):  # the file of tile 1001: Blender finds the others
+            source.image.source = "TILED"
         source.interpolation = material.get("interpolation", "Linear")
         source.extension = material.get("extension", "REPEAT")
         tree.links.new(coords.outputs["UV"], source.inputs["Vector"])
