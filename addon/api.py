@@ -16,7 +16,7 @@ import os
 import bpy
 
 from . import bake, convert, nodes, preferences, properties, scan
-from .core import cache, presets
+from .core import cache, mip, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -76,7 +76,7 @@ def convert_scene(scene, preset=None, report=print):
     """Replace every flat Image Texture node of the rendered materials by an EWA node.
 
     Returns ``[(material name, EWA node name), ...]``; nodes that cannot be converted
-    (box/sphere/tube projection, movies, UDIMs, no image) are reported and kept.
+    (box/sphere/tube projection, movies, sequences, no image) are reported and kept.
     """
     if preset is not None:
         use_preset(scene, preset)
@@ -127,9 +127,11 @@ def scene_info(scene):
     """What a bake of ``scene`` would do: its EWA textures and whether each is cached."""
     shown, folder = bake.asset_folder()
     cached = {asset["key"]: asset["path"] for asset in cache.list_assets(folder)
-              if asset["key"] and asset["complete"]} if os.path.isdir(folder) else {}
+              if asset["key"] and asset["complete"] and asset["kind"] != mip.TABLE_KIND
+              } if os.path.isdir(folder) else {}
     textures = []
     config = bake.blender_colour_config()
+    reach = scan.tile_reach(scene)
     for group in scan.ewa_trees(scene):
         image = nodes.bound_image(group)
         entry = {"group": group.name, "image": image.name if image else None,
@@ -139,13 +141,19 @@ def scene_info(scene):
             entry["problem"] = "no image"
         else:
             try:
-                source = bake.image_source(image, folder) if image.packed_file is None else None
-                entry["source"] = source
-                if source is not None:
-                    space = ("Non-Color" if image.colorspace_settings.is_data
-                             else image.colorspace_settings.name)
-                    key = cache.texture_key(source, space, bake.ALPHA_MODES[image.alpha_mode],
-                                            entry["extension"].lower(), config)
+                space, alpha, wrap = bake.texture_settings(image, group)
+                key = None
+                if bake.is_udim(image):
+                    numbers = bake.tile_numbers(image, reach.get(group.as_pointer()))
+                    entry["tiles"] = numbers
+                    if image.packed_file is None:
+                        entry["source"] = bake.udim_template(group)
+                        key = cache.tiles_key(bake.tile_sources(image, folder, numbers), space,
+                                              alpha, wrap, config)
+                elif image.packed_file is None:
+                    entry["source"] = bake.image_source(image, folder)
+                    key = cache.texture_key(entry["source"], space, alpha, wrap, config)
+                if key is not None:
                     entry["atlas"] = cached.get(key)
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would

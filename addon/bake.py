@@ -3,7 +3,8 @@
 
 The work is done by ``core.cache`` (content-hash keyed, so an unchanged scene bakes
 nothing); this module only translates Blender's view of an image — file or packed
-data, colour space, alpha mode — and writes the results into the Script nodes.
+data, colour space, alpha mode, a UDIM image's tiles and which of them the scene's UVs
+reach — and writes the results into the Script nodes.
 """
 
 import dataclasses
@@ -13,7 +14,7 @@ import tempfile
 import bpy
 
 from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, probe
+from .core import cache, constants, exr, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -62,25 +63,67 @@ def blender_colour_config():
     return path if os.path.isfile(path) else None
 
 
+def _write_packed(folder, name, data):
+    """Packed bytes as a file under ``folder/packed`` (rewritten only when they differ)."""
+    path = os.path.join(folder, "packed", name)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    if not (os.path.isfile(path) and os.path.getsize(path) == len(data)
+            and open(path, "rb").read() == data):
+        temporary = path + ".tmp"
+        with open(temporary, "wb") as handle:
+            handle.write(data)
+        os.replace(temporary, path)
+    return path
+
+
+def _packed_name(image, filepath):
+    """Stem and extension for an image's packed bytes written out."""
+    stem = bpy.path.clean_name(os.path.splitext(os.path.basename(filepath or image.name))[0])
+    return stem, os.path.splitext(filepath)[1] or (".exr" if image.is_float else ".png")
+
+
 def image_source(image, folder):
     """A file holding the image's pixels: its own file, or its packed bytes written out."""
     if image.packed_file is not None:
-        data = image.packed_file.data
-        stem = bpy.path.clean_name(os.path.splitext(os.path.basename(image.filepath or image.name))[0])
-        extension = os.path.splitext(image.filepath)[1] or (".exr" if image.is_float else ".png")
-        path = os.path.join(folder, "packed", f"{stem}{extension}")
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        if not (os.path.isfile(path) and os.path.getsize(path) == len(data)
-                and open(path, "rb").read() == data):
-            temporary = path + ".tmp"
-            with open(temporary, "wb") as handle:
-                handle.write(data)
-            os.replace(temporary, path)
-        return path
+        stem, extension = _packed_name(image, image.filepath)
+        return _write_packed(folder, f"{stem}{extension}", image.packed_file.data)
     path = bpy.path.abspath(image.filepath, library=image.library)
     if not path:
         raise BakeError(f"image {image.name!r} has no file")
     return os.path.normpath(path)
+
+
+def is_udim(image):
+    return image is not None and image.source == "TILED"
+
+
+def tile_numbers(image, reached):
+    """The tiles of a UDIM image a render reads: those the UVs reach (``scan.tile_reach``;
+    all of them when that is unknown). When the UVs reach none, its first tile, so the
+    node still has files to read (it reads none of them: every point is magenta)."""
+    have = sorted(tile.number for tile in image.tiles)
+    wanted = have if reached is None else [number for number in have if number in reached]
+    return wanted or have[:1]
+
+
+def tile_sources(image, folder, numbers):
+    """{tile: file} holding the pixels of tiles ``numbers`` of a UDIM image: its own
+    tile files (``<UDIM>`` or ``<UVTILE>`` in its path), or its packed tiles written out."""
+    if image.packed_file is not None:
+        packed = {entry.tile_number: entry for entry in image.packed_files}
+        sources = {}
+        for number in numbers:
+            if number not in packed:
+                raise BakeError(f"image {image.name!r}: tile {number} is not packed")
+            stem, extension = _packed_name(image, packed[number].filepath)
+            name = f"{stem}{extension}" if str(number) in stem else f"{stem}.{number}{extension}"
+            sources[number] = _write_packed(folder, name, packed[number].packed_file.data)
+        return sources
+    template = bpy.path.abspath(image.filepath, library=image.library)
+    try:
+        return {number: os.path.normpath(udim.tile_path(template, number)) for number in numbers}
+    except ValueError as error:
+        raise BakeError(f"image {image.name!r}: {error}") from None
 
 
 def _shader_path(path, shown_folder, folder):
@@ -90,25 +133,65 @@ def _shader_path(path, shown_folder, folder):
     return path
 
 
-def _texture_jobs(groups, folder):
-    """Group trees by (source file, colour space, alpha, wrap): one bake each."""
-    jobs, failed = {}, []
+def texture_settings(image, group):
+    """(colour space, alpha mode, wrap) the bake reads ``image`` with for ``group``."""
+    space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
+    return space, ALPHA_MODES.get(image.alpha_mode, "straight"), nodes.bound_extension(group).lower()
+
+
+def _texture_jobs(groups, folder, reach):
+    """Group trees by what they read: (source, colour space, alpha, wrap), one bake each.
+    A single image's source is its file; a UDIM image's the tuple of (tile, file) pairs
+    of the tiles any of its groups reads (``reach``: ``scan.tile_reach``). Returns the
+    jobs, the failures, Blender's colour config and notes for the user."""
+    jobs, failed, udims, notes = {}, [], {}, []
     config = blender_colour_config()
     for group in groups:
         image = nodes.bound_image(group)
         if image is None:
             failed.append((group.name, f"node group {group.name!r} has no image"))
             continue
+        settings = texture_settings(image, group)
+        if is_udim(image):  # the tiles every group of the image reads (None: all)
+            entry = udims.setdefault((image.as_pointer(), settings), [set(), []])
+            tiles = reach.get(group.as_pointer())
+            entry[0] = None if tiles is None or entry[0] is None else entry[0] | tiles
+            entry[1].append(group)
+            continue
         try:
             source = image_source(image, folder)
         except (BakeError, OSError) as error:
             failed.append((image.name, str(error)))
             continue
-        space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
-        key = (source, space, ALPHA_MODES.get(image.alpha_mode, "straight"),
-               nodes.bound_extension(group).lower())
-        jobs.setdefault(key, []).append(group)
-    return jobs, failed, config
+        jobs.setdefault((source,) + settings, []).append(group)
+    for (_, settings), (reached, members) in udims.items():
+        image = nodes.bound_image(members[0])
+        try:
+            numbers = tile_numbers(image, reached)
+            sources = tile_sources(image, folder, numbers)
+        except (BakeError, OSError) as error:
+            failed.append((image.name, str(error)))
+            continue
+        jobs.setdefault((tuple(sorted(sources.items())),) + settings, []).extend(members)
+        notes.append(_udim_note(image, reached, numbers))
+    return jobs, failed, config, notes
+
+
+def _udim_note(image, reached, numbers):
+    """What the user should know of a UDIM image: the tiles it reads, and tiles the UVs
+    reach that it lacks (magenta in a render, as in Blender's own node)."""
+    have = {tile.number for tile in image.tiles}
+    listed = ", ".join(map(str, numbers))
+    if reached is None:
+        note = f"{image.name}: all {len(have)} tile(s) read (the UVs that reach them are not known)"
+    elif not reached & have:
+        note = f"{image.name}: the UVs reach none of its tiles (tile {listed} baked to have a file)"
+    else:
+        note = f"{image.name}: tile(s) {listed} of {len(have)} read (the UVs reach no others)"
+    lacking = sorted((reached or set()) - have)
+    if lacking:
+        note += f"; tile(s) {', '.join(map(str, lacking))} reached but not in the image: magenta"
+    return note
 
 
 def bake_steps(scene, report, context=None, texture_progress=None):
@@ -130,7 +213,8 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     resolved = render_settings.resolve(scene)
     inputs = render_settings.render_inputs(resolved)
     spec = resolved.weight_map_spec()
-    jobs, report.failed, config = _texture_jobs(groups, folder)
+    jobs, report.failed, config, notes = _texture_jobs(groups, folder, scan.tile_reach(scene))
+    report.notes.extend(notes)
     total = len(jobs) + (spec is not None)
     done = 0
     inputs = dict(inputs, orientation_probe=_shader_path(probe.ensure_probe(folder), shown_folder,
@@ -144,30 +228,43 @@ def bake_steps(scene, report, context=None, texture_progress=None):
         inputs = dict(inputs, weight_map=_shader_path(asset.path, shown_folder, folder))
         done += 1
     for (source, space, alpha, wrap), members in jobs.items():
-        name = os.path.basename(source)
+        tiles = dict(source) if isinstance(source, tuple) else None
+        files = list(tiles.values()) if tiles else [source]
+        name = os.path.basename(files[0] if not tiles else udim_template(members[0]))
         yield done, total, name
-        if not os.path.isfile(source) and all(_baked_atlas(group) for group in members):
+        if not all(os.path.isfile(path) for path in files) and all(_baked_atlas(group)
+                                                                  for group in members):
             # a render-farm node given the .blend and its baked folder, not the sources
             report.cached.extend(sorted({_baked_atlas(group) for group in members}))
             report.notes.append(f"{name}: source missing, using the atlas baked before")
             done += 1
             continue
         try:
-            asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
-                                       ocio_config=config, progress=texture_progress)
+            if tiles:
+                asset = cache.ensure_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
+                                           ocio_config=config, progress=texture_progress,
+                                           stem=_udim_stem(name))
+            else:
+                asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
+                                           ocio_config=config, progress=texture_progress)
         except Exception as error:  # any failure of one texture is that texture's report
             report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
             for group in members:  # a file that is not there renders pink in Cycles
-                nodes.set_inputs(group, {"atlas": MISSING_ATLAS.format(name=name)})
+                nodes.set_inputs(group, {"atlas": MISSING_ATLAS.format(name=name), "tiles": ""})
             done += 1
             continue
         (report.baked if asset.baked else report.cached).append(asset.path)
-        atlas = _shader_path(asset.path, shown_folder, folder)
+        values = dict(inputs, atlas=_shader_path(asset.path, shown_folder, folder),
+                      has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap])
+        if tiles:  # each tile's size is in the table
+            values.update(tiles=_shader_path(cache.table_path(asset.path), shown_folder, folder),
+                          atlas_width=asset.meta["width"], atlas_height=asset.meta["height"],
+                          width=1, height=1)
+        else:
+            values.update(tiles="", atlas_width=0, atlas_height=0, width=asset.meta["width"],
+                          height=asset.meta["height"])
         for group in members:
-            nodes.set_inputs(group, dict(
-                inputs, atlas=atlas, width=asset.meta["width"], height=asset.meta["height"],
-                has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap],
-                straight_alpha=int(group.get("ewa_straight_alpha", 0))))
+            nodes.set_inputs(group, dict(values, straight_alpha=int(group.get("ewa_straight_alpha", 0))))
         done += 1
     yield done, total, "done"
 
@@ -188,25 +285,41 @@ def bake_scene(scene, context=None, progress=None):
     return report
 
 
+def udim_template(group):
+    """The path of the group's UDIM image, its tile token left in (``tex.<UDIM>.png``)."""
+    image = nodes.bound_image(group)
+    return image.filepath or image.name
+
+
+def _udim_stem(name):
+    """Baked file names of a UDIM image: its file name without the token and extension."""
+    stem = os.path.splitext(name.replace("<UDIM>", "").replace("<UVTILE>", ""))[0]
+    return stem.strip("._-") or "udim"
+
+
 def _baked_atlas(group):
-    """The absolute path of the complete atlas the group reads, or None."""
-    atlas = nodes.input_values(group, ("atlas",))["atlas"]
-    path = os.path.normpath(bpy.path.abspath(atlas)) if atlas else ""
-    if not path or not os.path.isfile(path):
-        return None
+    """The absolute path of the complete atlas the group reads (with its complete tile
+    table, for a UDIM image), or None."""
+    values = nodes.input_values(group, ("atlas", "tiles"))
+    paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
+             for name in ("atlas", "tiles") if name == "atlas" or values[name]]
     try:
-        exr.read_meta(path)
+        for path in paths:
+            if not path or not os.path.isfile(path):
+                return None
+            exr.read_meta(path)
     except exr.ExrError:
         return None
-    return path
+    return paths[0]
 
 
 def missing_assets(scene):
-    """EWA group trees whose atlas (or weight map) is not on disk: what a render would miss."""
+    """EWA group trees whose atlas (tile table, weight map) is not on disk: what a render
+    would miss."""
     missing = []
     for group in scan.ewa_trees(scene):
-        values = nodes.input_values(group, ("atlas", "weight_source", "weight_map"))
-        wanted = [values["atlas"]]
+        values = nodes.input_values(group, ("atlas", "tiles", "weight_source", "weight_map"))
+        wanted = [values["atlas"]] + ([values["tiles"]] if values["tiles"] else [])
         if values["weight_source"] == constants.SOURCE_MAP:
             wanted.append(values["weight_map"])
         if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in wanted):

@@ -17,8 +17,9 @@ from . import nodes
 ORIGINAL = "ewa_original"
 ORIGINAL_STATE = "ewa_original_state"
 ADDED_UV = "ewa_added_uv"
-#: Image sources the filter can bake (a sequence, movie or UDIM set is not one texture).
-BAKEABLE_SOURCES = ("FILE", "GENERATED")
+#: Image sources the filter can bake (a UDIM image bakes the tiles the UVs reach; a
+#: sequence or movie is not one texture).
+BAKEABLE_SOURCES = ("FILE", "GENERATED", "TILED")
 
 
 def _state(node):

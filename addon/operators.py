@@ -194,7 +194,7 @@ class EWA_OT_clean_cache(bpy.types.Operator):
         keep = set()
         for tree in bpy.data.node_groups:
             if nodes.is_ewa_tree(tree):
-                for name in ("atlas", "weight_map"):
+                for name in ("atlas", "tiles", "weight_map"):
                     path = nodes.input_values(tree, (name,))[name]
                     if path:
                         keep.add(os.path.normpath(bpy.path.abspath(path)))

@@ -10,8 +10,10 @@ import sys
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+import skimage.data
 
 from conftest import bpy42_python, bpy52_python
+from ewa_texture_filter.core import exact, mip
 
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
@@ -193,3 +195,116 @@ def test_a_bake_without_the_source_files_keeps_the_baked_atlases(tmp_path):
     assert len(result["first"]) == 2
     assert result["second_baked"] == [] and sorted(result["second_cached"]) == sorted(result["first"])
     assert sum("source missing" in note for note in result["notes"]) == 2
+
+
+def udim_set(tmp_path):
+    """A UDIM image of four tiles of different sizes (1001 1002 1011 1012) on disk,
+    photographs as textures are."""
+    crops = {1001: skimage.data.astronaut()[::4, ::4], 1002: skimage.data.coffee()[100:196, 200:360],
+             1011: skimage.data.rocket()[:64, :64], 1012: skimage.data.chelsea()[:32, :48]}
+    paths = {}
+    for number, pixels in crops.items():
+        paths[number] = str(tmp_path / f"skin.{number}.png")
+        buf = oiio.ImageBuf(oiio.ImageSpec(pixels.shape[1], pixels.shape[0], 3, oiio.UINT8))
+        buf.set_pixels(oiio.ROI(), np.ascontiguousarray(pixels))
+        assert buf.write(paths[number]), buf.geterror()
+    return paths
+
+
+#: Quads of the UDIM scene: tiles 1001 and 1002 of the image, and 1003, which it lacks.
+QUAD_TILES = [(0, 0), (1, 0), (2, 0)]
+
+
+def udim_truth(tiles, shape):
+    """The exact integral of the tile under each pixel of the UDIM scene (Gaussian pixel,
+    sigma 0.5, 1 spp: the pixel centre), and the pixels well inside each quad."""
+    h, w = shape
+    py, px = np.mgrid[0:h, 0:w] + 0.5
+    pixel = 2.0 * len(QUAD_TILES) / w  # world units per pixel (orthographic camera)
+    x, y = px * pixel - 1.0, (h / 2 - py) * pixel
+    quad = np.floor((x + 1.0) / 2.0).astype(int)
+    inside = (np.abs(x - 2.0 * quad) < 0.9 - 1.5 * pixel) & (np.abs(y) < 0.9 - 1.5 * pixel)
+    truth = np.zeros((h, w, 3))
+    quads = {}
+    for k, (column, row) in enumerate(QUAD_TILES):
+        sel = inside & (quad == k)
+        quads[k] = sel
+        number = 1001 + column + 10 * row
+        if number not in tiles:
+            truth[sel] = (1.0, 0.0, 1.0)
+            continue
+        texture = mip.load_texture(tiles[number]).pixels.astype(np.float64)
+        th, tw = texture.shape[:2]
+        u = 0.05 + (x[sel] - (2.0 * k - 0.9)) / 1.8 * 0.9  # the quad's UVs, within its tile
+        v = 0.05 + (y[sel] + 0.9) / 1.8 * 0.9
+        t0 = np.stack([u * tw, (1.0 - v) * th], axis=1)
+        J = np.tile(np.diag([0.5 * pixel * tw, 0.5 * pixel * th]), (int(sel.sum()), 1, 1))
+        truth[sel] = exact.exact_filter(texture, t0, J)
+    return truth, quads
+
+
+def check_udim_render(result, tiles, out):
+    assert result["converted"] == [["udim", result["converted"][0][1]]]
+    entries, _ = mip.read_tile_table(result["tiles"])
+    assert sorted(entries) == [1001, 1002]  # of four tiles, the two the UVs reach
+    levels, meta = mip.read_tiles(result["atlas"])
+    assert [meta["width"], meta["height"]] == result["atlas_size"]
+    assert levels[1002][0].shape[:2] == (96, 160)
+    assert any("tile(s) 1001, 1002 of 4 read" in note and "1003 reached but not in the image"
+               in note for note in result["notes"]), result["notes"]
+    ewa = read_exr(out / "osl-ewa.exr")[..., :3].astype(np.float64)
+    truth, quads = udim_truth(tiles, ewa.shape[:2])
+    errors = {}
+    for k in (0, 1):
+        sel = quads[k]
+        errors[k] = float(((ewa[sel] - truth[sel]) ** 2).sum() / (truth[sel] ** 2).sum())
+    assert all(error <= 1e-4 for error in errors.values()), errors
+    assert np.array_equal(ewa[quads[2]], truth[quads[2]])  # magenta, as Blender's node
+    return errors
+
+
+def test_udim_asset_converts_bakes_the_tiles_it_uses_renders_exactly_and_falls_back(tmp_path):
+    """Issue 10's acceptance: a UDIM image of 4 tiles, 2 of them used (and a third the UVs
+    reach but the image lacks) converts, bakes those 2 tiles' atlases, renders within
+    NMSE 1e-4 of the exact per-tile integral, and shows Blender's own node in EEVEE and
+    in Cycles SVM (within 1e-6)."""
+    tiles = udim_set(tmp_path)
+    result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
+                               "out": str(tmp_path), "fallback": True}, tmp_path)
+    check_udim_render(result, tiles, tmp_path)
+    assert result["svm"] <= 1e-6 and result["eevee"] <= 1e-6, result
+    assert result["osl"] > 1e-5, result  # with OSL the EWA result, not the fallback
+
+
+@pytest.mark.parametrize("version", ["4.2", "5.2"])
+def test_udim_asset_renders_exactly_on_other_blenders(tmp_path, version, request):
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[version]()
+    tiles = udim_set(tmp_path)
+    result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
+                               "out": str(tmp_path)}, tmp_path, python=python,
+                      extension_zip=request.getfixturevalue("package"))
+    check_udim_render(result, tiles, tmp_path)
+
+
+def test_the_scan_finds_the_tiles_each_material_reads_and_says_when_it_cannot(tmp_path):
+    result = run_case("reach", {"image_path": udim_set(tmp_path)[1001]}, tmp_path)
+    assert result["reach"] == {
+        "by slot": [1001],  # the other slot's faces, in tile 1005, use another material
+        "straddling": [1001, 1002, 1011, 1012],
+        "second map": [1003],  # the UV Map node's map, two tiles to the right
+        "mapped": None,  # a Mapping node may send the UVs anywhere: every tile is baked
+        "warped": None,  # so may a UV Warp modifier
+        "subdivided": [1022],  # subdivision keeps UVs inside their faces' boxes
+    }
+
+
+def test_a_packed_udim_asset_bakes_from_the_blend(tmp_path):
+    tiles = udim_set(tmp_path)
+    sources = {number: open(path, "rb").read() for number, path in tiles.items()}
+    result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
+                               "out": str(tmp_path), "pack": True}, tmp_path)
+    assert not os.path.exists(tiles[1001])
+    for number, path in tiles.items():  # the truth reads the tiles' own bytes again
+        with open(path, "wb") as handle:
+            handle.write(sources[number])
+    check_udim_render(result, tiles, tmp_path)

@@ -340,6 +340,188 @@ def case_fallback(args):
             "groups": len([g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)])}
 
 
+def udim_scene(args):
+    """One mesh of quads side by side under an orthographic camera, each quad's UVs inside
+    one UDIM tile (``args["quad_tiles"]``), one material: an Image Texture node of the
+    UDIM image whose tile 1001 is ``args["image_path"]``."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 1
+    scene.cycles.use_denoising = False
+    scene.cycles.max_bounces = 0
+    scene.cycles.pixel_filter_type = "GAUSSIAN"  # sigma 0.5 px: the exact integral's pixel
+    scene.cycles.filter_width = 2.0
+    count = len(args["quad_tiles"])
+    scene.render.resolution_x, scene.render.resolution_y = 64 * count, 64
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    scene.render.image_settings.color_depth = "32"
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 2.0 * count
+    cam.location = (count - 1.0, 0.0, 5.0)
+    half, span, margin = 0.9, 0.9, 0.05
+    verts, faces, uvs = [], [], []
+    for k, (column, row) in enumerate(args["quad_tiles"]):
+        base = len(verts)
+        for dx, dy in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            verts.append((2.0 * k + dx * half, dy * half, 0.0))
+            uvs.append((column + margin + (dx + 1) / 2 * span, row + margin + (dy + 1) / 2 * span))
+        faces.append((base, base + 1, base + 2, base + 3))
+    mesh = bpy.data.meshes.new("quads")
+    mesh.from_pydata(verts, [], faces)
+    layer = mesh.uv_layers.new(name="UVMap")
+    for face in mesh.polygons:
+        for loop in face.loop_indices:
+            layer.data[loop].uv = uvs[mesh.loops[loop].vertex_index]
+    obj = bpy.data.objects.new("quads", mesh)
+    scene.collection.objects.link(obj)
+    material = new_material("udim")
+    tree = material.node_tree
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    tree.links.new(emission.outputs[0], out.inputs[0])
+    image_node = tree.nodes.new("ShaderNodeTexImage")
+    image_node.image = bpy.data.images.load(args["image_path"])
+    image_node.image.source = "TILED"  # Blender finds the other tiles beside it
+    image_node.extension = args.get("extension", "REPEAT")
+    tree.links.new(image_node.outputs["Color"], emission.inputs["Color"])
+    mesh.materials.append(material)
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.join(os.getcwd(), "scene.blend"))
+    return scene
+
+
+def eevee_name():
+    engines = {item.identifier for item in
+               bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
+    return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in engines else "BLENDER_EEVEE"
+
+
+def case_udim(args):
+    """A UDIM image converted and baked: which tiles it baked, the EWA render with OSL,
+    and (``fallback``) the converted scene in EEVEE and in Cycles SVM without the
+    add-on against the unconverted one."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    def pixels(name):
+        return oiio.ImageBuf(f"{out}/{name}.exr").get_pixels(oiio.FLOAT)[..., :3].astype(np.float64)
+
+    def nmse(name, against):
+        return float(((pixels(name) - against) ** 2).sum() / (against**2).sum())
+
+    scene = udim_scene(args)
+    out = args["out"]
+    if args.get("pack"):  # the tiles live in the .blend alone
+        bpy.data.images[0].pack()
+        for name in os.listdir(os.path.dirname(args["image_path"])):
+            if name.endswith(".png"):
+                os.remove(os.path.join(os.path.dirname(args["image_path"]), name))
+    if args.get("fallback"):
+        render_to(scene, f"{out}/svm-node.exr")
+        scene.render.engine = eevee_name()
+        render_to(scene, f"{out}/eevee-node.exr")
+        scene.render.engine = "CYCLES"
+    messages = []
+    converted = api.convert_scene(scene, report=messages.append)
+    notes = []
+    report = api.bake_scene(scene, report=notes.append)
+    group = scan.ewa_trees(scene)[0]
+    values = nodes.input_values(group, ("atlas", "tiles", "atlas_width", "atlas_height"))
+    result = {"converted": converted, "messages": messages, "notes": notes,
+              "baked": report.baked, "tiles": bpy.path.abspath(values["tiles"]),
+              "atlas": bpy.path.abspath(values["atlas"]),
+              "atlas_size": [values["atlas_width"], values["atlas_height"]]}
+    render_to(scene, f"{out}/osl-ewa.exr")
+    if args.get("fallback"):
+        scene.render.engine = eevee_name()
+        render_to(scene, f"{out}/eevee-ewa.exr")
+        scene.render.engine = "CYCLES"
+        scene.cycles.shading_system = False
+        bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
+        ewa_texture_filter.unregister()  # as a machine without the add-on: no handler
+        bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
+        render_to(bpy.context.scene, f"{out}/svm-ewa.exr")
+        ewa_texture_filter.register()
+        result.update(svm=nmse("svm-ewa", pixels("svm-node")),
+                      eevee=nmse("eevee-ewa", pixels("eevee-node")),
+                      osl=nmse("osl-ewa", pixels("svm-node")))
+    return result
+
+
+def case_reach(args):
+    """Which UDIM tiles the scan finds each converted material reading: faces by material
+    slot, a face straddling tiles, a second UV map, and what it cannot know (a Mapping
+    node before the texture, a UV Warp modifier)."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    image = bpy.data.images.load(args["image_path"])
+    image.source = "TILED"
+
+    def material(name, mapping=False, uv_map=""):
+        mat = new_material(name)
+        tree = mat.node_tree
+        out = tree.nodes.new("ShaderNodeOutputMaterial")
+        node = tree.nodes.new("ShaderNodeTexImage")
+        node.image = image
+        tree.links.new(node.outputs["Color"], out.inputs[0])
+        if mapping:
+            mapper = tree.nodes.new("ShaderNodeMapping")
+            tree.links.new(tree.nodes.new("ShaderNodeTexCoord").outputs["UV"], mapper.inputs["Vector"])
+            tree.links.new(mapper.outputs["Vector"], node.inputs["Vector"])
+        elif uv_map:
+            uv = tree.nodes.new("ShaderNodeUVMap")
+            uv.uv_map = uv_map
+            tree.links.new(uv.outputs["UV"], node.inputs["Vector"])
+        return mat
+
+    def mesh_object(name, boxes, materials, second=None):
+        """Quads with UV boxes ``boxes`` (lo, hi), face k on slot k % len(materials)."""
+        verts, faces, corners = [], [], []
+        for k, ((u0, v0), (u1, v1)) in enumerate(boxes):
+            verts += [(k, 0, 0), (k + 1, 0, 0), (k + 1, 1, 0), (k, 1, 0)]
+            faces.append(tuple(range(4 * k, 4 * k + 4)))
+            corners += [(u0, v0), (u1, v0), (u1, v1), (u0, v1)]
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(verts, [], faces)
+        for layer_name, shift in (("UVMap", 0.0),) + ((("Second", second),) if second else ()):
+            layer = mesh.uv_layers.new(name=layer_name)
+            for loop in mesh.loops:
+                u, v = corners[loop.index]
+                layer.data[loop.index].uv = (u + shift, v)
+        for face in mesh.polygons:
+            face.material_index = face.index % len(materials)
+        for mat in materials:
+            mesh.materials.append(mat)
+        obj = bpy.data.objects.new(name, mesh)
+        scene.collection.objects.link(obj)
+        return obj
+
+    plain = new_material("plain")  # a second slot without the texture
+    mesh_object("slots", [((0.1, 0.1), (0.9, 0.9)), ((4.1, 0.1), (4.9, 0.9))],
+                [material("by slot"), plain])
+    mesh_object("straddle", [((0.5, 0.5), (1.5, 1.5))], [material("straddling")])
+    mesh_object("second", [((0.1, 0.1), (0.9, 0.9))], [material("second map", uv_map="Second")],
+                second=2.0)
+    mesh_object("mapped", [((0.1, 0.1), (0.9, 0.9))], [material("mapped", mapping=True)])
+    warped = mesh_object("warped", [((0.1, 0.1), (0.9, 0.9))], [material("warped")])
+    warped.modifiers.new("warp", "UV_WARP")
+    smooth = mesh_object("smooth", [((1.1, 2.1), (1.9, 2.9))], [material("subdivided")])
+    smooth.modifiers.new("subdivision", "SUBSURF")
+    api.convert_scene(scene, report=None)
+    reach = scan.tile_reach(scene)
+    found = {}
+    for mat in bpy.data.materials:
+        for node in scan.ewa_nodes_in(mat.node_tree):
+            tiles = reach.get(node.node_tree.as_pointer())
+            found[mat.name] = None if tiles is None else sorted(tiles)
+    return {"reach": found}
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
