@@ -150,6 +150,10 @@ def scene_info(scene):
                         entry["source"] = bake.udim_template(group)
                         key = cache.tiles_key(bake.tile_sources(image, folder, numbers), space,
                                               alpha, wrap, config)
+                elif bake.in_memory(image):  # baked from its pixels: cached if written
+                    source, alpha = bake.memory_source(image, folder, write=False)
+                    if os.path.isfile(source):
+                        key = cache.texture_key(source, space, alpha, wrap, config)
                 elif image.packed_file is None:
                     entry["source"] = bake.image_source(image, folder)
                     key = cache.texture_key(entry["source"], space, alpha, wrap, config)

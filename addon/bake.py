@@ -9,12 +9,14 @@ reach — and writes the results into the Script nodes.
 
 import dataclasses
 import os
+import re
 import tempfile
 
 import bpy
+import numpy as np
 
 from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, probe, udim
+from .core import cache, constants, exr, mip, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -80,6 +82,47 @@ def _packed_name(image, filepath):
     """Stem and extension for an image's packed bytes written out."""
     stem = bpy.path.clean_name(os.path.splitext(os.path.basename(filepath or image.name))[0])
     return stem, os.path.splitext(filepath)[1] or (".exr" if image.is_float else ".png")
+
+
+def in_memory(image):
+    """True for an image whose pixels Blender holds but no file does: generated, or
+    painted and not saved (a UDIM image's tiles are not read from memory)."""
+    return image.source == "GENERATED" or (image.source == "FILE" and image.is_dirty)
+
+
+def memory_source(image, folder, write=True):
+    """A file holding the pixels Blender has in memory for ``image``, and the alpha mode
+    to read it with: a byte image as an 8-bit PNG (so it bakes as the image saved would),
+    a float one as a float32 EXR, an alpha of ones left out. The name carries a hash of
+    the pixels: unchanged pixels are written once, changed ones make a new file (and a
+    new bake); the image's older files are removed. With ``write`` False only the path
+    is worked out."""
+    width, height = image.size
+    channels = image.channels
+    if width < 1 or height < 1 or channels < 1:
+        raise BakeError(f"image {image.name!r} has no pixels")
+    pixels = np.empty(width * height * channels, dtype=np.float32)
+    image.pixels.foreach_get(pixels)
+    pixels = pixels.reshape(height, width, channels)[::-1]  # Blender's rows start at the bottom
+    if channels == 4 and (pixels[:, :, 3] == 1.0).all():
+        pixels = pixels[:, :, :3]  # opaque: RGB, as Blender saves such an image
+    if not image.is_float:  # byte buffers: codes / 255, straight alpha, as an 8-bit file
+        pixels = np.round(pixels * 255.0).astype(np.uint8)
+        alpha = ALPHA_MODES.get(image.alpha_mode, "straight")
+    else:  # Cycles takes a float buffer's colour as it is (associated)
+        alpha = "none" if image.alpha_mode == "NONE" else "premultiplied"
+    stem = bpy.path.clean_name(image.name)
+    extension = ".exr" if image.is_float else ".png"
+    name = f"{stem}-{exr.content_hash(pixels)[:16]}{extension}"
+    path = os.path.join(folder, "memory", name)
+    if write and not os.path.isfile(path):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        mip.save_pixels(path, pixels)
+        older = re.compile(re.escape(stem) + r"-[0-9a-f]{16}\.(png|exr)")
+        for entry in os.scandir(os.path.dirname(path)):
+            if entry.name != name and older.fullmatch(entry.name):
+                os.unlink(entry.path)
+    return path, alpha
 
 
 def image_source(image, folder):
@@ -152,6 +195,10 @@ def _texture_jobs(groups, folder, reach):
             failed.append((group.name, f"node group {group.name!r} has no image"))
             continue
         settings = texture_settings(image, group)
+        if is_udim(image) and image.is_dirty:
+            failed.append((image.name, f"image {image.name!r}: UDIM tiles painted and not "
+                                       "saved; save the image (Image > Save) to bake them"))
+            continue
         if is_udim(image):  # the tiles every group of the image reads (None: all)
             entry = udims.setdefault((image.as_pointer(), settings), [set(), []])
             tiles = reach.get(group.as_pointer())
@@ -159,8 +206,12 @@ def _texture_jobs(groups, folder, reach):
             entry[1].append(group)
             continue
         try:
-            source = image_source(image, folder)
-        except (BakeError, OSError) as error:
+            if in_memory(image):
+                source, alpha = memory_source(image, folder)
+                settings = (settings[0], alpha, settings[2])
+            else:
+                source = image_source(image, folder)
+        except (BakeError, OSError, mip.TextureError) as error:
             failed.append((image.name, str(error)))
             continue
         jobs.setdefault((source,) + settings, []).append(group)

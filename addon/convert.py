@@ -17,8 +17,8 @@ from . import nodes
 ORIGINAL = "ewa_original"
 ORIGINAL_STATE = "ewa_original_state"
 ADDED_UV = "ewa_added_uv"
-#: Image sources the filter can bake (a UDIM image bakes the tiles the UVs reach; a
-#: sequence or movie is not one texture).
+#: Image sources the filter can bake (a UDIM image bakes the tiles the UVs reach, a
+#: generated one its pixels in memory; a sequence or movie is not one texture).
 BAKEABLE_SOURCES = ("FILE", "GENERATED", "TILED")
 
 
@@ -42,8 +42,6 @@ def why_not_convertible(node):
         return f"{node.projection.lower()} projection (EWA filters flat UV mapping only)"
     if node.image.source not in BAKEABLE_SOURCES:
         return f"image source {node.image.source.lower()} is not a single image"
-    if node.image.source == "GENERATED" and not node.image.packed_file:
-        return "generated image: save or pack it first"
     return None
 
 

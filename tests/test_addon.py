@@ -308,3 +308,32 @@ def test_a_packed_udim_asset_bakes_from_the_blend(tmp_path):
         with open(path, "wb") as handle:
             handle.write(sources[number])
     check_udim_render(result, tiles, tmp_path)
+
+
+def test_generated_and_painted_images_bake_from_memory_and_again_when_painted(tmp_path):
+    """Generated images and painted, unsaved ones are baked from Blender's pixels: the
+    same picture as Blender's node renders, re-baked when painted (by a bake and by the
+    render handler), and a painted image once saved bakes to the very same atlas."""
+    materials = gallery(tmp_path)[:3]
+    result = run_case("memory", {"materials": materials, "out": str(tmp_path),
+                                 "byte_color": [0.8, 0.4, 0.2, 1.0],
+                                 "float_color": [0.3, 0.6, 0.9, 1.0]}, tmp_path)
+    assert result["converted"] == ["mat0", "mat1", "mat2"] and result["messages"] == []
+    bakes = {entry["label"]: entry for entry in result["bakes"]}
+    assert bakes["first"]["baked"] == 3
+    assert bakes["again"]["baked"] == 0 and bakes["again"]["cached"] == 3
+    first, painted = bakes["first"]["atlases"], bakes["painted"]["atlases"]
+    assert result["dirty"] and bakes["painted"]["baked"] == 2
+    assert painted["byte"] != first["byte"] and painted["float"] == first["float"]
+    assert painted["tex2.png"] != first["tex2.png"]
+    saved = bakes["saved and reloaded"]["atlases"]
+    assert result["byte_source"] == "FILE"
+    assert saved["byte"][1] == painted["byte"][1]  # the file's pixels: the same atlas
+    assert saved["tex2.png"] == first["tex2.png"]  # reloaded: the file's atlas, cached
+    assert bakes["render"]["atlases"]["float"] != first["float"]
+    # one pixel file per image baked from memory: the latest pixels of each
+    assert [name.split("-")[0] for name in result["memory"]] == ["byte", "float", "tex2_png"]
+    node, ewa = read_exr(tmp_path / "node.exr"), read_exr(tmp_path / "ewa.exr")
+    for k in (0, 1):  # flat colours: EWA gives Blender's node's value
+        quad = (slice(12, 52), slice(64 * k + 12, 64 * k + 52))
+        np.testing.assert_allclose(ewa[quad][..., :3], node[quad][..., :3], rtol=1e-3)

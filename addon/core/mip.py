@@ -271,6 +271,30 @@ def strip_rows(width, channels):
     return max(2, rows - rows % 2)
 
 
+def save_pixels(path, pixels):
+    """Write pixels (H x W x C, top row first) as a plain image file, atomically: uint8
+    as a PNG (so its bake reads the same codes a saved 8-bit image gives), float32 as an
+    EXR. For pixels that exist only in memory (a generated or painted image)."""
+    pixels = np.ascontiguousarray(pixels)
+    if pixels.ndim != 3 or pixels.shape[2] not in (1, 2, 3, 4) or min(pixels.shape[:2]) < 1:
+        raise ValueError(f"cannot store pixels of shape {pixels.shape} as an image")
+    kind = {np.dtype(np.uint8): (oiio.UINT8, ".png"), np.dtype(np.float32): (oiio.FLOAT, ".exr")}
+    if pixels.dtype not in kind or not os.fspath(path).endswith(kind[pixels.dtype][1]):
+        raise ValueError(f"{path}: uint8 pixels go to a .png, float32 ones to an .exr")
+    height, width, channels = pixels.shape
+    buf = oiio.ImageBuf(oiio.ImageSpec(width, height, channels, kind[pixels.dtype][0]))
+    buf.set_pixels(oiio.ROI.All, pixels)
+    temporary = f"{os.fspath(path)}.tmp{kind[pixels.dtype][1]}"
+    try:
+        if not buf.write(temporary):
+            raise TextureError(f"{path}: cannot write ({_one_line(buf.geterror())})")
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+    return os.fspath(path)
+
+
 def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
     """Read any image OpenImageIO reads, as a scene-linear float32 texture.
 
