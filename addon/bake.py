@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, mip, probe, udim
+from .core import cache, constants, exr, frames, mip, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -140,6 +140,22 @@ def is_udim(image):
     return image is not None and image.source == "TILED"
 
 
+def is_sequence(image):
+    return image is not None and image.source == "SEQUENCE"
+
+
+def frame_source(image, group, scene_frame):
+    """The file of an image sequence that ``group`` shows at ``scene_frame``: the frame
+    Blender's node picks with the group's frame settings (``nodes.frame_settings``)."""
+    settings = nodes.frame_settings(group)
+    number = frames.image_frame(scene_frame, settings["frame_start"], settings["frame_duration"],
+                                settings["frame_offset"], settings["use_cyclic"])
+    first = bpy.path.abspath(image.filepath, library=image.library)
+    if not first:
+        raise BakeError(f"image {image.name!r} has no file")
+    return os.path.normpath(frames.frame_path(first, number))
+
+
 def tile_numbers(image, reached):
     """The tiles of a UDIM image a render reads: those the UVs reach (``scan.tile_reach``;
     all of them when that is unknown). When the UVs reach none, its first tile, so the
@@ -182,11 +198,12 @@ def texture_settings(image, group):
     return space, ALPHA_MODES.get(image.alpha_mode, "straight"), nodes.bound_extension(group).lower()
 
 
-def _texture_jobs(groups, folder, reach):
+def _texture_jobs(groups, folder, reach, scene_frame):
     """Group trees by what they read: (source, colour space, alpha, wrap), one bake each.
-    A single image's source is its file; a UDIM image's the tuple of (tile, file) pairs
-    of the tiles any of its groups reads (``reach``: ``scan.tile_reach``). Returns the
-    jobs, the failures, Blender's colour config and notes for the user."""
+    A single image's source is its file (a sequence's: the file of ``scene_frame``); a
+    UDIM image's the tuple of (tile, file) pairs of the tiles any of its groups reads
+    (``reach``: ``scan.tile_reach``). Returns the jobs, the failures, Blender's colour
+    config and notes for the user."""
     jobs, failed, udims, notes = {}, [], {}, []
     config = blender_colour_config()
     for group in groups:
@@ -209,6 +226,8 @@ def _texture_jobs(groups, folder, reach):
             if in_memory(image):
                 source, alpha = memory_source(image, folder)
                 settings = (settings[0], alpha, settings[2])
+            elif is_sequence(image):
+                source = frame_source(image, group, scene_frame)
             else:
                 source = image_source(image, folder)
         except (BakeError, OSError, mip.TextureError) as error:
@@ -245,14 +264,15 @@ def _udim_note(image, reached, numbers):
     return note
 
 
-def bake_steps(scene, report, context=None, texture_progress=None):
+def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     """Bake the scene's needs one asset at a time: yields (assets done, assets in all,
     name of the next) so a modal operator can show progress and stop between assets;
-    ``texture_progress(fraction)`` hears how far the current texture is.
+    ``texture_progress(fraction)`` hears how far the current texture is. ``groups``
+    limits it to some of the scene's EWA group trees (default: all).
 
     Failures are collected in ``report`` (a BakeReport); the other textures still bake.
     """
-    groups = scan.ewa_trees(scene)
+    groups = scan.ewa_trees(scene) if groups is None else groups
     if not groups:
         return
     shown_folder, folder = asset_folder(context)
@@ -264,7 +284,8 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     resolved = render_settings.resolve(scene)
     inputs = render_settings.render_inputs(resolved)
     spec = resolved.weight_map_spec()
-    jobs, report.failed, config, notes = _texture_jobs(groups, folder, scan.tile_reach(scene))
+    jobs, report.failed, config, notes = _texture_jobs(groups, folder, scan.tile_reach(scene),
+                                                       scene.frame_current)
     report.notes.extend(notes)
     total = len(jobs) + (spec is not None)
     done = 0
@@ -320,9 +341,10 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     yield done, total, "done"
 
 
-def bake_scene(scene, context=None, progress=None):
-    """Bake everything the EWA nodes that render in ``scene`` need and set their inputs;
-    ``progress(fraction, text)`` hears how far it is. Returns a BakeReport."""
+def bake_scene(scene, context=None, progress=None, groups=None):
+    """Bake everything the EWA nodes that render in ``scene`` need (or ``groups`` of
+    them) and set their inputs; ``progress(fraction, text)`` hears how far it is.
+    Returns a BakeReport."""
     report = BakeReport()
     current = {"done": 0, "total": 1, "name": ""}
 
@@ -330,7 +352,7 @@ def bake_scene(scene, context=None, progress=None):
         if progress is not None:
             progress((current["done"] + fraction) / current["total"], current["name"])
 
-    for done, total, name in bake_steps(scene, report, context, texture_progress):
+    for done, total, name in bake_steps(scene, report, context, texture_progress, groups):
         current.update(done=done, total=total, name=name)
         texture_progress(0.0)
     return report

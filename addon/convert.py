@@ -18,8 +18,9 @@ ORIGINAL = "ewa_original"
 ORIGINAL_STATE = "ewa_original_state"
 ADDED_UV = "ewa_added_uv"
 #: Image sources the filter can bake (a UDIM image bakes the tiles the UVs reach, a
-#: generated one its pixels in memory; a sequence or movie is not one texture).
-BAKEABLE_SOURCES = ("FILE", "GENERATED", "TILED")
+#: generated one its pixels in memory, a sequence the frame rendered; a movie is not
+#: read frame by frame).
+BAKEABLE_SOURCES = ("FILE", "GENERATED", "TILED", "SEQUENCE")
 
 
 def _state(node):
@@ -59,6 +60,7 @@ def convert_node(tree, image_node):
     group = nodes.new_group()
     nodes.bind(group, image_node.image, image_node.extension, straight_alpha_wanted(image_node),
                image_node.interpolation, image_node.outputs["Alpha"].is_linked)
+    nodes.set_frames(group, image_node.image_user)
     ewa = tree.nodes.new("ShaderNodeGroup")
     ewa.node_tree = group
     ewa.parent = image_node.parent

@@ -7,8 +7,9 @@ else. With EWA nodes in the render, OSL shading is switched on and missing or st
 assets are baked (the cache makes an unchanged scene cost one hash per texture); if
 that fails the render is stopped in background mode — a render farm job then fails
 with the reason instead of writing frames with black textures. Between renders the
-nodes follow the scene's settings and its rendered viewport; before a save they hold
-the final render's values, which a machine without the add-on renders with.
+nodes follow the scene's settings and its rendered viewport, and image sequences the
+frame; before a save they hold the final render's values, which a machine without the
+add-on renders with.
 """
 
 import sys
@@ -17,6 +18,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import api, bake, nodes, preferences, render_settings, scan
+from .core import cache
 
 #: The last failure, for callers that drive renders themselves (the command line).
 last_failure = None
@@ -91,6 +93,24 @@ def follow_scene(scene, depsgraph=None):
         _sync(scene, viewport)
 
 
+@persistent
+def follow_frame(scene, depsgraph=None):
+    """A new frame outside a render (the timeline, the rendered viewport): image
+    sequences read the frame's file, baked now if it is not yet (a render does the same
+    in ensure_assets)."""
+    if _rendering or not nodes.any_ewa_trees():
+        return
+    sequences = [group for group in scan.ewa_trees(scene) if bake.is_sequence(nodes.bound_image(group))]
+    if not sequences or not preferences.get().auto_bake:
+        return
+    try:
+        report = bake.bake_scene(scene, groups=sequences)
+    except (bake.BakeError, cache.CacheError) as error:
+        report = bake.BakeReport(failed=[("", str(error))])
+    for image, message in report.failed:
+        print(f"EWA Texture Filter: warning: {image}: {message}", file=sys.stderr, flush=True)
+
+
 #: Render settings Blender changes without a depsgraph update (no depsgraph_update_post):
 #: the message bus tells of those while the UI runs.
 WATCHED = ("samples", "preview_samples", "pixel_filter_type", "filter_width")
@@ -132,7 +152,8 @@ def before_save(*_args):
 
 HANDLERS = (("render_pre", ensure_assets), ("render_post", render_done),
             ("render_cancel", render_done), ("depsgraph_update_post", follow_scene),
-            ("save_pre", before_save), ("load_post", after_load))
+            ("frame_change_post", follow_frame), ("save_pre", before_save),
+            ("load_post", after_load))
 
 
 def register():

@@ -27,6 +27,13 @@ TEXT_NAME = shader.SHADER_NAME
 #: ID property marking our group trees; its value is the binding's format version.
 MARKER = "ewa_texture_filter"
 EXTENSIONS = ("REPEAT", "EXTEND", "CLIP", "MIRROR")
+#: The Image Texture node's settings that pick an image sequence's frame; the fallback
+#: node keeps those of the converted node (it shows them, the bake reads them there).
+FRAME_SETTINGS = ("frame_start", "frame_duration", "frame_offset", "use_cyclic",
+                  "use_auto_refresh")
+#: What a group without a fallback node (an earlier add-on's) reads a sequence with.
+DEFAULT_FRAMES = {"frame_start": 1, "frame_duration": 1, "frame_offset": 0, "use_cyclic": False,
+                  "use_auto_refresh": False}
 
 
 class ShaderCompileError(RuntimeError):
@@ -176,6 +183,23 @@ def sync_fallback(tree):
             tree.links.remove(alpha_in.links[0])
         else:
             tree.links.new(fallback.outputs["Alpha"], alpha_in)
+
+
+def set_frames(tree, image_user):
+    """Take an image user's frame settings (Start Frame, Frames, Offset, Cyclic, Auto
+    Refresh of an image sequence) into the group's fallback node."""
+    fallback = tree.nodes.get(FALLBACK_NODE_NAME)
+    if fallback is not None:
+        for name in FRAME_SETTINGS:
+            setattr(fallback.image_user, name, getattr(image_user, name))
+
+
+def frame_settings(tree):
+    """The group's frame settings for an image sequence, by ``FRAME_SETTINGS`` name."""
+    fallback = tree.nodes.get(FALLBACK_NODE_NAME)
+    if fallback is None:
+        return dict(DEFAULT_FRAMES)
+    return {name: getattr(fallback.image_user, name) for name in FRAME_SETTINGS}
 
 
 def bound_image(tree):

@@ -13,7 +13,7 @@ import pytest
 import skimage.data
 
 from conftest import bpy42_python, bpy52_python
-from ewa_texture_filter.core import exact, mip
+from ewa_texture_filter.core import exact, frames, mip
 
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
@@ -337,3 +337,29 @@ def test_generated_and_painted_images_bake_from_memory_and_again_when_painted(tm
     for k in (0, 1):  # flat colours: EWA gives Blender's node's value
         quad = (slice(12, 52), slice(64 * k + 12, 64 * k + 52))
         np.testing.assert_allclose(ewa[quad][..., :3], node[quad][..., :3], rtol=1e-3)
+
+
+def test_an_image_sequence_reads_the_frame_blender_shows_baked_per_frame(tmp_path):
+    """Start frame 2, 3 frames, offset 1, cyclic: each frame reads the file Blender's node
+    reads, in an animation render and at a frame change in between (baked when first
+    needed, then cached); without OSL the group shows Blender's node at that frame."""
+    colours = {n: (0.1 + 0.2 * n, 0.9 - 0.2 * n, 0.5) for n in range(1, 6)}
+    for n, rgb in colours.items():
+        buf = oiio.ImageBuf(oiio.ImageSpec(16, 16, 3, oiio.UINT8))
+        oiio.ImageBufAlgo.fill(buf, rgb)
+        assert buf.write(str(tmp_path / f"shot_{n:03d}.png"))
+    materials = [{"image_path": str(tmp_path / "shot_001.png")}]
+    settings = {"frame_start": 2, "frame_duration": 3, "frame_offset": 1, "use_cyclic": True}
+    result = run_case("sequence", {"materials": materials, "out": str(tmp_path), "last": 6,
+                                   "frames": settings}, tmp_path)
+    shown = {}
+    for frame in range(1, 7):  # the files Blender's node reads: 4 2 3 4 2 3
+        key = str(frame)
+        number = frames.image_frame(frame, 2, 3, 1, True)
+        shown[frame] = number
+        np.testing.assert_allclose(result["ewa"][key], result["node"][key], rtol=2e-3)
+        np.testing.assert_allclose(result["svm"][key], result["node"][key], rtol=1e-6)
+    assert [shown[f] for f in range(1, 7)] == [4, 2, 3, 4, 2, 3]
+    assert len({tuple(np.round(result["node"][str(f)], 3)) for f in (1, 2, 3)}) == 3
+    for frame, number in shown.items():  # one atlas per file: frames showing it share it
+        assert os.path.basename(result["atlas"][str(frame)]).startswith(f"shot_{number:03d}-")

@@ -586,6 +586,50 @@ def case_memory(args):
                 os.listdir(os.path.join(os.getcwd(), "ewa_textures", "memory")))}
 
 
+def case_sequence(args):
+    """An image sequence with a start frame, an offset and cyclic frames: Blender's node
+    at each frame, then converted: an animation with OSL, the frame handler outside a
+    render, and Cycles without OSL and without the add-on (the fallback node)."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    def colour(path):
+        return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)[20:44, 20:44, :3].mean(axis=(0, 1)).tolist()
+
+    scene = gallery(args)
+    node = next(n for n in bpy.data.materials["mat0"].node_tree.nodes
+                if n.bl_idname == "ShaderNodeTexImage")
+    node.image.source = "SEQUENCE"
+    for name, value in args["frames"].items():
+        setattr(node.image_user, name, value)
+    out, frames = args["out"], range(1, args["last"] + 1)
+    result = {"node": {}, "ewa": {}, "svm": {}, "atlas": {}}
+    for frame in frames:
+        scene.frame_set(frame)
+        render_to(scene, f"{out}/node-{frame}.exr")
+        result["node"][frame] = colour(f"{out}/node-{frame}.exr")
+    api.convert_scene(scene, report=None)
+    group = scan.ewa_trees(scene)[0]
+    for frame in frames:  # outside a render: the frame handler bakes and binds
+        scene.frame_set(frame)
+        result["atlas"][frame] = nodes.input_values(group, ("atlas",))["atlas"]
+    scene.frame_start, scene.frame_end = frames[0], frames[-1]
+    scene.render.filepath = f"{out}/ewa-"
+    bpy.ops.render.render(animation=True)
+    for frame in frames:
+        result["ewa"][frame] = colour(f"{out}/ewa-{frame:04d}.exr")
+    scene.cycles.shading_system = False
+    bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
+    ewa_texture_filter.unregister()  # as a machine without the add-on: no handler
+    bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
+    for frame in frames:
+        bpy.context.scene.frame_set(frame)
+        render_to(bpy.context.scene, f"{out}/svm-{frame}.exr")
+        result["svm"][frame] = colour(f"{out}/svm-{frame}.exr")
+    ewa_texture_filter.register()
+    return result
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
