@@ -275,6 +275,7 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     groups = scan.ewa_trees(scene) if groups is None else groups
     if not groups:
         return
+    nodes.shader_text()  # a file converted by an older add-on gets this one's inputs
     shown_folder, folder = asset_folder(context)
     report.folder = folder
     try:
@@ -284,8 +285,9 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     resolved = render_settings.resolve(scene)
     inputs = render_settings.render_inputs(resolved)
     spec = resolved.weight_map_spec()
-    jobs, report.failed, config, notes = _texture_jobs(groups, folder, scan.tile_reach(scene),
-                                                       scene.frame_current)
+    udims = any(is_udim(nodes.bound_image(group)) for group in groups)
+    reach = scan.tile_reach(scene) if udims else {}  # a pass over the meshes' UVs
+    jobs, report.failed, config, notes = _texture_jobs(groups, folder, reach, scene.frame_current)
     report.notes.extend(notes)
     total = len(jobs) + (spec is not None)
     done = 0

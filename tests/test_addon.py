@@ -363,3 +363,8 @@ def test_an_image_sequence_reads_the_frame_blender_shows_baked_per_frame(tmp_pat
     assert len({tuple(np.round(result["node"][str(f)], 3)) for f in (1, 2, 3)}) == 3
     for frame, number in shown.items():  # one atlas per file: frames showing it share it
         assert os.path.basename(result["atlas"][str(frame)]).startswith(f"shot_{number:03d}-")
+
+
+def test_a_file_converted_by_an_older_add_on_bakes_with_this_shader(tmp_path):
+    result = run_case("old_shader", {"materials": gallery(tmp_path)[:1]}, tmp_path)
+    assert not result["before"] and result["after"] and len(result["baked"]) == 1

@@ -630,6 +630,25 @@ def case_sequence(args):
     return result
 
 
+def case_old_shader(args):
+    """A file converted by an add-on whose shader had fewer inputs (here: none for UDIM
+    tiles): the bake brings its Script nodes up to this add-on's shader first."""
+    import re
+
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    text = bpy.data.texts[nodes.TEXT_NAME]
+    older = re.sub(r"\btiles\b", "tile_list", text.as_string())
+    text.clear()
+    text.write(older)
+    group = scan.ewa_trees(scene)[0]
+    nodes.compile_script(nodes.script_node(group))
+    before = "tiles" in nodes.script_node(group).inputs
+    report = api.bake_scene(scene, report=None)
+    return {"before": before, "after": "tiles" in nodes.script_node(group).inputs,
+            "baked": report.baked}
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
