@@ -155,8 +155,9 @@ def scene_info(scene):
                     if os.path.isfile(source):
                         key = cache.texture_key(source, space, alpha, wrap, config)
                 elif image.packed_file is None:
-                    entry["source"] = (bake.frame_source(image, group, scene.frame_current)
-                                       if bake.is_sequence(image) else bake.image_source(image, folder))
+                    entry["source"] = (
+                        bake.frame_source(image, group, scene.frame_current)
+                        if bake.is_sequence(image) else bake.image_source(image, folder))
                     key = cache.texture_key(entry["source"], space, alpha, wrap, config)
                 if key is not None:
                     entry["atlas"] = cached.get(key)

@@ -195,7 +195,8 @@ def _shader_path(path, shown_folder, folder):
 def texture_settings(image, group):
     """(colour space, alpha mode, wrap) the bake reads ``image`` with for ``group``."""
     space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
-    return space, ALPHA_MODES.get(image.alpha_mode, "straight"), nodes.bound_extension(group).lower()
+    alpha = ALPHA_MODES.get(image.alpha_mode, "straight")
+    return space, alpha, nodes.bound_extension(group).lower()
 
 
 def _texture_jobs(groups, folder, reach, scene_frame):
@@ -338,7 +339,8 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
             values.update(tiles="", atlas_width=0, atlas_height=0, width=asset.meta["width"],
                           height=asset.meta["height"])
         for group in members:
-            nodes.set_inputs(group, dict(values, straight_alpha=int(group.get("ewa_straight_alpha", 0))))
+            straight = int(group.get("ewa_straight_alpha", 0))
+            nodes.set_inputs(group, dict(values, straight_alpha=straight))
         done += 1
     yield done, total, "done"
 

@@ -100,7 +100,8 @@ def follow_frame(scene, depsgraph=None):
     in ensure_assets)."""
     if _rendering or not nodes.any_ewa_trees():
         return
-    sequences = [group for group in scan.ewa_trees(scene) if bake.is_sequence(nodes.bound_image(group))]
+    sequences = [group for group in scan.ewa_trees(scene)
+                 if bake.is_sequence(nodes.bound_image(group))]
     if not sequences or not preferences.get().auto_bake:
         return
     try:

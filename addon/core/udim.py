@@ -25,7 +25,8 @@ _EXACT_LIMIT = 1 << 24
 
 def check_number(number):
     """Refuse what is not a UDIM tile number (1001 .. 2000)."""
-    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or not FIRST <= number <= LAST:
+    if (isinstance(number, bool) or not isinstance(number, (int, np.integer))
+            or not FIRST <= number <= LAST):
         raise ValueError(f"tile {number!r}: not a UDIM tile number ({FIRST} .. {LAST})")
 
 
@@ -114,7 +115,8 @@ def table_pixels(entries):
         if min(x, y) < 0 or min(width, height) < 1 or max(x, y, width, height) >= _EXACT_LIMIT:
             raise ValueError(f"tile {number}: entry {entry!r} is not an origin and a size "
                              f"a float32 table holds exactly")
-        pixels[row * BLOCK:(row + 1) * BLOCK, column * BLOCK:(column + 1) * BLOCK] = (x, y, width, height)
+        block = (slice(row * BLOCK, (row + 1) * BLOCK), slice(column * BLOCK, (column + 1) * BLOCK))
+        pixels[block] = (x, y, width, height)
     return pixels
 
 

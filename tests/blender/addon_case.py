@@ -471,7 +471,8 @@ def case_reach(args):
         tree.links.new(node.outputs["Color"], out.inputs[0])
         if mapping:
             mapper = tree.nodes.new("ShaderNodeMapping")
-            tree.links.new(tree.nodes.new("ShaderNodeTexCoord").outputs["UV"], mapper.inputs["Vector"])
+            coords = tree.nodes.new("ShaderNodeTexCoord")
+            tree.links.new(coords.outputs["UV"], mapper.inputs["Vector"])
             tree.links.new(mapper.outputs["Vector"], node.inputs["Vector"])
         elif uv_map:
             uv = tree.nodes.new("ShaderNodeUVMap")
@@ -594,7 +595,8 @@ def case_sequence(args):
     import OpenImageIO as oiio
 
     def colour(path):
-        return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)[20:44, 20:44, :3].mean(axis=(0, 1)).tolist()
+        pixels = oiio.ImageBuf(path).get_pixels(oiio.FLOAT)
+        return pixels[20:44, 20:44, :3].mean(axis=(0, 1)).tolist()
 
     scene = gallery(args)
     node = next(n for n in bpy.data.materials["mat0"].node_tree.nodes
