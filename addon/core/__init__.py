@@ -4,7 +4,8 @@
 Modules: ``constants`` (numbers shared with the OSL shader), ``kernels``,
 ``weightmap``, ``footprint``, ``mip``, ``exr``, ``wrap``, ``reference`` and ``exact``
 (the filter the shader mirrors and its ground truth), ``synthetic`` (analytic test
-scenes), ``shader`` (the OSL source as Cycles compiles it).
+scenes), ``shader`` (the OSL source as Cycles compiles it), ``udim`` (UDIM tiles and
+their table), ``frames`` (which file of an image sequence a frame shows).
 
 ``mip`` imports OpenImageIO: inside Blender 5.x call
 ``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one
