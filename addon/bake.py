@@ -3,17 +3,20 @@
 
 The work is done by ``core.cache`` (content-hash keyed, so an unchanged scene bakes
 nothing); this module only translates Blender's view of an image — file or packed
-data, colour space, alpha mode — and writes the results into the Script nodes.
+data, colour space, alpha mode, a UDIM image's tiles and which of them the scene's UVs
+reach — and writes the results into the Script nodes.
 """
 
 import dataclasses
 import os
+import re
 import tempfile
 
 import bpy
+import numpy as np
 
 from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, probe
+from .core import cache, constants, exr, frames, mip, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -67,25 +70,124 @@ def blender_colour_config():
     return path if os.path.isfile(path) else None
 
 
+def _write_packed(folder, name, data):
+    """Packed bytes as a file under ``folder/packed`` (rewritten only when they differ)."""
+    path = os.path.join(folder, "packed", name)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    if not (os.path.isfile(path) and os.path.getsize(path) == len(data)
+            and open(path, "rb").read() == data):
+        temporary = path + ".tmp"
+        with open(temporary, "wb") as handle:
+            handle.write(data)
+        os.replace(temporary, path)
+    return path
+
+
+def _packed_name(image, filepath):
+    """Stem and extension for an image's packed bytes written out."""
+    stem = bpy.path.clean_name(os.path.splitext(os.path.basename(filepath or image.name))[0])
+    return stem, os.path.splitext(filepath)[1] or (".exr" if image.is_float else ".png")
+
+
+def in_memory(image):
+    """True for an image whose pixels Blender holds but no file does: generated, or
+    painted and not saved (a UDIM image's tiles are not read from memory)."""
+    return image.source == "GENERATED" or (image.source == "FILE" and image.is_dirty)
+
+
+def memory_source(image, folder, write=True):
+    """A file holding the pixels Blender has in memory for ``image``, and the alpha mode
+    to read it with: a byte image as an 8-bit PNG (so it bakes as the image saved would),
+    a float one as a float32 EXR, an alpha of ones left out. The name carries a hash of
+    the pixels: unchanged pixels are written once, changed ones make a new file (and a
+    new bake); the image's older files are removed. With ``write`` False only the path
+    is worked out."""
+    width, height = image.size
+    channels = image.channels
+    if width < 1 or height < 1 or channels < 1:
+        raise BakeError(f"image {image.name!r} has no pixels")
+    pixels = np.empty(width * height * channels, dtype=np.float32)
+    image.pixels.foreach_get(pixels)
+    pixels = pixels.reshape(height, width, channels)[::-1]  # Blender's rows start at the bottom
+    if channels == 4 and (pixels[:, :, 3] == 1.0).all():
+        pixels = pixels[:, :, :3]  # opaque: RGB, as Blender saves such an image
+    if not image.is_float:  # byte buffers: codes / 255, straight alpha, as an 8-bit file
+        pixels = np.round(pixels * 255.0).astype(np.uint8)
+        alpha = ALPHA_MODES.get(image.alpha_mode, "straight")
+    else:  # Cycles takes a float buffer's colour as it is (associated)
+        alpha = "none" if image.alpha_mode == "NONE" else "premultiplied"
+    stem = bpy.path.clean_name(image.name)
+    extension = ".exr" if image.is_float else ".png"
+    name = f"{stem}-{exr.content_hash(pixels)[:16]}{extension}"
+    path = os.path.join(folder, "memory", name)
+    if write and not os.path.isfile(path):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        mip.save_pixels(path, pixels)
+        older = re.compile(re.escape(stem) + r"-[0-9a-f]{16}\.(png|exr)")
+        for entry in os.scandir(os.path.dirname(path)):
+            if entry.name != name and older.fullmatch(entry.name):
+                os.unlink(entry.path)
+    return path, alpha
+
+
 def image_source(image, folder):
     """A file holding the image's pixels: its own file, or its packed bytes written out."""
     if image.packed_file is not None:
-        data = image.packed_file.data
-        stem = bpy.path.clean_name(os.path.splitext(os.path.basename(image.filepath or image.name))[0])
-        extension = os.path.splitext(image.filepath)[1] or (".exr" if image.is_float else ".png")
-        path = os.path.join(folder, "packed", f"{stem}{extension}")
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        if not (os.path.isfile(path) and os.path.getsize(path) == len(data)
-                and open(path, "rb").read() == data):
-            temporary = path + ".tmp"
-            with open(temporary, "wb") as handle:
-                handle.write(data)
-            os.replace(temporary, path)
-        return path
+        stem, extension = _packed_name(image, image.filepath)
+        return _write_packed(folder, f"{stem}{extension}", image.packed_file.data)
     path = bpy.path.abspath(image.filepath, library=image.library)
     if not path:
         raise BakeError(f"image {image.name!r} has no file")
     return os.path.normpath(path)
+
+
+def is_udim(image):
+    return image is not None and image.source == "TILED"
+
+
+def is_sequence(image):
+    return image is not None and image.source == "SEQUENCE"
+
+
+def frame_source(image, group, scene_frame):
+    """The file of an image sequence that ``group`` shows at ``scene_frame``: the frame
+    Blender's node picks with the group's frame settings (``nodes.frame_settings``)."""
+    settings = nodes.frame_settings(group)
+    number = frames.image_frame(scene_frame, settings["frame_start"], settings["frame_duration"],
+                                settings["frame_offset"], settings["use_cyclic"])
+    first = bpy.path.abspath(image.filepath, library=image.library)
+    if not first:
+        raise BakeError(f"image {image.name!r} has no file")
+    return os.path.normpath(frames.frame_path(first, number))
+
+
+def tile_numbers(image, reached):
+    """The tiles of a UDIM image a render reads: those the UVs reach (``scan.tile_reach``;
+    all of them when that is unknown). When the UVs reach none, its first tile, so the
+    node still has files to read (it reads none of them: every point is magenta)."""
+    have = sorted(tile.number for tile in image.tiles)
+    wanted = have if reached is None else [number for number in have if number in reached]
+    return wanted or have[:1]
+
+
+def tile_sources(image, folder, numbers):
+    """{tile: file} holding the pixels of tiles ``numbers`` of a UDIM image: its own
+    tile files (``<UDIM>`` or ``<UVTILE>`` in its path), or its packed tiles written out."""
+    if image.packed_file is not None:
+        packed = {entry.tile_number: entry for entry in image.packed_files}
+        sources = {}
+        for number in numbers:
+            if number not in packed:
+                raise BakeError(f"image {image.name!r}: tile {number} is not packed")
+            stem, extension = _packed_name(image, packed[number].filepath)
+            name = f"{stem}{extension}" if str(number) in stem else f"{stem}.{number}{extension}"
+            sources[number] = _write_packed(folder, name, packed[number].packed_file.data)
+        return sources
+    template = bpy.path.abspath(image.filepath, library=image.library)
+    try:
+        return {number: os.path.normpath(udim.tile_path(template, number)) for number in numbers}
+    except ValueError as error:
+        raise BakeError(f"image {image.name!r}: {error}") from None
 
 
 def _shader_path(path, shown_folder, folder):
@@ -95,37 +197,91 @@ def _shader_path(path, shown_folder, folder):
     return path
 
 
-def _texture_jobs(groups, folder):
-    """Group trees by (source file, colour space, alpha, wrap): one bake each."""
-    jobs, failed = {}, []
+def texture_settings(image, group):
+    """(colour space, alpha mode, wrap) the bake reads ``image`` with for ``group``."""
+    space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
+    alpha = ALPHA_MODES.get(image.alpha_mode, "straight")
+    return space, alpha, nodes.bound_extension(group).lower()
+
+
+def _texture_jobs(groups, folder, reach, scene_frame):
+    """Group trees by what they read: (source, colour space, alpha, wrap), one bake each.
+    A single image's source is its file (a sequence's: the file of ``scene_frame``); a
+    UDIM image's the tuple of (tile, file) pairs of the tiles any of its groups reads
+    (``reach``: ``scan.tile_reach``). Returns the jobs, the failures, Blender's colour
+    config and notes for the user."""
+    jobs, failed, udims, notes = {}, [], {}, []
     config = blender_colour_config()
     for group in groups:
         image = nodes.bound_image(group)
         if image is None:
             failed.append((group.name, f"node group {group.name!r} has no image"))
             continue
+        settings = texture_settings(image, group)
+        if is_udim(image) and image.is_dirty:
+            failed.append((image.name, f"image {image.name!r}: UDIM tiles painted and not "
+                                       "saved; save the image (Image > Save) to bake them"))
+            continue
+        if is_udim(image):  # the tiles every group of the image reads (None: all)
+            entry = udims.setdefault((image.as_pointer(), settings), [set(), []])
+            tiles = reach.get(group.as_pointer())
+            entry[0] = None if tiles is None or entry[0] is None else entry[0] | tiles
+            entry[1].append(group)
+            continue
         try:
-            source = image_source(image, folder)
+            if in_memory(image):
+                source, alpha = memory_source(image, folder)
+                settings = (settings[0], alpha, settings[2])
+            elif is_sequence(image):
+                source = frame_source(image, group, scene_frame)
+            else:
+                source = image_source(image, folder)
+        except (BakeError, OSError, mip.TextureError) as error:
+            failed.append((image.name, str(error)))
+            continue
+        jobs.setdefault((source,) + settings, []).append(group)
+    for (_, settings), (reached, members) in udims.items():
+        image = nodes.bound_image(members[0])
+        try:
+            numbers = tile_numbers(image, reached)
+            sources = tile_sources(image, folder, numbers)
         except (BakeError, OSError) as error:
             failed.append((image.name, str(error)))
             continue
-        space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
-        key = (source, space, ALPHA_MODES.get(image.alpha_mode, "straight"),
-               nodes.bound_extension(group).lower())
-        jobs.setdefault(key, []).append(group)
-    return jobs, failed, config
+        jobs.setdefault((tuple(sorted(sources.items())),) + settings, []).extend(members)
+        notes.append(_udim_note(image, reached, numbers))
+    return jobs, failed, config, notes
 
 
-def bake_steps(scene, report, context=None, texture_progress=None):
+def _udim_note(image, reached, numbers):
+    """What the user should know of a UDIM image: the tiles it reads, and tiles the UVs
+    reach that it lacks (magenta in a render, as in Blender's own node)."""
+    have = {tile.number for tile in image.tiles}
+    listed = ", ".join(map(str, numbers))
+    if reached is None:
+        note = f"{image.name}: all {len(have)} tile(s) read (the UVs that reach them are not known)"
+    elif not reached & have:
+        note = f"{image.name}: the UVs reach none of its tiles (tile {listed} baked to have a file)"
+    else:
+        note = f"{image.name}: tile(s) {listed} of {len(have)} read (the UVs reach no others)"
+    lacking = sorted((reached or set()) - have)
+    if lacking:
+        note += f"; tile(s) {', '.join(map(str, lacking))} reached but not in the image: magenta"
+    return note
+
+
+def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     """Bake the scene's needs one asset at a time: yields (assets done, assets in all,
     name of the next) so a modal operator can show progress and stop between assets;
-    ``texture_progress(fraction)`` hears how far the current texture is.
+    ``texture_progress(fraction)`` hears how far the current texture is. ``groups``
+    limits it to some of the scene's EWA group trees (default: all).
 
     Failures are collected in ``report`` (a BakeReport); the other textures still bake.
     """
-    groups = scan.ewa_trees(scene)
+    groups = scan.ewa_trees(scene) if groups is None else groups
     if not groups:
         return
+    nodes.shader_text()  # a file converted by an older add-on gets this one's inputs
     shown_folder, folder = asset_folder(context)
     report.folder = folder
     try:
@@ -135,7 +291,10 @@ def bake_steps(scene, report, context=None, texture_progress=None):
     resolved = render_settings.resolve(scene)
     inputs = render_settings.render_inputs(resolved)
     spec = resolved.weight_map_spec()
-    jobs, report.failed, config = _texture_jobs(groups, folder)
+    udims = any(is_udim(nodes.bound_image(group)) for group in groups)
+    reach = scan.tile_reach(scene) if udims else {}  # a pass over the meshes' UVs
+    jobs, report.failed, config, notes = _texture_jobs(groups, folder, reach, scene.frame_current)
+    report.notes.extend(notes)
     total = len(jobs) + (spec is not None)
     done = 0
     inputs = dict(inputs, orientation_probe=_shader_path(probe.ensure_probe(folder), shown_folder,
@@ -149,40 +308,55 @@ def bake_steps(scene, report, context=None, texture_progress=None):
         inputs = dict(inputs, weight_map=_shader_path(asset.path, shown_folder, folder))
         done += 1
     for (source, space, alpha, wrap), members in jobs.items():
-        name = os.path.basename(source)
+        tiles = dict(source) if isinstance(source, tuple) else None
+        files = list(tiles.values()) if tiles else [source]
+        name = os.path.basename(files[0] if not tiles else udim_template(members[0]))
         yield done, total, name
-        if not os.path.isfile(source) and all(_baked_atlas(group) for group in members):
+        if not all(os.path.isfile(path) for path in files) and all(_baked_atlas(group)
+                                                                  for group in members):
             # a render-farm node given the .blend and its baked folder, not the sources
             report.cached.extend(sorted({_baked_atlas(group) for group in members}))
             report.notes.append(f"{name}: source missing, using the atlas baked before")
             done += 1
             continue
         try:
-            asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
-                                       ocio_config=config, progress=texture_progress)
+            if tiles:
+                asset = cache.ensure_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
+                                           ocio_config=config, progress=texture_progress,
+                                           stem=_udim_stem(name))
+            else:
+                asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
+                                           ocio_config=config, progress=texture_progress)
         except Exception as error:  # any failure of one texture is that texture's report
             report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
             for group in members:  # a file that is not there renders pink in Cycles
-                nodes.set_inputs(group, {"atlas": MISSING_ATLAS.format(name=name)})
+                nodes.set_inputs(group, {"atlas": MISSING_ATLAS.format(name=name), "tiles": ""})
             done += 1
             continue
         (report.baked if asset.baked else report.cached).append(asset.path)
-        atlas = _shader_path(asset.path, shown_folder, folder)
+        values = dict(inputs, atlas=_shader_path(asset.path, shown_folder, folder),
+                      has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap])
+        if tiles:  # each tile's size is in the table
+            values.update(tiles=_shader_path(cache.table_path(asset.path), shown_folder, folder),
+                          atlas_width=asset.meta["width"], atlas_height=asset.meta["height"],
+                          width=1, height=1)
+        else:
+            values.update(tiles="", atlas_width=0, atlas_height=0, width=asset.meta["width"],
+                          height=asset.meta["height"])
         for group in members:
             image = nodes.bound_image(group)
             nodes.set_inputs(group, dict(
-                inputs, atlas=atlas, width=asset.meta["width"], height=asset.meta["height"],
+                values, straight_alpha=int(group.get("ewa_straight_alpha", 0)),
                 srgb_encoded=int(space == SRGB and image is not None and not image.is_float),
-                has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap],
-                straight_alpha=int(group.get("ewa_straight_alpha", 0)),
                 interpolation=nodes.interpolation_code(group)))
         done += 1
     yield done, total, "done"
 
 
-def bake_scene(scene, context=None, progress=None):
-    """Bake everything the EWA nodes that render in ``scene`` need and set their inputs;
-    ``progress(fraction, text)`` hears how far it is. Returns a BakeReport."""
+def bake_scene(scene, context=None, progress=None, groups=None):
+    """Bake everything the EWA nodes that render in ``scene`` need (or ``groups`` of
+    them) and set their inputs; ``progress(fraction, text)`` hears how far it is.
+    Returns a BakeReport."""
     report = BakeReport()
     current = {"done": 0, "total": 1, "name": ""}
 
@@ -190,31 +364,47 @@ def bake_scene(scene, context=None, progress=None):
         if progress is not None:
             progress((current["done"] + fraction) / current["total"], current["name"])
 
-    for done, total, name in bake_steps(scene, report, context, texture_progress):
+    for done, total, name in bake_steps(scene, report, context, texture_progress, groups):
         current.update(done=done, total=total, name=name)
         texture_progress(0.0)
     return report
 
 
+def udim_template(group):
+    """The path of the group's UDIM image, its tile token left in (``tex.<UDIM>.png``)."""
+    image = nodes.bound_image(group)
+    return image.filepath or image.name
+
+
+def _udim_stem(name):
+    """Baked file names of a UDIM image: its file name without the token and extension."""
+    stem = os.path.splitext(name.replace("<UDIM>", "").replace("<UVTILE>", ""))[0]
+    return stem.strip("._-") or "udim"
+
+
 def _baked_atlas(group):
-    """The absolute path of the complete atlas the group reads, or None."""
-    atlas = nodes.input_values(group, ("atlas",))["atlas"]
-    path = os.path.normpath(bpy.path.abspath(atlas)) if atlas else ""
-    if not path or not os.path.isfile(path):
-        return None
+    """The absolute path of the complete atlas the group reads (with its complete tile
+    table, for a UDIM image), or None."""
+    values = nodes.input_values(group, ("atlas", "tiles"))
+    paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
+             for name in ("atlas", "tiles") if name == "atlas" or values[name]]
     try:
-        exr.read_meta(path)
+        for path in paths:
+            if not path or not os.path.isfile(path):
+                return None
+            exr.read_meta(path)
     except exr.ExrError:
         return None
-    return path
+    return paths[0]
 
 
 def missing_assets(scene):
-    """EWA group trees whose atlas (or weight map) is not on disk: what a render would miss."""
+    """EWA group trees whose atlas (tile table, weight map) is not on disk: what a render
+    would miss."""
     missing = []
     for group in scan.ewa_trees(scene):
-        values = nodes.input_values(group, ("atlas", "weight_source", "weight_map"))
-        wanted = [values["atlas"]]
+        values = nodes.input_values(group, ("atlas", "tiles", "weight_source", "weight_map"))
+        wanted = [values["atlas"]] + ([values["tiles"]] if values["tiles"] else [])
         if values["weight_source"] == constants.SOURCE_MAP:
             wanted.append(values["weight_map"])
         if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in wanted):

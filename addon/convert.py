@@ -17,8 +17,10 @@ from . import nodes
 ORIGINAL = "ewa_original"
 ORIGINAL_STATE = "ewa_original_state"
 ADDED_UV = "ewa_added_uv"
-#: Image sources the filter can bake (a sequence, movie or UDIM set is not one texture).
-BAKEABLE_SOURCES = ("FILE", "GENERATED")
+#: Image sources the filter can bake (a UDIM image bakes the tiles the UVs reach, a
+#: generated one its pixels in memory, a sequence the frame rendered; a movie is not
+#: read frame by frame).
+BAKEABLE_SOURCES = ("FILE", "GENERATED", "TILED", "SEQUENCE")
 
 
 def _state(node):
@@ -41,8 +43,6 @@ def why_not_convertible(node):
         return f"{node.projection.lower()} projection (EWA filters flat UV mapping only)"
     if node.image.source not in BAKEABLE_SOURCES:
         return f"image source {node.image.source.lower()} is not a single image"
-    if node.image.source == "GENERATED" and not node.image.packed_file:
-        return "generated image: save or pack it first"
     return None
 
 
@@ -60,6 +60,7 @@ def convert_node(tree, image_node):
     group = nodes.new_group()
     nodes.bind(group, image_node.image, image_node.extension, straight_alpha_wanted(image_node),
                image_node.interpolation, image_node.outputs["Alpha"].is_linked)
+    nodes.set_frames(group, image_node.image_user)
     ewa = tree.nodes.new("ShaderNodeGroup")
     ewa.node_tree = group
     ewa.parent = image_node.parent

@@ -2,10 +2,12 @@
 """Pure Python + NumPy core of the EWA Texture Filter: no bpy import anywhere below.
 
 Modules: ``constants`` (numbers shared with the OSL shader, which ``osl_header``
-writes out for it), ``kernels``, ``weightmap``, ``footprint``, ``mip``, ``exr``,
-``wrap``, ``reference`` and ``exact`` (the filter the shader mirrors and its ground
-truth: test oracles, which the extension zip leaves out), ``synthetic`` (analytic test
-scenes), ``shader`` (the OSL source as Cycles compiles it).
+writes out for it), ``kernels``, ``weightmap``, ``footprint``, ``reconstruction`` (the
+Image Texture node's interpolations), ``mip``, ``exr``, ``wrap``, ``reference`` and
+``exact`` (the filter the shader mirrors and its ground truth: test oracles, which the
+extension zip leaves out), ``synthetic`` (analytic test scenes), ``shader`` (the OSL
+source as Cycles compiles it), ``udim`` (UDIM tiles and their table), ``frames`` (which
+file of an image sequence a frame shows).
 
 ``mip`` imports OpenImageIO: inside Blender 5.x call
 ``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one
