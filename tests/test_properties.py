@@ -73,6 +73,7 @@ def test_any_jacobian_gives_a_finite_lookup_within_budget_and_range(J, kernel_na
                                          settings=SETTINGS, return_stats=True)
     assert np.all(np.isfinite(out))
     assert np.all(stats["texels"] <= budget)
-    low = 0.0 if wrap == "clip" else TEXTURE.min(axis=(0, 1))
+    # in float64: a float32 bound would swallow the 1e-12 of rounding allowed
+    low = 0.0 if wrap == "clip" else TEXTURE.min(axis=(0, 1)).astype(np.float64)
     assert np.all(out >= low - 1e-12)
-    assert np.all(out <= TEXTURE.max(axis=(0, 1)) + 1e-12)
+    assert np.all(out <= TEXTURE.max(axis=(0, 1)).astype(np.float64) + 1e-12)

@@ -111,19 +111,17 @@ def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
                         ocio_config)
 
 
+def _atlas_fields(colorspace, alpha, wrap, ocio_config):
+    """What every atlas's content depends on besides its source pixels."""
+    return {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
+            "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
+            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE,
+            "compression": ATLAS_COMPRESSION}
+
+
 def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
-    return _digest({
-        "kind": mip.KIND,
-        "source_sha256": source_hash,
-        "colorspace": colorspace,
-        "alpha": alpha,
-        "wrap": wrap,
-        "ocio": _ocio_identity(ocio_config),
-        "format_version": constants.FORMAT_VERSION,
-        "gutter": constants.ATLAS_GUTTER,
-        "dtype": ATLAS_DTYPE,
-        "compression": ATLAS_COMPRESSION,
-    })
+    return _digest({"kind": mip.KIND, "source_sha256": source_hash,
+                    **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
 
 
 def _asset_name(stem, key):
@@ -174,15 +172,7 @@ def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
         "kind": mip.TILES_KIND,
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
-        "colorspace": colorspace,
-        "alpha": alpha,
-        "wrap": wrap,
-        "ocio": _ocio_identity(ocio_config),
-        "format_version": constants.FORMAT_VERSION,
-        "gutter": constants.ATLAS_GUTTER,
-        "dtype": ATLAS_DTYPE,
-        "compression": ATLAS_COMPRESSION,
-    })
+        **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
 
 
 def table_path(atlas_path):

@@ -294,6 +294,20 @@ def case_render_values(args):
     return {"seen": seen, "version": list(bpy.app.version)}
 
 
+def render_where_osl_does_not_run(scene, out):
+    """The converted scene in EEVEE, then in Cycles SVM from the saved file opened as on a
+    machine without the add-on (no render handler to switch OSL on): eevee-ewa, svm-ewa."""
+    scene.render.engine = eevee_name()
+    render_to(scene, f"{out}/eevee-ewa.exr")
+    scene.render.engine = "CYCLES"
+    scene.cycles.shading_system = False
+    bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
+    ewa_texture_filter.unregister()
+    bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
+    render_to(bpy.context.scene, f"{out}/svm-ewa.exr")
+    ewa_texture_filter.register()
+
+
 def case_fallback(args):
     """Where OSL does not run, the EWA group shows Blender's own Image Texture node of
     the same image: EEVEE, and Cycles with SVM in a file opened without the add-on (its
@@ -308,10 +322,7 @@ def case_fallback(args):
     out = args["out"]
     scene.render.image_settings.color_depth = "32"
     render_to(scene, f"{out}/svm-node.exr")
-    engines = {item.identifier for item in
-               bpy.types.RenderSettings.bl_rna.properties["engine"].enum_items}
-    eevee_engine = "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in engines else "BLENDER_EEVEE"
-    scene.render.engine = eevee_engine
+    scene.render.engine = eevee_name()
     start = time.perf_counter()
     render_to(scene, f"{out}/eevee-node.exr")
     eevee_seconds = time.perf_counter() - start
@@ -319,15 +330,7 @@ def case_fallback(args):
     api.convert_scene(scene, report=None)
     api.bake_scene(scene, report=None)
     render_to(scene, f"{out}/osl-ewa.exr")  # the handler keeps OSL on
-    scene.render.engine = eevee_engine
-    render_to(scene, f"{out}/eevee-ewa.exr")
-    scene.render.engine = "CYCLES"
-    scene.cycles.shading_system = False
-    bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
-    ewa_texture_filter.unregister()  # as a machine without the add-on: no handler
-    bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
-    render_to(bpy.context.scene, f"{out}/svm-ewa.exr")
-    ewa_texture_filter.register()
+    render_where_osl_does_not_run(scene, out)
     reference = pixels(f"{out}/svm-node.exr")
 
     def nmse(name, against):
@@ -472,15 +475,7 @@ def case_udim(args):
               "atlas_size": [values["atlas_width"], values["atlas_height"]]}
     render_to(scene, f"{out}/osl-ewa.exr")
     if args.get("fallback"):
-        scene.render.engine = eevee_name()
-        render_to(scene, f"{out}/eevee-ewa.exr")
-        scene.render.engine = "CYCLES"
-        scene.cycles.shading_system = False
-        bpy.ops.wm.save_as_mainfile(filepath=f"{out}/converted.blend")
-        ewa_texture_filter.unregister()  # as a machine without the add-on: no handler
-        bpy.ops.wm.open_mainfile(filepath=f"{out}/converted.blend")
-        render_to(bpy.context.scene, f"{out}/svm-ewa.exr")
-        ewa_texture_filter.register()
+        render_where_osl_does_not_run(scene, out)
         result.update(svm=nmse("svm-ewa", pixels("svm-node")),
                       eevee=nmse("eevee-ewa", pixels("eevee-node")),
                       osl=nmse("osl-ewa", pixels("svm-node")))
