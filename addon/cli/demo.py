@@ -7,9 +7,10 @@ camera 1.2 above it, pitched 84 degrees), built in code; texture: scikit-image's
 photograph (installed with scikit-image, no download), written as a linear float EXR
 so that every method reads the same values. Cycles renders it with the settings a user
 leaves alone: its default pixel filter (Blackman-Harris, 1.5 px), jittered samples,
-no denoising, no adaptive sampling. What a pixel should be is then the point-sampled
-texture integrated by that filter, so the reference is the Image Texture node (Closest,
-SVM) at ``REFERENCE_SPP`` samples, with another seed than the measured renders.
+no denoising, no adaptive sampling. What a pixel should be is then the scene's own
+texture — its Image Texture node reads it Linear — integrated by that filter, so the
+reference is that node (Linear, SVM) at ``REFERENCE_SPP`` samples, with another seed
+than the measured renders; the EWA node reconstructs as the node it converted did.
 
 The EWA node — after ``api.convert_scene`` and ``api.bake_scene``, exactly what an
 artist's scene goes through — renders at one sample, where its kernel (the scene's own
@@ -65,7 +66,7 @@ REACH_BAND = "near-horizon"
 METHODS = (("blender-svm", "Image Texture, Linear, SVM"),
            ("blender-osl", "Image Texture, Linear, OSL shading"),
            ("ewa", f"EWA Image Texture ({PRESET})"))
-REFERENCE = ("reference", "reference: Image Texture, Closest, SVM")
+REFERENCE = ("reference", "reference: Image Texture, Linear, SVM")
 
 
 class Render(NamedTuple):
@@ -172,13 +173,11 @@ def render_linear(scene, folder, name, verbose):
 
 
 def reference_render(scene, folder, verbose):
-    """The point-sampled texture integrated by the scene's pixel filter: the Image
-    Texture node, Closest, at REFERENCE_SPP samples with the reference's seed."""
-    node = image_node(scene)
-    node.interpolation, scene.cycles.samples, scene.cycles.seed = ("Closest", REFERENCE_SPP,
-                                                                   REFERENCE_SEED)
+    """The scene's texture integrated by its pixel filter: its own Image Texture node
+    (Linear) at REFERENCE_SPP samples with the reference's seed."""
+    scene.cycles.samples, scene.cycles.seed = REFERENCE_SPP, REFERENCE_SEED
     pixels, _ = render_linear(scene, folder, "reference", verbose)
-    node.interpolation, scene.cycles.samples, scene.cycles.seed = "Linear", 1, SEED
+    scene.cycles.samples, scene.cycles.seed = 1, SEED
     return pixels
 
 
@@ -272,7 +271,7 @@ def error_table(rows, bands, resolution):
     """The Markdown table the demo prints and writes; ``rows`` are (method, spp or a
     note, seconds, NMSE by band)."""
     lines = [f"Grazing plane, {resolution}^2, Cycles CPU with its default pixel filter "
-             "(Blackman-Harris 1.5 px); NMSE against the Image Texture node (Closest, SVM) at "
+             "(Blackman-Harris 1.5 px); NMSE against the Image Texture node (Linear, SVM) at "
              f"{REFERENCE_SPP} samples, another seed; Blender's filtering at equal render "
              "time: the most samples (1, 2, 4, ...) whose render is no slower than EWA's one; "
              "render s: the render call alone, after a warm-up render; brick 512^2 tiled 8x; "
