@@ -255,9 +255,9 @@ def test_table_is_accepted_with_its_own_cutoff():
 
 # -- malformed and hostile files ----------------------------------------------------------------
 
-GOOD = 'format = 1\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
+GOOD = f'format = {presets.FORMAT}\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
 MALFORMED = {
-    "bad toml": ('format = 1\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
+    "bad toml": (f'format = {presets.FORMAT}\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
     "python code": ('import os\nos.system("touch {marker}")\n', "never run"),
     "python def": ('def evil():\n    pass\nevil()\n', "not valid TOML"),
     "unknown key": (GOOD + "colour = 1\n", "unknown key 'colour' in [filter]"),
@@ -268,8 +268,12 @@ MALFORMED = {
     "out of range": (GOOD + "cutoff = 9.0\n", "cutoff = 9.0 is out of range 1.0 .. 8.0"),
     "not finite": (GOOD.replace("0.5", "nan"), "sigma must be finite"),
     "bad enum": (GOOD + 'weight_source = "exec"\n', "weight_source must be one of"),
-    "version": (GOOD.replace("format = 1", "format = 2"), "format 2 is not supported"),
-    "no version": (GOOD.replace("format = 1\n", ""), "missing 'format'"),
+    "newer version": (GOOD.replace(f"format = {presets.FORMAT}", f"format = {presets.FORMAT + 1}"),
+                      f"format {presets.FORMAT + 1} is newer than this version of EWA Texture "
+                      f"Filter reads (formats 1 to {presets.FORMAT}): update the add-on"),
+    "version zero": (GOOD.replace(f"format = {presets.FORMAT}", "format = 0"),
+                     "format 0 is not a preset format"),
+    "no version": (GOOD.replace(f"format = {presets.FORMAT}\n", ""), "missing 'format'"),
     "path in name": (GOOD.replace('"Bad"', '"../Bad"'), "path separator"),
     "odd name": (GOOD.replace('"Bad"', '"Bad;rm"'), "letters, digits"),
     "name not file": (GOOD.replace('"Bad"', '"Other"'), "whose file name is other.toml"),
@@ -318,7 +322,7 @@ def test_code_in_a_string_stays_text(tmp_path):
     marker = tmp_path / "ran"
     path = tmp_path / "inert.toml"
     code = f"__import__('os').system('touch {marker}')"
-    path.write_text(f'format = 1\nname = "Inert"\ndescription = "{code}"\n[filter]\n',
+    path.write_text(f'format = 2\nname = "Inert"\ndescription = "{code}"\n[filter]\n',
                     encoding="utf-8")
     preset = presets.load(path)
     assert preset.description == code and not marker.exists()

@@ -8,9 +8,9 @@ binary junk) is refused with a message naming the file and the fault. ``FIELDS``
 the single schema: validation here and the Blender properties (addon/properties.py)
 are both built from it.
 
-File format (``format = 1``)::
+File format (``format = 2``)::
 
-    format = 1
+    format = 2
     name = "Fast"
     description = "..."
 
@@ -34,6 +34,19 @@ filter and sample count by ``filter_spec.resolve``.
 
 A preset named ``name`` lives in the file ``file_name(name)`` (lower case, spaces as
 underscores), so a name finds its file without reading any other file.
+
+Format versions: 2 is written. 1 is read too: format-1 files were written before
+``kernel_source`` existed, when the kernel was always the Gaussian pixel model of their
+``sigma`` and ``cutoff``, so a format-1 file that does not name a kernel source reads as
+``"gaussian"`` (``FORMAT_1_DEFAULTS``); what else it leaves out takes today's default.
+A newer format is refused: its fields may mean what this version cannot know.
+
+Where presets are found (``sources``, ``scan``, ``find``): the shipped folder, the
+user's folder, then each library folder in its listed order. A name is the preset of
+the first folder holding its file; a later file of the same name is listed as
+shadowed, never hidden, and one with a shipped name is refused (shipped names cannot
+be shadowed). A folder that is missing, unreadable or does not answer in time (a share
+that is down) is skipped and named in the scan's faults.
 """
 
 import math
@@ -41,13 +54,17 @@ import os
 import re
 import stat
 import tempfile
+import threading
+import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from . import constants, kernels
 
-#: Version of the preset file format this module reads and writes.
-FORMAT = 1
+#: Version of the preset file format this module writes; it reads 1 to FORMAT.
+FORMAT = 2
+#: What a format-1 file meant by leaving a field out (it predates the field).
+FORMAT_1_DEFAULTS = {"kernel_source": "gaussian"}
 SUFFIX = ".toml"
 #: Larger files are refused unread: presets are a dozen lines.
 MAX_FILE_BYTES = 64 * 1024
@@ -175,13 +192,16 @@ DEFAULTS = {field.name: field.default for field in FIELDS}
 
 @dataclass(frozen=True)
 class Preset:
-    """A loaded preset: validated, complete ``settings`` and where they came from."""
+    """A loaded preset: validated, complete ``settings`` and where they came from
+    (``source``: the label of the folder a scan found it in, "" for a file read alone)."""
 
     name: str
     description: str
     settings: dict
     path: str
     shipped: bool
+    source: str = ""
+    format: int = FORMAT
 
 
 # -- settings -------------------------------------------------------------------------
@@ -345,7 +365,17 @@ def is_shipped(name):
 # -- files ------------------------------------------------------------------------------
 
 def load(path):
-    """Read and validate one preset file; PresetError("<path>: <fault>") if unusable."""
+    """Read and validate one preset file of a folder; PresetError("<path>: <fault>") if
+    unusable, also when the file's name is not its preset's ``file_name``."""
+    return _load(path, check_file_name=True)
+
+
+def read(path):
+    """``load`` for a file outside the preset folders (one to import): any file name."""
+    return _load(path, check_file_name=False)
+
+
+def _load(path, check_file_name):
     path = os.fspath(path)
     try:
         text = _read_text(path)
@@ -353,7 +383,7 @@ def load(path):
             document = tomllib.loads(text)
         except tomllib.TOMLDecodeError as error:
             raise PresetError(f"not valid TOML ({error}); a preset is data and is never run")
-        preset = _from_document(document, path)
+        preset = _from_document(document, path, check_file_name)
     except PresetError as error:
         raise PresetError(f"{path}: {error}") from None
     return preset
@@ -379,7 +409,7 @@ def _read_text(path):
                           f"{error.start})") from None
 
 
-def _from_document(document, path):
+def _from_document(document, path, check_file_name=True):
     unknown = [key for key in document if key not in _TOP_KEYS]
     if unknown:
         raise PresetError(f"unknown key {unknown[0]!r} (a preset holds format, name, "
@@ -390,14 +420,17 @@ def _from_document(document, path):
     version = document["format"]
     if isinstance(version, bool) or not isinstance(version, int):
         raise PresetError(f"format must be an integer, got {version!r}")
-    if version != FORMAT:
-        raise PresetError(f"format {version} is not supported (this version reads format {FORMAT})")
+    if version > FORMAT:
+        raise PresetError(f"format {version} is newer than this version of EWA Texture Filter "
+                          f"reads (formats 1 to {FORMAT}): update the add-on to use it")
+    if version < 1:
+        raise PresetError(f"format {version} is not a preset format (1 to {FORMAT})")
     name = check_name(document["name"])
     description = _check_description(document.get("description", ""))
     expected = file_name(name)
-    if os.path.basename(path) != expected:
+    if check_file_name and os.path.basename(path) != expected:
         raise PresetError(f"holds the preset {name!r}, whose file name is {expected}")
-    settings = {}
+    settings = dict(FORMAT_1_DEFAULTS) if version == 1 else {}
     for section in ("filter", "weight_map"):
         table = document.get(section)
         if table is None:
@@ -421,7 +454,7 @@ def _from_document(document, path):
         raise PresetError("weight_map.kernel and .params apply to kernel_source 'gaussian'; with "
                           "'pixel_filter' the map holds the scene's pixel filter")
     settings = validate(settings)
-    return Preset(name, description, settings, path, _in_shipped_folder(path))
+    return Preset(name, description, settings, path, _in_shipped_folder(path), format=version)
 
 
 def _in_shipped_folder(path):
@@ -431,63 +464,264 @@ def _in_shipped_folder(path):
         return False
 
 
-def load_all(user_dir=None, errors=None):
-    """Shipped presets, then the user's, by name.
+# -- folders: where a name is found ------------------------------------------------------
 
-    A file that cannot be used raises PresetError, unless ``errors`` is a list: then
-    its message is appended and the file skipped (a menu must still open).
+SHIPPED, USER = "Shipped", "User"
+#: How long a scan waits for a folder other than the shipped one (a network share).
+FOLDER_TIME_LIMIT_S = 2.0
+
+
+@dataclass(frozen=True)
+class Source:
+    """A folder presets are found in: ``label`` is "Shipped", "User" or the library's
+    name, ``kind`` "shipped", "user" or "library"."""
+
+    label: str
+    folder: str
+    kind: str
+    read_only: bool = False
+
+
+def check_library_name(name):
+    """A library's name, or PresetError: it labels the library's presets everywhere."""
+    if not isinstance(name, str) or not name.strip() or name != name.strip():
+        raise PresetError(f"a library name must be text without leading or trailing spaces, "
+                          f"got {name!r}")
+    if len(name) > MAX_NAME_LENGTH or not all(ch.isalnum() or ch in _NAME_PUNCTUATION
+                                              for ch in name):
+        raise PresetError(f"library name {name!r} may hold at most {MAX_NAME_LENGTH} letters, "
+                          f"digits, spaces and _-.()+")
+    if name.casefold() in (SHIPPED.casefold(), USER.casefold()):
+        raise PresetError(f"library name {name!r} is taken by the {name.title()} presets")
+    return name
+
+
+def sources(user_dir=None, libraries=()):
+    """The folders a name is looked up in, in resolution order: shipped, the user's (if
+    given), then ``libraries`` (Sources of kind "library") in their order."""
+    result = [Source(SHIPPED, shipped_folder(), "shipped", read_only=True)]
+    if user_dir is not None:
+        result.append(Source(USER, os.fspath(user_dir), "user"))
+    labels = set()
+    for library in libraries:
+        check_library_name(library.label)
+        if library.label.casefold() in labels:
+            raise PresetError(f"two libraries are named {library.label!r}")
+        labels.add(library.label.casefold())
+        result.append(library)
+    return tuple(result)
+
+
+@dataclass(frozen=True)
+class Found:
+    """One preset file of a scan: its preset or its fault ("<path>: <fault>"), and the
+    earlier source whose file of the same name wins over it (None: this one wins)."""
+
+    source: Source
+    path: str
+    preset: Preset | None
+    fault: str | None
+    shadowed_by: Source | None = None
+
+
+@dataclass(frozen=True)
+class Catalogue:
+    """Every preset file of some sources, in resolution order, and the faults met:
+    refused files and skipped folders."""
+
+    sources: tuple
+    found: tuple
+    faults: tuple
+
+    def winners(self):
+        """name -> Preset for every usable preset a name resolves to."""
+        return {item.preset.name: item.preset for item in self.found
+                if item.preset is not None and item.shadowed_by is None}
+
+    def resolve(self, name):
+        """The Found that ``name`` resolves to: the first claim on its file name."""
+        entry = file_name(name)
+        for item in self.found:
+            if os.path.basename(item.path) == entry and item.shadowed_by is None:
+                return item
+        return None
+
+    def preset(self, name):
+        """The Preset ``name`` resolves to, or PresetError: its file's fault, or that no
+        source holds it (naming the folders looked in and those skipped)."""
+        found = self.resolve(name)
+        if found is None:
+            looked = [f"{source.label} ({source.folder})" for source in self.sources[1:]]
+            skipped = [fault for fault in self.faults if fault.endswith("; skipped")]
+            raise PresetError(f"no preset named {name!r} (file {file_name(name)})"
+                              + (f"; looked in {', '.join(looked)}" if looked else "")
+                              + (f"; {'; '.join(skipped)}" if skipped else ""))
+        if found.fault is not None:
+            raise PresetError(found.fault)
+        return found.preset
+
+
+def scan(folder_sources, time_limit=FOLDER_TIME_LIMIT_S):
+    """Load every preset file of ``folder_sources`` (see ``sources``) into a Catalogue.
+
+    Nothing raises: a refused file and a folder that is missing, unreadable or silent
+    for ``time_limit`` seconds become faults (a missing user folder is no fault: it
+    holds no presets yet). Folders other than the shipped one are read in threads.
     """
-    found = {}
-    shipped = shipped_folder()
-    for folder, is_user in ((shipped, False), (user_dir, True)):
-        if folder is None or (is_user and not os.path.isdir(folder)):
+    folder_sources = tuple(folder_sources)
+    listed = _read_folders([source.folder for source in folder_sources
+                            if source.kind != "shipped"], time_limit)
+    found, faults, claims, shipped = [], [], {}, set()
+    for source in folder_sources:
+        if source.kind == "shipped":
+            files = _read_folder(source.folder)
+        else:
+            files = listed[source.folder]
+        if isinstance(files, PresetError) or (files is None and source.kind == "library"):
+            where = "the user folder" if source.kind == "user" else f"library {source.label!r}"
+            fault = files or PresetError("no such folder")
+            faults.append(f"{source.folder}: {where}: {fault}; skipped")
             continue
-        try:
-            entries = sorted(os.listdir(folder))
-        except OSError as error:
-            raise PresetError(f"{folder}: cannot list ({error.strerror or error})") from None
-        for entry in entries:
-            if not entry.endswith(SUFFIX) or entry.startswith("."):
+        for entry, path, loaded in files or ():
+            if isinstance(loaded, PresetError):
+                item = Found(source, path, None, str(loaded), claims.get(entry))
+            elif source.kind != "shipped" and entry in shipped:
+                item = Found(source, path, None,
+                             f"{path}: the name {loaded.name!r} belongs to a shipped preset")
+                found.append(item)
+                faults.append(item.fault)
                 continue
+            else:
+                item = Found(source, path, replace(loaded, source=source.label), None,
+                             claims.get(entry))
+            if source.kind == "shipped":
+                shipped.add(entry)
+            claims.setdefault(entry, source)
+            found.append(item)
+            if item.fault is not None:
+                faults.append(item.fault)
+    return Catalogue(folder_sources, tuple(found), tuple(faults))
+
+
+def _read_folder(folder):
+    """[(file name, path, Preset or PresetError)] of the preset files in ``folder``, None
+    if there is no such folder, or PresetError if it cannot be listed."""
+    if not os.path.isdir(folder):
+        return PresetError("not a folder") if os.path.exists(folder) else None
+    try:
+        entries = sorted(os.listdir(folder))
+    except OSError as error:
+        return PresetError(f"cannot list ({error.strerror or error})")
+    files = []
+    for entry in entries:
+        if entry.endswith(SUFFIX) and not entry.startswith("."):
             path = os.path.join(folder, entry)
             try:
-                preset = load(path)
-                if is_user and os.path.isfile(os.path.join(shipped, entry)):
-                    raise PresetError(f"{path}: the name {preset.name!r} belongs to a "
-                                      f"shipped preset")
+                files.append((entry, path, load(path)))
             except PresetError as error:
-                if errors is None:
-                    raise
-                errors.append(str(error))
-                continue
-            found[preset.name] = preset
-    return found
+                files.append((entry, path, error))
+    return files
 
 
-def find(name, user_dir=None):
-    """The preset called ``name``: shipped first, then in ``user_dir``."""
-    entry = file_name(name)
-    for folder in (shipped_folder(), user_dir):
-        if folder is not None and os.path.isfile(os.path.join(folder, entry)):
-            return load(os.path.join(folder, entry))
-    raise PresetError(f"no preset named {name!r}"
-                      + (f" (user presets: {user_dir})" if user_dir else ""))
+#: folder -> (thread, start time) of a read that outlived its scan's time limit: later
+#: scans skip the folder at once until it returns, so a hung share costs one wait.
+_pending_reads = {}
+_pending_lock = threading.Lock()
 
+
+def _read_folders(folders, time_limit):
+    """folder -> ``_read_folder``'s answer, or PresetError for one that did not answer
+    within ``time_limit`` (all folders are read at once, so the wait is one limit)."""
+    answers, started = {}, []
+    for folder in dict.fromkeys(folders):
+        with _pending_lock:
+            pending = _pending_reads.get(folder)
+        if pending is not None:
+            answers[folder] = PresetError(f"not answering (a read started "
+                                          f"{time.monotonic() - pending[1]:.0f} s ago has "
+                                          f"not returned)")
+            continue
+        box = {}
+        thread = threading.Thread(target=_read_into, args=(folder, box), daemon=True,
+                                  name=f"EWA presets: {folder}")
+        thread.start()
+        started.append((folder, thread, box))
+    deadline = time.monotonic() + time_limit
+    for folder, thread, box in started:
+        thread.join(max(0.0, deadline - time.monotonic()))
+        with _pending_lock:
+            if "answer" in box:
+                answers[folder] = box["answer"]
+            else:
+                _pending_reads[folder] = (thread, deadline - time_limit)
+                answers[folder] = PresetError(f"not answering within {time_limit:g} s")
+    return answers
+
+
+def _read_into(folder, box):
+    try:
+        answer = _read_folder(folder)
+    except Exception as error:  # a thread must hand back every failure
+        answer = PresetError(f"cannot read ({error})")
+    with _pending_lock:
+        box["answer"] = answer
+        _pending_reads.pop(folder, None)
+
+
+def load_all(user_dir=None, errors=None, libraries=()):
+    """name -> Preset of every name the shipped, user and library folders resolve.
+
+    A file or folder that cannot be used raises PresetError, unless ``errors`` is a
+    list: then its message is appended and it is skipped (a menu must still open).
+    """
+    catalogue = scan(sources(user_dir, libraries))
+    if catalogue.faults and errors is None:
+        raise PresetError(catalogue.faults[0])
+    if errors is not None:
+        errors.extend(catalogue.faults)
+    return catalogue.winners()
+
+
+def find(name, user_dir=None, libraries=(), time_limit=FOLDER_TIME_LIMIT_S):
+    """The preset called ``name``: the first of the shipped, user and library folders
+    holding its file. A refused file raises its fault: it never falls through to a
+    later folder's preset of the same name."""
+    return find_in(sources(user_dir, libraries), name, time_limit)
+
+
+def find_in(folder_sources, name, time_limit=FOLDER_TIME_LIMIT_S):
+    """``find`` among ``folder_sources`` (``sources``' answer)."""
+    return scan(folder_sources, time_limit).preset(name)
+
+
+# -- writing ------------------------------------------------------------------------------
 
 def save(settings, name, folder, description=""):
-    """Write ``settings`` as the user preset ``name`` in ``folder``, atomically; returns the path.
+    """Write ``settings`` as the user preset ``name`` in ``folder``, atomically; returns the path."""
+    if is_shipped(name):
+        raise PresetError(f"{name!r} is a shipped preset; save under another name")
+    return write(settings, name, os.path.join(os.fspath(folder), file_name(name)), description)
+
+
+def write(settings, name, path, description=""):
+    """Write ``settings`` as preset ``name`` to the file ``path`` (through a temporary
+    file and a rename: never half-written); returns the path.
 
     The text is parsed back and compared before it replaces anything, so a file this
     writes always loads to the same settings.
     """
-    if is_shipped(name):
-        raise PresetError(f"{name!r} is a shipped preset; save under another name")
     _check_description(description)
     settings = validate(settings)
-    path = os.path.join(os.fspath(folder), file_name(name))
+    path = os.fspath(path)
     text = _to_toml(settings, name, description)
-    if _from_document(tomllib.loads(text), path).settings != settings:
+    if _from_document(tomllib.loads(text), path, check_file_name=False).settings != settings:
         raise PresetError(f"{path}: the settings do not read back as written")
+    return write_text(path, text)
+
+
+def write_text(path, text):
+    """Replace ``path`` by ``text`` through a temporary file in its folder and a rename."""
+    folder = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(folder, exist_ok=True)
         handle = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=folder, prefix=".",
@@ -522,13 +756,13 @@ def remove(name, folder):
 def _to_toml(settings, name, description):
     """The preset file's text: flat tables, written here (tomllib only reads)."""
     lines = ["# EWA Texture Filter preset: data only, read as TOML and never run.",
-             f"format = {FORMAT}", f"name = {_toml_value(check_name(name))}",
-             f"description = {_toml_value(description)}", "", "[filter]"]
-    lines += [f"{field.key} = {_toml_value(settings[field.name])}"
+             f"format = {FORMAT}", f"name = {toml_value(check_name(name))}",
+             f"description = {toml_value(description)}", "", "[filter]"]
+    lines += [f"{field.key} = {toml_value(settings[field.name])}"
               for field in FIELDS if field.section == "filter"]
     if settings["weight_source"] == "map":
         lines += ["", "[weight_map]"]
-        lines += [f"{field.key} = {_toml_value(settings[field.name])}" for field in FIELDS
+        lines += [f"{field.key} = {toml_value(settings[field.name])}" for field in FIELDS
                   if field.section == "weight_map"
                   and (field.name != "map_indexing" or settings["map_layout"] == "1d")
                   and (field.name not in ("map_kernel", "map_params")
@@ -536,7 +770,7 @@ def _to_toml(settings, name, description):
     return "\n".join(lines) + "\n"
 
 
-def _toml_value(value):
+def toml_value(value):
     if isinstance(value, str):
         escaped = []
         for ch in value:
@@ -548,7 +782,7 @@ def _toml_value(value):
                 escaped.append(ch)
         return '"' + "".join(escaped) + '"'
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{key} = {_toml_value(item)}" for key, item in value.items()) + "}"
+        return "{" + ", ".join(f"{key} = {toml_value(item)}" for key, item in value.items()) + "}"
     if isinstance(value, float):
         return repr(value)
     return str(value)
