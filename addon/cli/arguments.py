@@ -115,11 +115,37 @@ interrupted render leaves no half-written frame; folders are made when the first
 frame is written."""
 
 
+def _library(text):
+    """``--library NAME=FOLDER`` -> (name, folder); the name is checked as the list's are."""
+    from ..core import presets
+
+    name, sep, folder = text.partition("=")
+    if not sep or not folder.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=FOLDER, got {text!r}")
+    try:
+        presets.check_library_name(name)
+    except presets.PresetError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return name, folder
+
+
+LIBRARY_HELP = ("a preset library folder, searched after the shipped and user presets and "
+                "the libraries of the add-on's preferences (repeat for several, searched "
+                "in order)")
+
+
+def _add_library_argument(command):
+    command.add_argument("--library", type=_library, action="append", default=[],
+                         metavar="NAME=FOLDER", help=LIBRARY_HELP)
+
+
 def _add_scene_arguments(command, convert_help):
     command.add_argument("scene", metavar="SCENE.blend", help="the .blend file")
     command.add_argument("--convert", action="store_true", help=convert_help)
     command.add_argument("--preset", metavar="NAME",
-                         help="apply this EWA preset (shipped or the user's) first")
+                         help="apply this EWA preset first (shipped, the user's or a "
+                              "library's: `presets list` shows them)")
+    _add_library_argument(command)
     command.add_argument("-v", "--verbose", action="store_true",
                          help="show Blender's own messages")
 
@@ -184,12 +210,44 @@ def _add_blender_commands(subcommands):
         command.set_defaults(run=commands.in_blender)
 
 
+PRESETS_DESCRIPTION = """\
+The presets every EWA command sees, read as TOML data without Blender: the shipped
+ones, the user's (in Blender's user config folder) and each library folder (the
+add-on's preferences keep their list in ewa_texture_filter/libraries.toml there;
+--library adds more). A name is the preset of the first of these holding its file;
+later files of the same name are listed as shadowed."""
+
+
+def _add_presets_command(subcommands):
+    command = subcommands.add_parser("presets", help="list, show and check EWA presets "
+                                                     "and preset libraries (no Blender needed)",
+                                     description=PRESETS_DESCRIPTION)
+    actions = command.add_subparsers(dest="action", required=True)
+    listing = actions.add_parser("list", help="every preset with its source and path")
+    show = actions.add_parser("show", help="the preset a name resolves to, and its settings")
+    show.add_argument("name", metavar="NAME")
+    for action in (listing, show):
+        action.add_argument("--json", action="store_true", help="print JSON, for scripts")
+        action.add_argument("--config", metavar="DIR",
+                            help="Blender's user config folder (default: found as Blender "
+                                 "finds it, the newest version's)")
+        _add_library_argument(action)
+    check = actions.add_parser("check", help="validate every preset file of a library "
+                                             "folder (for a studio's CI): exits 1 naming "
+                                             "each bad file")
+    check.add_argument("folder", metavar="FOLDER")
+    listing.set_defaults(run=commands.presets_list)
+    show.set_defaults(run=commands.presets_show)
+    check.set_defaults(run=commands.presets_check)
+
+
 def parser():
     from ..core import weightmap
 
     top = Parser(prog="python -m ewa_texture_filter", description="EWA Texture Filter tools")
     subcommands = top.add_subparsers(dest="command", required=True)
     _add_blender_commands(subcommands)
+    _add_presets_command(subcommands)
 
     bake = subcommands.add_parser("bake-weights", help="bake a kernel into a weight-map EXR")
     bake.add_argument("--kernel", default="gaussian", choices=sorted(kernels.KERNELS))

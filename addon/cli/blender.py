@@ -73,15 +73,16 @@ def open_blend(path):
     return bpy.context.scene
 
 
-def prepare_scene(scene, convert, preset, report=say):
-    """Apply ``--preset`` and ``--convert`` (in memory); returns the converted nodes."""
+def prepare_scene(scene, convert, preset, libraries=(), report=say):
+    """Apply ``--preset`` (looked up in ``--library`` folders too) and ``--convert`` (in
+    memory); returns the converted nodes."""
     from .. import api
 
     try:
-        if convert:
-            return api.convert_scene(scene, preset=preset, report=report)
         if preset is not None:
-            api.use_preset(scene, preset)
+            api.use_preset(scene, preset, libraries)
+        if convert:
+            return api.convert_scene(scene, report=report)
     except api.EWAError as error:
         raise CliError(str(error)) from None
     return []

@@ -99,7 +99,7 @@ def run_render(args):
         if not frames:
             raise CliError(f"{args.scene}: the scene's frame range is empty")
         plan, file_format = output_plan(args.output, args.scene, scene, frames)
-        converted = prepare_scene(scene, args.convert, args.preset)
+        converted = prepare_scene(scene, args.convert, args.preset, args.library)
         if args.convert:
             say(f"converted {len(converted)} Image Texture node(s) to EWA nodes")
         report = bake(scene, args.verbose)
@@ -189,7 +189,7 @@ def run_bake(args):
         with blender_output_hidden(args.verbose):
             scene = open_blend(args.scene)
         before = node_state(scene)
-        converted = prepare_scene(scene, args.convert, args.preset)
+        converted = prepare_scene(scene, args.convert, args.preset, args.library)
         if args.convert:
             say(f"converted {len(converted)} Image Texture node(s) to EWA nodes")
         report = bake(scene, args.verbose)
@@ -227,7 +227,7 @@ def scene_report(args):
     with blender_output_hidden(args.verbose):
         scene = open_blend(args.scene)
     image_nodes = convertible_nodes(scene)
-    prepare_scene(scene, args.convert, args.preset, report=None)  # info lists what it keeps
+    prepare_scene(scene, args.convert, args.preset, args.library, report=None)  # info lists what it keeps
     info = api.scene_info(scene)
     return dict(info, file=os.path.abspath(args.scene), scene=scene.name,
                 engine=scene.render.engine, converted_in_memory=bool(args.convert),

@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The commands that need no Blender (``bake-weights``, ``bake-mip``, ``gen-osl-header``,
-``bench``), and the door to those that do.
+``bench``, ``presets``), and the door to those that do.
 
 Each imports what it needs when it runs: ``main`` imports this module before Blender
 starts, and most core modules load OpenEXR or OpenImageIO.
 """
 
+import json
 import os
 import sys
 
@@ -79,3 +80,81 @@ def bench(args):
 
     run(args.mode, args.output, work=args.work, report_only=args.report_only,
         log=lambda line: print(line, file=sys.stderr, flush=True))
+
+
+# -- presets ----------------------------------------------------------------------------
+
+def _preset_sources(args):
+    """The sources ``presets list`` and ``show`` search; the library list's fault, if
+    any, is printed once as a warning."""
+    from ..core import preset_library, presets
+
+    config = args.config or preset_library.blender_config_folder()
+    extra = tuple(presets.Source(name, os.path.abspath(folder), "library")
+                  for name, folder in args.library)
+    try:
+        sources, faults = preset_library.configured_sources(config, extra)
+    except presets.PresetError as error:
+        raise CliError(str(error)) from None
+    if config is None:
+        faults.insert(0, "no Blender user config folder found (set BLENDER_USER_CONFIG or "
+                         "pass --config): the user presets and the library list are skipped")
+    return sources, faults
+
+
+def _warn(faults):
+    for fault in dict.fromkeys(faults):
+        print(f"warning: {fault}", file=sys.stderr)
+
+
+def presets_list(args):
+    from ..core import preset_library
+
+    sources, faults = _preset_sources(args)
+    listing = preset_library.listing(sources, faults)
+    _warn(listing["faults"])
+    if args.json:
+        print(json.dumps(listing, indent=2))
+        return
+    for source in listing["sources"]:
+        items = [record for record in listing["presets"] if record["source"] == source["label"]
+                 and record["state"] != "refused"]
+        print(f"{source['label']}: {source['folder']}"
+              + (" (read-only)" if source["read_only"] and source["kind"] != "shipped" else ""))
+        for record in items:
+            state = (f"  [shadowed by {record['shadowed_by']}]" if record["shadowed_by"]
+                     else "")
+            print(f"  {record['name']:<24} {record['path']}{state}")
+
+
+def presets_show(args):
+    from ..core import presets, preset_library
+
+    sources, faults = _preset_sources(args)
+    try:
+        shown = preset_library.show(sources, args.name)
+    except presets.PresetError as error:
+        _warn(faults)
+        raise CliError(str(error)) from None
+    if args.json:
+        print(json.dumps(shown, indent=2))
+        return
+    print(f"{shown['name']} ({shown['source']}, format {shown['format']}): {shown['path']}")
+    if shown["description"]:
+        print(f"  {shown['description']}")
+    for name, value in shown["settings"].items():
+        print(f"  {name} = {value!r}")
+    for other in shown["others"]:
+        print(f"shadows {other['source']}: {other['path']}"
+              + (f" ({other['fault']})" if other["fault"] else ""))
+
+
+def presets_check(args):
+    from ..core import preset_library
+
+    found, faults = preset_library.check_folder(args.folder)
+    for fault in faults:
+        print(fault, file=sys.stderr)
+    if faults:
+        raise CliError(f"{args.folder}: {len(faults)} fault(s); {len(found)} preset(s) load")
+    print(f"{args.folder}: {len(found)} preset(s), all load")
