@@ -6,17 +6,19 @@
     api.bake_scene(bpy.context.scene)
     bpy.ops.render.render(write_still=True)
     api.revert_scene(bpy.context.scene)
+    api.list_presets()                          # every preset, its source and path
 
-Every function takes a scene and works headless; failures raise EWAError with a
-one-line message.
+Every function works headless; failures raise EWAError with a one-line message. The
+preset functions look names up as the menu and ``presets list`` do (shipped, the user's,
+the preferences' libraries, then any ``libraries`` given as (name, folder) pairs).
 """
 
 import os
 
 import bpy
 
-from . import bake, convert, nodes, preferences, properties, scan
-from .core import cache, presets
+from . import bake, convert, nodes, preferences, preset_ui, properties, scan
+from .core import cache, preset_library, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -63,13 +65,58 @@ def prepare_scene(scene, report=None):
             _say(report, f"warning: default preset {name!r} not applied: {error}")
 
 
-def use_preset(scene, name):
-    """Make the named preset (shipped or the user's) the scene's settings."""
+def _libraries(pairs):
+    """(name, folder) pairs as library sources, searched after the configured ones."""
+    return tuple(presets.Source(name, os.path.abspath(folder), "library")
+                 for name, folder in pairs)
+
+
+def _presets_call(action, *args, **kwargs):
     try:
-        preset = presets.find(name, properties.user_presets_folder())
+        return action(*args, **kwargs)
     except presets.PresetError as error:
         raise EWAError(str(error)) from None
+
+
+def use_preset(scene, name, libraries=()):
+    """Make the preset ``name`` resolves to the scene's settings."""
+    preset = _presets_call(properties.find_preset, name, _libraries(libraries))
     properties.apply_preset(scene, preset)
+
+
+def list_presets(libraries=()):
+    """Every preset file of every source, as ``presets list --json`` prints it:
+    ``{"sources": [...], "presets": [{"name", "source", "path", "state", ...}],
+    "faults": [...]}`` (state "active", "shadowed" or "refused")."""
+    def listing():
+        sources, faults = properties.preset_sources(_libraries(libraries))
+        return preset_library.listing(sources, faults)
+    return _presets_call(listing)
+
+
+def show_preset(name, libraries=()):
+    """The preset ``name`` resolves to: its record (as ``list_presets``) and settings."""
+    def show():
+        sources, _faults = properties.preset_sources(_libraries(libraries))
+        return preset_library.show(sources, name)
+    return _presets_call(show)
+
+
+def import_preset(path, into=presets.USER, replace=False):
+    """Copy a preset file into the user folder or the writable library named ``into``
+    (checked as data, never run); returns the written path."""
+    return _presets_call(preset_ui.import_preset_file, path, into, replace)
+
+
+def export_preset(scene, path, name, description=""):
+    """Write the scene's settings to the preset file ``path`` as ``name``; returns it."""
+    return _presets_call(preset_ui.export_scene_settings, scene, path, name, description)
+
+
+def check_preset_folder(folder):
+    """The faults of every preset file in ``folder`` ([] when all load), as ``presets
+    check`` finds them."""
+    return _presets_call(preset_library.check_folder, folder)[1]
 
 
 def convert_scene(scene, preset=None, report=print):

@@ -1,8 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Add-on preferences: where baked files go, the preset new scenes start from, and
-whether a render bakes what is missing by itself."""
+"""Add-on preferences: where baked files go, the preset new scenes start from, whether
+a render bakes what is missing by itself, and the preset libraries.
+
+The library list is not kept here but in ``libraries.toml`` in Blender's user config
+folder (``core.preset_library``), which the command line reads without Blender: the
+preferences show and edit that file, so the menu and ``presets list`` see one list.
+"""
 
 import bpy
+
+from . import preset_ui
 
 #: The add-on's package: "ewa_texture_filter" from the command line,
 #: "bl_ext.<repository>.ewa_texture_filter" when installed as an extension.
@@ -31,6 +38,7 @@ class EWA_AP_preferences(bpy.types.AddonPreferences):
         layout.prop(self, "cache_folder")
         layout.prop(self, "default_preset")
         layout.prop(self, "auto_bake")
+        preset_ui.draw_libraries(layout)
 
 
 class _Defaults:

@@ -6,15 +6,15 @@ exist in one place and be missing or differently bounded in another. Register
 ``CLASSES`` first, then call ``register()`` (it adds ``Scene.ewa_texture_filter``).
 """
 
-import os
 import struct
 
 import bpy
 
-from .core import presets
+from .core import preset_library, presets
 
-#: Folder name of the user presets inside Blender's user config folder.
-USER_FOLDER = os.path.join("ewa_texture_filter", "presets")
+#: ID property of the settings group: the source ("Shipped", "User" or a library's
+#: name) of the preset last applied, so the menu can say which one the scene uses.
+PRESET_SOURCE = "preset_source"
 
 
 def _property(field):
@@ -50,9 +50,31 @@ def unregister():
     del bpy.types.Scene.ewa_texture_filter
 
 
-def user_presets_folder(create=False):
-    """Where user presets live: Blender's user config folder (BLENDER_USER_RESOURCES)."""
-    return bpy.utils.user_resource("CONFIG", path=USER_FOLDER, create=create)
+def config_folder():
+    """Blender's user config folder (BLENDER_USER_CONFIG / BLENDER_USER_RESOURCES honoured)."""
+    return bpy.utils.user_resource("CONFIG")
+
+
+def user_presets_folder():
+    """Where user presets live: ``ewa_texture_filter/presets`` in the user config folder."""
+    return preset_library.user_folder(config_folder())
+
+
+def preset_sources(extra_libraries=()):
+    """(sources, faults): where this Blender looks a preset name up, in order (shipped,
+    the user's, the library list's, then ``extra_libraries``), and why a list was skipped."""
+    return preset_library.configured_sources(config_folder(), extra_libraries)
+
+
+def find_preset(name, extra_libraries=()):
+    """The preset ``name`` resolves to among ``preset_sources``; PresetError if none."""
+    return presets.find_in(preset_sources(extra_libraries)[0], name)
+
+
+def applied_source(scene):
+    """The source of the preset last applied to ``scene``; None for a scene from before
+    sources were recorded."""
+    return scene.ewa_texture_filter.get(PRESET_SOURCE)
 
 
 def _shortest_float32(value):
@@ -82,9 +104,9 @@ def settings_dict(scene):
 
 def apply_preset(scene, preset):
     """Set every setting of the scene from ``preset`` (a ``presets.Preset`` or a name,
-    looked up among the shipped and user presets); all or nothing."""
+    looked up as ``find_preset`` does); all or nothing."""
     if isinstance(preset, str):
-        preset = presets.find(preset, user_presets_folder())
+        preset = find_preset(preset)
     settings = presets.validate(preset.settings)
     group = scene.ewa_texture_filter
     for field in presets.FIELDS:
@@ -93,4 +115,5 @@ def apply_preset(scene, preset):
             value = presets.format_params(value)
         setattr(group, field.name, value)
     group.preset = preset.name
+    group[PRESET_SOURCE] = preset.source
     return preset

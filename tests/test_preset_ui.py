@@ -1,6 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The preset menu's operators in a real (headless) Blender: user presets round-trip,
-refused names and a hostile user file change nothing, unregistering leaves nothing.
+refused names and a hostile user file change nothing, unregistering leaves nothing;
+with two preset libraries (one read-only) and a missing one, the menu, ``api`` and
+``presets list`` agree on every preset and its source, the clash is shown, the missing
+folder is one warning; import refuses a bad file, export then import is exact.
 
 Each Blender runs ``tests/blender/preset_job.py`` in its own process with an empty
 ``BLENDER_USER_RESOURCES``; the assertions are here, on the job's record.
@@ -17,24 +20,24 @@ from ewa_texture_filter.core import presets
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 JOB = os.path.join(HERE, "blender", "preset_job.py")
-ADDON = os.path.join(os.path.dirname(HERE), "addon")
 EDITED = {"cutoff": 2.5, "min_minor_sigma": 0.7, "texel_budget": 2048, "fold": "pairs"}
 
 
-def run_job(tmp_path, python, package_path=None):
-    """Run the job; ``package_path`` puts ``ewa_texture_filter`` on the path of a Python
-    where it is not installed (bpy 4.2's venv has nothing but bpy and numpy)."""
+def run_job(tmp_path, python, extension_zip=None):
+    """Run the job; with ``extension_zip`` it installs the add-on from it (bpy 4.2's venv
+    has nothing but bpy and numpy: the zip's wheels bring the rest)."""
     user = tmp_path / "user"
     user.mkdir()
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
-    if package_path:
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_path, env.get("PYTHONPATH")]))
+    if extension_zip:
+        env["EWA_EXTENSION_ZIP"] = extension_zip
     out = tmp_path / "record.json"
     result = subprocess.run([python, JOB, str(out)], capture_output=True, text=True, env=env,
                             cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     record = json.loads(out.read_text(encoding="utf-8"))
     assert "crash" not in record, record["crash"]
+    record["stderr"] = result.stderr
     return record, user
 
 
@@ -84,7 +87,9 @@ def check_record(record, user):
     assert record["after_paper"]["settings"] == presets.find("Paper").settings
     assert record["paper_params_text"] == ""
 
-    assert len(record["registered"]) == 9 and "Scene.ewa_texture_filter" in record["registered"]
+    check_libraries(record, user)
+
+    assert len(record["registered"]) == 19 and "Scene.ewa_texture_filter" in record["registered"]
     assert record["after_unregister"] == []
     assert record["cycles"] == [{"registered": record["registered"], "left": []}] * 3
 
@@ -92,6 +97,12 @@ def check_record(record, user):
 def apply_entry(name, current):
     return ["operator", "ewa_texture_filter.preset_apply", name,
             "CHECKMARK" if name == current else "NONE", {"name": name}]
+
+
+MENU_TAIL = [["separator"],
+             ["operator", "ewa_texture_filter.preset_import", "Import Preset...", "IMPORT", {}],
+             ["operator", "ewa_texture_filter.preset_export", "Export Settings...", "EXPORT", {}],
+             ["operator", "ewa_texture_filter.preset_refresh", "Refresh", "FILE_REFRESH", {}]]
 
 
 def check_drawing(record, hostile):
@@ -106,10 +117,13 @@ def check_drawing(record, hostile):
         ["operator", add, "", "ADD", {"name": "My Grazing"}],
         ["set", "enabled", True], ["operator", remove, "", "REMOVE", {"name": "My Grazing"}]]
     shipped = sorted(presets.load_all())
+    user_heading = ["label", f"User ({record['folder']})", "NONE"]
     assert record["menu_drawn_user"] == (
-        [apply_entry(name, "My Grazing") for name in shipped] + [["separator"]]
-        + [apply_entry("My Grazing", "My Grazing")])
-    *entries, separator, fault = record["menu_drawn"]
+        [["label", "Shipped", "NONE"]] + [apply_entry(name, "My Grazing") for name in shipped]
+        + [["separator"], user_heading, apply_entry("My Grazing", "My Grazing")] + MENU_TAIL)
+    heading, *entries, separator, fault = record["menu_drawn"][:-len(MENU_TAIL)]
+    assert record["menu_drawn"][-len(MENU_TAIL):] == MENU_TAIL
+    assert heading == ["label", "Shipped", "NONE"]
     assert entries == [apply_entry(name, "Fast") for name in shipped]
     assert separator == ["separator"]
     assert fault[0] == "label" and fault[2] == "ERROR"
@@ -117,17 +131,99 @@ def check_drawing(record, hostile):
     assert record["unknown_icons"] == []
 
 
+def menu_rows(drawing):
+    """(source, name, state) of every preset a drawn menu lists, and its fault lines."""
+    rows, faults, source = [], [], None
+    for call in drawing[:-len(MENU_TAIL)]:
+        if call[0] == "label" and call[2] == "NONE":
+            source = call[1].split(" (")[0]
+        elif call[0] == "label" and call[2] == "INFO":
+            rows.append((source, call[1].rsplit(" (shadowed by ", 1)[0], "shadowed"))
+        elif call[0] == "label" and call[2] == "ERROR":
+            faults.append(call[1])
+        elif call[0] == "operator":
+            rows.append((source, call[2], "active"))
+    return rows, faults
+
+
+def listed_rows(listing):
+    return [(r["source"], r["name"], r["state"]) for r in listing["presets"]
+            if r["state"] != "refused"]
+
+
+def check_libraries(record, user):
+    done = record["libraries"]
+    config = done["config_folder"]
+    assert config == str(user / "config") == done["config_found_without_blender"]
+    assert [done[key] for key in ("add_studio", "add_show", "add_gone")] == [
+        {"result": ["FINISHED"]}] * 3
+    assert "two libraries are named 'show'" in done["add_twice"]["error"]
+    base = os.path.join(config, "")
+    gone = f"{base}gone: library 'Gone': no such folder; skipped"
+
+    # the menu, api and the command line agree on every preset and its source
+    rows, faults = menu_rows(done["menu_drawn"])
+    assert rows == listed_rows(done["api_list"])
+    assert [row for row in rows if row[0] != "Shipped"] == [
+        ("User", "Hero Closeup", "active"), ("Studio", "Ground at 4K", "active"),
+        ("Studio", "Hero Closeup", "shadowed"), ("Show", "Ground at 4K", "shadowed")]
+    assert faults == done["api_list"]["faults"] == [gone]
+    assert done["menu_drawn_again"] == done["menu_drawn"]
+    assert ["label", "Hero Closeup (shadowed by User)", "INFO"] in done["menu_drawn"]
+    assert ["label", f"Studio ({base}studio) read-only", "NONE"] in done["menu_drawn"]
+    cli = subprocess.run([sys.executable, "-m", "ewa_texture_filter", "presets", "list",
+                          "--json", "--config", config], capture_output=True, text=True)
+    listed, in_blender = json.loads(cli.stdout), done["api_list_after_remove"]
+    # the same but for the shipped folder, which is the installed extension's in 4.2
+    assert [item for item in listed["presets"] if item["source"] != "Shipped"] == [
+        item for item in in_blender["presets"] if item["source"] != "Shipped"]
+    assert (listed["sources"][1:], listed["faults"]) == (in_blender["sources"][1:],
+                                                         in_blender["faults"])
+    assert listed_rows(listed) == listed_rows(in_blender)
+    assert cli.stderr == ""  # Gone was taken off the list
+    # the missing library: reported once, though drawn, listed and scanned several times
+    assert record["stderr"].count("no such folder") == 1
+    assert f"EWA Texture Filter: warning: {gone}\n" in record["stderr"]
+    prefs = done["preferences_drawn"]
+    assert ["label", f"Gone: {base}gone", "ERROR"] in prefs and ["label", "skipped", "NONE"] in prefs
+    assert ["label", "2 presets, read-only", "NONE"] in prefs
+
+    # which preset the scene uses, and where from
+    assert done["api_show"]["source"] == "Studio" and done["api_show"]["settings"][
+        "texel_budget"] == 4096
+    assert done["apply_studio"] == {"result": ["FINISHED"]}
+    assert (done["after_apply"]["preset"], done["after_apply"]["source"]) == ("Ground at 4K",
+                                                                              "Studio")
+    marked = [call for call in done["menu_after_apply"] if call[:1] == ["operator"]
+              and call[3] == "CHECKMARK"]
+    assert marked == [apply_entry("Ground at 4K", "Ground at 4K")]
+    assert menu_rows(done["menu_after_apply"])[0] == rows
+
+    # import and export
+    assert done["destinations"] == ["User", "Show"]  # Studio is read-only, Gone missing
+    assert done["export"] == done["import"] == done["apply_imported"] == {"result": ["FINISHED"]}
+    assert done["imported_settings"] == done["exported_settings"]
+    assert done["exported_settings"]["sample_scale"] == 0.1 and done["imported_source"] == "Show"
+    assert "already there; import with replace" in done["import_again"]["error"]
+    assert done["import_read_only"] == ("cannot import into Studio: library 'Studio' is "
+                                        "listed as read-only")
+    bad = f"{base}mail{os.sep}bad.toml: cutoff = 99.0 is out of range 1.0 .. 8.0"
+    assert done["import_bad"]["error"] == f"Error: {bad}\n"
+    assert done["import_bad_wrote_nothing"] and done["api_import_bad"] == bad
+    assert done["api_import"] == os.path.join(record["folder"], "api_look.toml")
+    assert done["api_check"] == [
+        f"{base}mail{os.sep}api.toml: holds the preset 'Api Look', whose file name is "
+        f"api_look.toml", bad]
+
+
 def test_preset_operators_in_blender_5_0(tmp_path):
     check_record(*run_job(tmp_path, sys.executable))
 
 
-def test_preset_operators_in_blender_4_2(tmp_path):
+def test_preset_operators_in_blender_4_2(tmp_path, package):
     python42 = os.environ.get("EWA_BPY42_PYTHON")
     if not python42:
         pytest.skip("EWA_BPY42_PYTHON is not set (`make test` sets it)")
-    package_path = tmp_path / "package"
-    package_path.mkdir()
-    os.symlink(ADDON, package_path / "ewa_texture_filter")
-    record, user = run_job(tmp_path, python42, str(package_path))
+    record, user = run_job(tmp_path, python42, package)
     assert record["version"][:2] == [4, 2]
     check_record(record, user)

@@ -6,19 +6,35 @@ empty folder (one Blender per process). Registers only ``properties`` and
 ``preset_ui``, as the add-on's register() does (classes, then the module's extras),
 goes through apply / save / apply / remove with ``bpy.ops``, tries refused names and
 a hostile user file, records what the menu and the panel header draw (on a recording
-stand-in: background mode has no UI), then unregisters and re-registers three times.
-The test (tests/test_preset_ui.py) asserts on the record.
+stand-in: background mode has no UI), then adds preset libraries (two, one read-only,
+and a missing one), imports, exports and lists presets through the operators and
+``api``, then unregisters and re-registers three times. The test
+(tests/test_preset_ui.py) asserts on the record.
 """
 
 import json
 import os
 import sys
+import time
 import traceback
 import types
 
+import importlib
+
 import bpy
 
-from ewa_texture_filter import preset_ui, properties
+if os.environ.get("EWA_EXTENSION_ZIP"):
+    # Blender 4.2 has none of the core's packages but through the zip's wheels: install
+    # the extension as users do, then unregister it and register the two modules below
+    bpy.ops.extensions.package_install_files(filepath=os.environ["EWA_EXTENSION_ZIP"],
+                                             repo="user_default", enable_on_install=True)
+    PACKAGE = importlib.import_module("bl_ext.user_default.ewa_texture_filter")
+    PACKAGE.unregister()
+else:
+    PACKAGE = importlib.import_module("ewa_texture_filter")
+api, preset_ui, properties, preset_library, presets = (
+    importlib.import_module(f"{PACKAGE.__name__}.{name}")
+    for name in ("api", "preset_ui", "properties", "core.preset_library", "core.presets"))
 
 MODULES = (properties, preset_ui)
 HOSTILE = 'import os\nos.system("touch {marker}")\n'
@@ -62,6 +78,9 @@ class FakeLayout:
             self.calls.append(["set", name, value])
 
     def row(self, align=False):
+        return FakeLayout(self.calls)
+
+    def box(self):
         return FakeLayout(self.calls)
 
     def menu(self, menu, text=""):
@@ -151,9 +170,10 @@ def run(record):
     record["after_production"] = state()
     record["apply_user"] = call(ops.preset_apply, name="My Grazing")
     record["after_user"] = state()
-    entries, faults = preset_ui.menu_entries(folder)
-    record["menu"] = {"shipped": [p.name for p in entries if p.shipped],
-                      "user": [p.name for p in entries if not p.shipped], "faults": faults}
+    entries = preset_ui.catalogue().found
+    record["menu"] = {"shipped": [item.preset.name for item in entries if item.preset.shipped],
+                      "user": [item.preset.name for item in entries if not item.preset.shipped],
+                      "faults": list(preset_ui.catalogue().faults)}
 
     before = state()
     record["refused"] = {
@@ -176,15 +196,19 @@ def run(record):
     record["after_hostile"] = state()
     record["unchanged_after_hostile"] = record["after_hostile"] == before
     record["hostile_ran"] = os.path.exists(marker)
-    record["menu_with_hostile"] = preset_ui.menu_entries(folder)[1]
+    record["menu_with_hostile"] = list(preset_ui.catalogue().faults)
     group.preset = "Fast"
     record["menu_drawn"] = drawn(menu)
-    record["unknown_icons"] = unknown_icons(record["header_shipped"], record["header_user"],
-                                            record["menu_drawn_user"], record["menu_drawn"])
 
     record["apply_paper"] = call(ops.preset_apply, name="Paper")
     record["after_paper"] = state()
     record["paper_params_text"] = group.map_params
+    os.remove(os.path.join(folder, "evil.toml"))
+    libraries(record, scene, folder)
+    record["unknown_icons"] = unknown_icons(
+        record["header_shipped"], record["header_user"], record["menu_drawn_user"],
+        record["menu_drawn"], record["libraries"]["menu_drawn"],
+        record["libraries"]["menu_after_apply"], record["libraries"]["preferences_drawn"])
 
     unregister()
     record["after_unregister"] = leftovers()
@@ -195,6 +219,73 @@ def run(record):
         unregister()
         cycles.append({"registered": registered, "left": leftovers()})
     record["cycles"] = cycles
+
+
+def libraries(record, scene, folder):
+    """Two libraries (Studio read-only) and a missing one beside the user folder: what the
+    menu, the preferences and ``api`` show, apply, import, export, a dead folder."""
+    ops = bpy.ops.ewa_texture_filter
+    base = os.path.dirname(os.path.dirname(folder))
+    studio, show = os.path.join(base, "studio"), os.path.join(base, "show")
+    presets.save({"cutoff": 3.5}, "Hero Closeup", folder)
+    presets.save({"cutoff": 2.0, "kernel_source": "gaussian"}, "Hero Closeup", studio)
+    presets.save({"texel_budget": 4096}, "Ground at 4K", studio)
+    presets.save({"fold": "pairs"}, "Ground at 4K", show)
+    done = {"add_studio": call(ops.preset_library_add, name="Studio", directory=studio,
+                               read_only=True),
+            "add_show": call(ops.preset_library_add, name="Show", directory=show),
+            "add_gone": call(ops.preset_library_add, name="Gone",
+                             directory=os.path.join(base, "gone")),
+            "add_twice": call(ops.preset_library_add, name="show", directory=show)}
+    done["config_folder"] = properties.config_folder()
+    done["config_found_without_blender"] = preset_library.blender_config_folder()
+    started = time.perf_counter()
+    done["menu_drawn"] = drawn(menu)
+    done["menu_drawn_again"] = drawn(menu)  # from the cache: the dead folder costs nothing
+    done["menu_seconds"] = time.perf_counter() - started
+    done["preferences_drawn"] = drawn(preset_ui.draw_libraries)
+    done["api_list"] = api.list_presets()
+    done["api_show"] = api.show_preset("Ground at 4K")
+    done["apply_studio"] = call(ops.preset_apply, name="Ground at 4K")
+    done["after_apply"] = {"preset": scene.ewa_texture_filter.preset,
+                           "source": properties.applied_source(scene),
+                           "settings": properties.settings_dict(scene)}
+    done["menu_after_apply"] = drawn(menu)
+    done["destinations"] = preset_ui.import_destinations()
+
+    exported = os.path.join(base, "mail", "hero_shot.toml")
+    scene.ewa_texture_filter.cutoff = 2.25
+    scene.ewa_texture_filter.sample_scale = 0.1
+    done["export"] = call(ops.preset_export, filepath=exported, name="Hero Shot",
+                          preset_description="for the hero")
+    done["exported_settings"] = properties.settings_dict(scene)
+    done["import"] = call(ops.preset_import, filepath=exported, destination="Show")
+    done["import_again"] = call(ops.preset_import, filepath=exported, destination="Show")
+    try:
+        preset_ui.import_preset_file(exported, "Studio")
+    except presets.PresetError as error:
+        done["import_read_only"] = str(error)
+    bad = os.path.join(base, "mail", "bad.toml")
+    with open(bad, "w", encoding="utf-8") as handle:
+        handle.write('format = 2\nname = "Bad"\n[filter]\ncutoff = 99.0\n')
+    before = sorted(os.listdir(show)), sorted(os.listdir(folder))
+    done["import_bad"] = call(ops.preset_import, filepath=bad, destination="User")
+    done["import_bad_wrote_nothing"] = before == (sorted(os.listdir(show)),
+                                                  sorted(os.listdir(folder)))
+    done["apply_imported"] = call(ops.preset_apply, name="Hero Shot")
+    done["imported_settings"] = properties.settings_dict(scene)
+    done["imported_source"] = properties.applied_source(scene)
+    done["api_export"] = api.export_preset(scene, os.path.join(base, "mail", "api.toml"),
+                                           "Api Look")
+    done["api_import"] = api.import_preset(done["api_export"], into="User")
+    done["api_check"] = api.check_preset_folder(os.path.dirname(bad))
+    try:
+        api.import_preset(bad)
+    except api.EWAError as error:
+        done["api_import_bad"] = str(error)
+    done["remove_gone"] = call(ops.preset_library_remove, name="Gone")
+    done["api_list_after_remove"] = api.list_presets()
+    record["libraries"] = done
 
 
 if __name__ == "__main__":
