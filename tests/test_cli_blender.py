@@ -83,9 +83,9 @@ bpy.ops.render.render(write_still=True)
 """
 
 
-def cli(*args, cwd=None):
+def cli(*args, cwd=None, env=None):
     return subprocess.run([sys.executable, "-m", "ewa_texture_filter", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd)
+                          capture_output=True, text=True, cwd=cwd, env=env)
 
 
 def succeeded(result):
@@ -328,3 +328,43 @@ def test_demo_writes_its_pictures_and_the_error_table(tmp_path):
     assert float(ewa[2]) < float(osl[2]) / 10
     assert not close[0].isdigit() or int(close[0]) >= 128, table
     assert not [name for name in os.listdir(out) if ".tmp" in name]
+
+
+def test_library_presets_on_the_command_line_and_a_farm_node_without_them(project, tmp_path):
+    """``--preset`` finds a library's preset (from the config's library list, or
+    ``--library``); once baked into the .blend with it, a farm node that has no library
+    renders the file exactly as a render that applied the preset itself."""
+    from ewa_texture_filter.core import preset_library, presets
+
+    share = tmp_path / "share"
+    presets.save({"kernel_source": "gaussian", "sigma": 0.8, "min_minor_sigma": 0.5},
+                 "Ground at 4K", share)
+    config = tmp_path / "artist-config"
+    preset_library.add_library(preset_library.libraries_file(config), "Studio", str(share),
+                               read_only=True)
+    artist = dict(os.environ, BLENDER_USER_CONFIG=str(config))
+    farm = dict(os.environ, BLENDER_USER_CONFIG=str(tmp_path / "farm-config"))
+    blend = project / "scene.blend"
+    expected = presets.find("Ground at 4K", None, [presets.Source("Studio", str(share),
+                                                                  "library")]).settings
+    info = json.loads(succeeded(cli("info", blend, "--convert", "--preset", "Ground at 4K",
+                                    "--json", env=artist)).stdout)
+    assert info["settings"] == expected
+
+    missing = one_line_error(cli("render", blend, "--convert", "--preset", "Ground at 4K",
+                                 "-o", tmp_path / "never.png", env=farm))
+    assert "no preset named 'Ground at 4K'" in missing and not (tmp_path / "never.png").exists()
+    with_library, default = tmp_path / "with_library.exr", tmp_path / "default.exr"
+    succeeded(cli("render", blend, "--convert", "--preset", "Ground at 4K", "--library",
+                  f"Studio={share}", "--samples", 1, "-o", with_library, env=farm))
+    succeeded(cli("render", blend, "--convert", "--samples", 1, "-o", default, env=farm))
+    assert not np.allclose(pixels(with_library), pixels(default), atol=1e-3)  # the preset shows
+
+    saved = succeeded(cli("bake", blend, "--convert", "--preset", "Ground at 4K", "--save",
+                          env=artist))
+    assert "saved" in saved.stdout
+    on_farm = tmp_path / "on_farm.exr"
+    succeeded(cli("render", blend, "--samples", 1, "-o", on_farm, env=farm))
+    assert np.array_equal(pixels(on_farm), pixels(with_library))
+    farm_info = json.loads(succeeded(cli("info", blend, "--json", env=farm)).stdout)
+    assert farm_info["settings"] == expected
