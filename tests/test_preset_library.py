@@ -175,8 +175,7 @@ def test_a_library_that_does_not_answer_costs_one_wait(studio, tmp_path, monkeyp
     started = time.monotonic()
     second = presets.scan(studio, time_limit=0.2)
     assert time.monotonic() - started < 0.1
-    assert second.faults[0].startswith(f"{hung}: library 'Show': not answering (a read "
-                                       f"started 0 s ago has not returned)")
+    assert second.faults == first.faults  # the same words: a menu reports it once
     release.set()
     for _ in range(100):
         if hung not in presets._pending_reads:

@@ -623,8 +623,8 @@ def _read_folder(folder):
     return files
 
 
-#: folder -> (thread, start time) of a read that outlived its scan's time limit: later
-#: scans skip the folder at once until it returns, so a hung share costs one wait.
+#: folder -> thread of a read that outlived its scan's time limit: later scans skip the
+#: folder at once until it returns, so a hung share costs one wait.
 _pending_reads = {}
 _pending_lock = threading.Lock()
 
@@ -636,10 +636,8 @@ def _read_folders(folders, time_limit):
     for folder in dict.fromkeys(folders):
         with _pending_lock:
             pending = _pending_reads.get(folder)
-        if pending is not None:
-            answers[folder] = PresetError(f"not answering (a read started "
-                                          f"{time.monotonic() - pending[1]:.0f} s ago has "
-                                          f"not returned)")
+        if pending is not None:  # the same words as when it first timed out: reported once
+            answers[folder] = PresetError(f"not answering within {time_limit:g} s")
             continue
         box = {}
         thread = threading.Thread(target=_read_into, args=(folder, box), daemon=True,
@@ -653,7 +651,7 @@ def _read_folders(folders, time_limit):
             if "answer" in box:
                 answers[folder] = box["answer"]
             else:
-                _pending_reads[folder] = (thread, deadline - time_limit)
+                _pending_reads[folder] = thread
                 answers[folder] = PresetError(f"not answering within {time_limit:g} s")
     return answers
 
