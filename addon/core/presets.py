@@ -666,13 +666,13 @@ def _read_into(folder, box):
         _pending_reads.pop(folder, None)
 
 
-def load_all(user_dir=None, errors=None, libraries=()):
-    """name -> Preset of every name the shipped, user and library folders resolve.
+def load_all(user_dir=None, errors=None):
+    """name -> Preset of every name the shipped and user folders resolve.
 
     A file or folder that cannot be used raises PresetError, unless ``errors`` is a
     list: then its message is appended and it is skipped (a menu must still open).
     """
-    catalogue = scan(sources(user_dir, libraries))
+    catalogue = scan(sources(user_dir))
     if catalogue.faults and errors is None:
         raise PresetError(catalogue.faults[0])
     if errors is not None:
