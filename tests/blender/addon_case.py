@@ -680,6 +680,35 @@ def case_old_shader(args):
             "baked": report.baked}
 
 
+def case_fallback_cost(args):
+    """Render times of a converted scene with the groups as built and with their fallback
+    bypassed (the Script's outputs linked straight to the group's), in alternation."""
+    scene = gallery(args)
+    api.convert_scene(scene, report=None)
+    api.bake_scene(scene, report=None)
+    groups = [g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)]
+
+    def route(bypass):
+        for group in groups:
+            output = next(n for n in group.nodes if n.bl_idname == "NodeGroupOutput")
+            script = nodes.script_node(group)
+            for name in ("Color", "Alpha"):
+                mix = group.nodes[f"EWA or Fallback {name}"]
+                result = "Result_Color" if name == "Color" else "Result_Float"
+                source = script.outputs[name] if bypass else next(
+                    socket for socket in mix.outputs if socket.identifier == result)
+                group.links.new(source, output.inputs[name])
+
+    render_to(scene, f"{args['out']}/warm.exr")
+    seconds = {"with fallback": [], "bypassed": []}
+    for _ in range(args.get("rounds", 3)):
+        for label, bypass in (("with fallback", False), ("bypassed", True)):
+            route(bypass)
+            seconds[label].append(render_to(scene, f"{args['out']}/{label}.exr"))
+    route(False)
+    return seconds
+
+
 def case_missing(args):
     """A texture file that disappeared: bake must name it, the handler must refuse."""
     scene = gallery(args)
