@@ -97,7 +97,8 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
     weighted = totals != 0.0
     out[weighted] /= totals[weighted, None]
     if settings.srgb_encoded:
-        encoded = plan.splat & weighted
+        encoded = weighted & np.array([plan.splat[k] and encoded_splat(
+            *splat_cells(t0[k], plan.support[k]), settings) for k in range(n)], dtype=bool)
         out[encoded] = _decode_colour(out[encoded])
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
     # under the centre; so do the coarsest level's single texel for huge footprints.
@@ -148,6 +149,18 @@ def _decode_colour(values):
     return out
 
 
+def splat_cells(t0, support):
+    """First and last level-0 cell per axis of a splat: its support's bounding box."""
+    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
+    return np.floor(t0 - ext).astype(np.int64), np.floor(t0 + ext).astype(np.int64)
+
+
+def encoded_splat(lo, hi, settings):
+    """Whether a splat blends sRGB-encoded texels: an encoded image and a kernel within
+    2 x 2 cells, where the node's encoded blend is the look (docs/math.md)."""
+    return settings.srgb_encoded and bool(np.all(hi - lo <= 1))
+
+
 def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     """One magnified lookup of a smooth reconstruction (docs/math.md, "Magnification").
 
@@ -156,9 +169,7 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     sum, fetched in pairs (fold 1) or folded 2 x 2 blocks (fold 2), as the shader does.
     Returns (weighted sum, total weight, texels weighted).
     """
-    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
-    lo = np.floor(t0 - ext).astype(np.int64)
-    hi = np.floor(t0 + ext).astype(np.int64)
+    lo, hi = splat_cells(t0, support)
     offsets, _ = cell_rule(sub)
     px = (np.arange(lo[0], hi[0] + 1)[:, None] + offsets).ravel()
     py = (np.arange(lo[1], hi[1] + 1)[:, None] + offsets).ravel()
@@ -181,7 +192,7 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     if total == 0.0:
         return np.zeros(pyramid.channels), 0.0, 0
     level = np.zeros(col.size, dtype=np.int64)
-    if settings.srgb_encoded:  # each texel alone, encoded: the caller's mean is decoded
+    if encoded_splat(lo, hi, settings):  # each texel alone, encoded: the mean is decoded
         return weight @ _encode_colour(pyramid.gather(level, col, row, wrap)), total, col.size
     if settings.fold == 2:
         _, weight, values = _fold_blocks(np.zeros(col.size, dtype=np.int64), col, row, weight,
