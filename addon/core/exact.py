@@ -29,7 +29,6 @@ from numpy.polynomial.legendre import leggauss
 from scipy.special import ndtr, ndtri
 
 from . import reconstruction as reconstruction_module
-from .reconstruction import check as check_reconstruction
 from .wrap import check as check_wrap
 from .wrap import wrap_index
 
@@ -369,6 +368,14 @@ def _periodic_tile(texture, wrap):
     return np.concatenate([tile, tile[:, ::-1]], axis=1)
 
 
+def _covariance(J, sigma_px):
+    """Entries (xx, yy, xy) of each footprint's texel-space covariance sigma^2 J J^T."""
+    sigma2 = sigma_px**2
+    return (sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 0]),
+            sigma2 * np.einsum("nj,nj->n", J[:, 1], J[:, 1]),
+            sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 1]))
+
+
 def _check_inputs(texture, t0, J, sigma_px, wrap):
     texture = np.asarray(texture, dtype=np.float64)
     if texture.ndim == 2:
@@ -403,7 +410,7 @@ def exact_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", method="auto",
     texture, t0, J = _check_inputs(texture, t0, J, sigma_px, wrap)
     if method not in ("auto", "grid", "fourier"):
         raise ValueError(f"method must be 'auto', 'grid' or 'fourier', got {method!r}")
-    check_reconstruction(reconstruction)
+    reconstruction_module.check(reconstruction)
     if reconstruction != "closest":
         return _smooth_filter(texture, t0, J, sigma_px, wrap,
                               reconstruction_module.BOXES[reconstruction], method)
@@ -418,10 +425,7 @@ def exact_filter(texture, t0, J, sigma_px=0.5, wrap="repeat", method="auto",
     periodic = wrap in ("repeat", "mirror")
     scale = 2 if wrap == "mirror" else 1
     period = (scale * width, scale * height)
-    sigma2 = sigma_px**2
-    sxx = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 0])
-    syy = sigma2 * np.einsum("nj,nj->n", J[:, 1], J[:, 1])
-    sxy = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 1])
+    sxx, syy, sxy = _covariance(J, sigma_px)
     terms = _fourier_count(sxx, syy, sxy, period) if periodic else np.full(len(t0), np.inf)
     if method == "fourier":
         if not periodic:
@@ -476,10 +480,7 @@ def _smooth_filter(texture, t0, J, sigma_px, wrap, boxes, method="auto"):
       around lies beyond 8.5 standard deviations (below 1e-16 of the mass).
     """
     height, width, channels = texture.shape
-    sigma2 = sigma_px**2
-    sxx = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 0])
-    syy = sigma2 * np.einsum("nj,nj->n", J[:, 1], J[:, 1])
-    sxy = sigma2 * np.einsum("nj,nj->n", J[:, 0], J[:, 1])
+    sxx, syy, sxy = _covariance(J, sigma_px)
     half = RADIUS_SIGMAS * np.sqrt(np.stack([sxx, syy], axis=1))
     minor = np.sqrt(np.maximum(0.5 * (sxx + syy) - np.hypot(0.5 * (sxx - syy), sxy), 0.0))
     # nodes per panel and axis: the panel's width over the minor deviation, twice

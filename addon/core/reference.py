@@ -89,17 +89,16 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
         _accumulate(range(start, stop), spans, plan, t0, pyramid, wrap, weigh, out, totals,
                     counts, settings.fold)
         start = stop
+    encoded = np.zeros(n, dtype=bool)  # splats whose mean is of encoded colour
     for k in np.flatnonzero(plan.splat):
-        out[k], totals[k], counts[k] = _splat(t0[k], plan.support[k], plan.to_kernel[k],
-                                              int(plan.subsamples[k]), pyramid, wrap, weigh,
-                                              settings)
+        out[k], totals[k], counts[k], encoded[k] = _splat(
+            t0[k], plan.support[k], plan.to_kernel[k], int(plan.subsamples[k]), pyramid, wrap,
+            weigh, settings)
 
     weighted = totals != 0.0
     out[weighted] /= totals[weighted, None]
-    if settings.srgb_encoded:
-        encoded = weighted & np.array([plan.splat[k] and encoded_splat(
-            *splat_cells(t0[k], plan.support[k]), settings) for k in range(n)], dtype=bool)
-        out[encoded] = _decode_colour(out[encoded])
+    encoded &= weighted
+    out[encoded] = _decode_colour(out[encoded])
     # No weighted texel (none inside the ellipse, or all weights zero) reads the texel
     # under the centre; so do the coarsest level's single texel for huge footprints.
     # One of many samples (footprint.Plan.point) reads the reconstruction at its centre.
@@ -149,27 +148,18 @@ def _decode_colour(values):
     return out
 
 
-def splat_cells(t0, support):
-    """First and last level-0 cell per axis of a splat: its support's bounding box."""
-    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
-    return np.floor(t0 - ext).astype(np.int64), np.floor(t0 + ext).astype(np.int64)
-
-
-def encoded_splat(lo, hi, settings):
-    """Whether a splat blends sRGB-encoded texels: an encoded image and a kernel within
-    2 x 2 cells, where the node's encoded blend is the look (docs/math.md)."""
-    return settings.srgb_encoded and bool(np.all(hi - lo <= 1))
-
-
 def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     """One magnified lookup of a smooth reconstruction (docs/math.md, "Magnification").
 
     Kernel weights at sub x sub points per level-0 cell of the support's bounding box,
     each spread over the texels its reconstruction reads; then the texels' weighted
-    sum, fetched in pairs (fold 1) or folded 2 x 2 blocks (fold 2), as the shader does.
-    Returns (weighted sum, total weight, texels weighted).
+    sum, fetched in pairs (fold 1) or folded 2 x 2 blocks (fold 2), as the shader does;
+    for an sRGB-encoded image and a kernel within 2 x 2 cells, where the node's encoded
+    blend is the look, the sum of the encoded texels, each read alone.
+    Returns (weighted sum, total weight, texels weighted, whether the sum is encoded).
     """
-    lo, hi = splat_cells(t0, support)
+    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
+    lo, hi = np.floor(t0 - ext).astype(np.int64), np.floor(t0 + ext).astype(np.int64)
     offsets, _ = cell_rule(sub)
     px = (np.arange(lo[0], hi[0] + 1)[:, None] + offsets).ravel()
     py = (np.arange(lo[1], hi[1] + 1)[:, None] + offsets).ravel()
@@ -190,16 +180,17 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     col, row = cols + box0[0], rows + box0[1]
     total = weight.sum()
     if total == 0.0:
-        return np.zeros(pyramid.channels), 0.0, 0
+        return np.zeros(pyramid.channels), 0.0, 0, False
     level = np.zeros(col.size, dtype=np.int64)
-    if encoded_splat(lo, hi, settings):  # each texel alone, encoded: the mean is decoded
-        return weight @ _encode_colour(pyramid.gather(level, col, row, wrap)), total, col.size
+    if settings.srgb_encoded and np.all(hi - lo <= 1):
+        texels = _encode_colour(pyramid.gather(level, col, row, wrap))
+        return weight @ texels, total, col.size, True
     if settings.fold == 2:
         _, weight, values = _fold_blocks(np.zeros(col.size, dtype=np.int64), col, row, weight,
                                          level, pyramid, wrap)
     else:
         values = pyramid.gather(level, col, row, wrap)
-    return weight @ values, total, col.size
+    return weight @ values, total, col.size, False
 
 
 def cell_rule(sub):
