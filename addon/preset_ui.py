@@ -135,6 +135,13 @@ class _Reporting:
         return {"FINISHED"}
 
 
+class _PresetFile(_Reporting):
+    """A file browser that shows preset files."""
+
+    filename_ext = presets.SUFFIX
+    filter_glob: bpy.props.StringProperty(default="*" + presets.SUFFIX, options={"HIDDEN"})
+
+
 class _PresetOperator(_Reporting):
     name: bpy.props.StringProperty(name="Name", description="Preset name")
 
@@ -201,15 +208,13 @@ def _destinations(self, context):
     return _destination_items
 
 
-class EWA_OT_preset_import(_Reporting, ImportHelper, bpy.types.Operator):
+class EWA_OT_preset_import(_PresetFile, ImportHelper, bpy.types.Operator):
     """Copy a preset file into your presets or a writable library (checked, never run)"""
 
     bl_idname = "ewa_texture_filter.preset_import"
     bl_label = "Import EWA Preset"
     bl_options = {"REGISTER"}
 
-    filename_ext = presets.SUFFIX
-    filter_glob: bpy.props.StringProperty(default="*" + presets.SUFFIX, options={"HIDDEN"})
     destination: bpy.props.EnumProperty(name="Into", items=_destinations,
                                         description="Where the preset is written")
     replace_existing: bpy.props.BoolProperty(
@@ -222,15 +227,13 @@ class EWA_OT_preset_import(_Reporting, ImportHelper, bpy.types.Operator):
                         "Imported {result}")
 
 
-class EWA_OT_preset_export(_Reporting, ExportHelper, bpy.types.Operator):
+class EWA_OT_preset_export(_PresetFile, ExportHelper, bpy.types.Operator):
     """Write the scene's EWA filter settings to a preset file of your choosing"""
 
     bl_idname = "ewa_texture_filter.preset_export"
     bl_label = "Export EWA Settings"
     bl_options = {"REGISTER"}
 
-    filename_ext = presets.SUFFIX
-    filter_glob: bpy.props.StringProperty(default="*" + presets.SUFFIX, options={"HIDDEN"})
     name: bpy.props.StringProperty(name="Preset Name", default="My Look",
                                    description="The name the preset file gives the settings")
     preset_description: bpy.props.StringProperty(name="Description", default="")
