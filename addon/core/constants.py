@@ -82,6 +82,11 @@ RECON_CLOSEST, RECON_LINEAR, RECON_CUBIC = 0, 1, 2
 #: Texels a magnified lookup of a smooth reconstruction may weight: the size of the
 #: shader's local weight array; larger footprints take moment-matched weights.
 RECON_MAX_TEXELS = 256
+#: The node path (docs/math.md, "The node path"): its probes stand at most this many read
+#: deviations apart along the major axis, and cover +- this many deviations of the
+#: kernel's marginal there.
+NODE_PROBE_SPACING = 3.0
+NODE_PROBE_SPAN = 2.5
 LAYOUT_1D_R2, LAYOUT_1D_R, LAYOUT_2D, LAYOUT_QUARTER = 0, 1, 2, 3
 #: The same codes by the names the core and the presets use.
 WRAP_CODES = {"repeat": WRAP_REPEAT, "extend": WRAP_EXTEND, "clip": WRAP_CLIP,

@@ -1,0 +1,388 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The node path's filter: what the SVM node graph computes, in NumPy.
+
+The node path (``addon/node_path.py`` builds it from Cycles' own nodes, so it runs on
+every Cycles device) filters with a few *probes* rather than a texel walk
+(docs/math.md, "The node path"):
+
+- **Levels** hold the texture blurred by Gaussians of variance ``2^l`` level-0
+  texels^2 (``level_sizes``, ``bake_levels``), stored as cubic B-spline coefficients,
+  so that one Cubic read of the Image Texture node *is* that Gaussian-blurred texture
+  (the cardinal spline of its samples). Level ``l`` is sampled every ``2^(l // 2)``
+  texels: its deviation stays 1 to 1.4 samples.
+- **Footprint**: the pixel kernel's covariance in texture space is ``v_k J J^T``
+  (``v_k`` its per-axis variance in pixels^2, equal in every direction for the
+  square-symmetric filters Cycles has), plus the reconstruction's variance (the
+  converted node's Closest, Linear or Cubic look). Its eigenvalues are the major and
+  minor variances, its major eigenvector the probe line.
+- **Read blur** ``b``: the minor variance, raised where the probes would stand
+  further apart than ``PROBE_SPACING`` read deviations (no ripple, no aliasing:
+  the result blurs along the minor axis instead). It is met by blending the two
+  levels around it, weights matching the variance.
+- **Probes**: K points along the major axis, evenly spaced over +-``PROBE_SPAN``
+  deviations of the kernel's marginal along the pixel direction that maps to the
+  major axis, weighted by that marginal (the separable Blackman-Harris differs along
+  an axis and along a diagonal: the weights blend the two by sin^2(2 alpha)),
+  spread so that their variance plus ``b`` is the major variance.
+- **Magnified**: where ``b`` is below level 0's variance the source node's own read
+  at the centre (the look of the node it converted) is blended in.
+
+``filter_lookups`` mirrors the graph lookup by lookup; tests compare renders with it.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import constants, reconstruction
+from .wrap import check as check_wrap
+from .wrap import wrap_index
+
+#: Level 0's Gaussian variance, in level-0 texels^2; level l has 2^l times it.
+LEVEL0_VARIANCE = 1.0
+#: The probes stand at most this many read deviations apart along the major axis.
+PROBE_SPACING = constants.NODE_PROBE_SPACING
+#: The probes cover +- this many deviations of the kernel's marginal.
+PROBE_SPAN = constants.NODE_PROBE_SPAN
+#: Taps of the truncated inverse B-spline filter on each side (0.268^10 = 1.9e-6).
+_PREFILTER_REACH = 10
+
+
+def level_step(level):
+    """Level-0 texels per sample of ``level`` (before rounding sizes up)."""
+    return 2 ** (level // 2)
+
+
+def level_sizes(width, height):
+    """(W_l, H_l) of every level: ceil(size / step); the last is the first 1 x 1 pair."""
+    if width < 1 or height < 1:
+        raise ValueError(f"bad texture size {width} x {height}")
+    sizes, level = [], 0
+    while True:
+        step = level_step(level)
+        size = (-(-width // step), -(-height // step))
+        sizes.append(size)
+        if size == (1, 1) and level % 2 == 1:
+            return sizes
+        level += 1
+
+
+def level_variance(level):
+    """The Gaussian variance that a Cubic read of ``level`` carries, level-0 texels^2."""
+    return LEVEL0_VARIANCE * 2.0 ** level
+
+
+def _gaussian_taps(variance):
+    """A normalised sampled Gaussian of ``variance`` (samples^2): (offsets, weights)."""
+    if variance <= 0.0:
+        return np.zeros(1, dtype=np.int64), np.ones(1)
+    reach = max(1, int(math.ceil(4.0 * math.sqrt(variance))))
+    n = np.arange(-reach, reach + 1)
+    w = np.exp(-0.5 * n * n / variance)
+    return n, w / w.sum()
+
+
+def _prefilter_taps():
+    """The inverse of the sampled cubic B-spline (1, 4, 1) / 6, truncated: convolved with
+    it, samples become the coefficients whose B-spline passes through them."""
+    pole = math.sqrt(3.0) - 2.0
+    n = np.arange(-_PREFILTER_REACH, _PREFILTER_REACH + 1)
+    w = (6.0 * pole / (1.0 - pole * pole)) * pole ** np.abs(n) * -1.0
+    return n, w / w.sum()
+
+
+def _convolve(values, taps, axis, wrap):
+    """``values`` convolved along ``axis`` with (offsets, weights), extended per ``wrap``."""
+    offsets, weights = taps
+    size = values.shape[axis]
+    reach = int(np.abs(offsets).max())
+    index = wrap_index(np.arange(-reach, size + reach), size, wrap)
+    padded = np.take(values, np.maximum(index, 0), axis=axis)
+    if wrap == "clip":
+        shape = [1] * values.ndim
+        shape[axis] = index.size
+        padded = padded * (index >= 0).reshape(shape)
+    out = np.zeros_like(values)
+    for offset, weight in zip(offsets, weights):
+        out += weight * np.take(padded, np.arange(size) + reach + offset, axis=axis)
+    return out
+
+
+def _resample(values, new_size, axis, wrap):
+    """Sample ``values`` at the centres of ``new_size`` equal cells of the same extent
+    (linear interpolation; pairs are averaged when the size halves exactly)."""
+    size = values.shape[axis]
+    if new_size == size:
+        return values
+    centres = (np.arange(new_size) + 0.5) * (size / new_size) - 0.5
+    base = np.floor(centres).astype(np.int64)
+    frac = centres - base
+    shape = [1] * values.ndim
+    shape[axis] = new_size
+    frac = frac.reshape(shape)
+    lo, hi = (wrap_index(base + k, size, wrap) for k in (0, 1))
+    pick = lambda i: np.take(values, np.maximum(i, 0), axis=axis) * (i >= 0).reshape(shape)
+    return (1.0 - frac) * pick(lo) + frac * pick(hi)
+
+
+def _resample_variance(size, new_size):
+    """Variance (in old samples^2) that ``_resample`` adds: t (1 - t) averaged."""
+    if new_size == size:
+        return 0.0
+    frac = np.mod((np.arange(new_size) + 0.5) * (size / new_size) - 0.5, 1.0)
+    return float(np.mean(frac * (1.0 - frac)))
+
+
+def bake_levels(pixels, wrap, report=None):
+    """The node path's levels of an (H, W, C) float texture: B-spline coefficients of the
+    texture blurred by Gaussians of variance ``level_variance(l)``, float32, finest first.
+
+    Channel by channel and level by level, so the peak is a few copies of one channel.
+    """
+    check_wrap(wrap)
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    height, width, channels = pixels.shape
+    sizes = level_sizes(width, height)
+    levels = [np.zeros((h, w, channels), dtype=np.float32) for w, h in sizes]
+    prefilter = _prefilter_taps()
+    for c in range(channels):
+        samples = np.asarray(pixels[:, :, c], dtype=np.float32)
+        have = 0.0  # variance the samples carry, level-0 texels^2
+        for level, (w, h) in enumerate(sizes):
+            step_x, step_y = width / w, height / h
+            prev_h, prev_w = samples.shape
+            # Blur on the previous grid, leaving room for what resampling adds.
+            for axis, step, old, new in ((1, step_x, prev_w, w), (0, step_y, prev_h, h)):
+                old_step = (width if axis == 1 else height) / old
+                need = (level_variance(level) - have) / (old_step * old_step)
+                need -= _resample_variance(old, new)
+                if need > 1e-12:
+                    samples = _convolve(samples, _gaussian_taps(need), axis, wrap)
+                samples = _resample(samples, new, axis, wrap)
+            have = level_variance(level)
+            coeffs = _convolve(_convolve(samples, prefilter, 1, wrap), prefilter, 0, wrap)
+            levels[level][:, :, c] = coeffs
+            if report:
+                report(c * len(sizes) + level + 1, channels * len(sizes))
+    return levels
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each level sits in the node path's atlas: rects (x, y, w, h) in atlas pixels."""
+
+    width: int
+    height: int
+    gutter: int
+    rects: tuple
+
+
+def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
+    """Level 0, then level 1 to its right, then the coarser levels in pairs side by side,
+    one pair per row, in a third column: about 3 W x (H + 2g) pixels."""
+    sizes = level_sizes(width, height)
+    g = gutter
+    rects = [(g, g) + sizes[0]]
+    if len(sizes) > 1:
+        rects.append((sizes[0][0] + 3 * g, g) + sizes[1])
+    x0 = sizes[0][0] + (sizes[1][0] if len(sizes) > 1 else 0) + 5 * g
+    y, right = g, x0
+    for pair in range(2, len(sizes), 2):
+        x = x0
+        row_height = 0
+        for w, h in sizes[pair:pair + 2]:
+            rects.append((x, y, w, h))
+            x += w + 2 * g
+            row_height = max(row_height, h)
+        right = max(right, x - g)
+        y += row_height + 2 * g
+    atlas_width = max(right, x0 - g) + g
+    atlas_height = max(sizes[0][1] + 2 * g, y - g)
+    return Layout(int(atlas_width), int(atlas_height), g, tuple(rects))
+
+
+def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
+    """The atlas array of ``levels`` with gutters filled per ``wrap``; the level table
+    (N, 4): x, y, W_l, H_l of each level (float32, what the graph reads)."""
+    from .mip import _frame  # the box atlas' gutter rule, shared
+    height, width, channels = levels[0].shape
+    layout = atlas_layout(width, height, gutter)
+    atlas = np.zeros((layout.height, layout.width, channels), dtype=dtype)
+    for level, (x, y, w, h) in zip(levels, layout.rects):
+        atlas[y:y + h, x:x + w] = level
+        _frame(atlas, (x, y, w, h), wrap, gutter)
+    table = np.array(layout.rects, dtype=np.float32)
+    return atlas, table
+
+
+@dataclass(frozen=True)
+class Probes:
+    """K probe positions (in deviations of the kernel's marginal) and their weights
+    along an axis and along a diagonal of the pixel."""
+
+    positions: tuple
+    axis_weights: tuple
+    diagonal_weights: tuple
+
+    @property
+    def count(self):
+        return len(self.positions)
+
+
+def _marginal(kernel, positions, angle):
+    """The kernel's marginal along the unit pixel direction at ``angle``, at ``positions``
+    given in its own deviations (numerical line integrals; normalised to sum 1)."""
+    sigma = math.sqrt(kernel.second_moment_px2())
+    reach = kernel.reach * kernel.radius_px
+    across = np.linspace(-reach, reach, 801)
+    a = np.asarray(positions)[:, None] * sigma
+    c, s = math.cos(angle), math.sin(angle)
+    x, y = a * c - across * s, a * s + across * c
+    w = kernel.evaluate(x / kernel.radius_px, y / kernel.radius_px).sum(axis=1)
+    return w / w.sum()
+
+
+def probes(kernel, count):
+    """The probe pattern of ``count`` probes for ``kernel`` (midpoints over +-PROBE_SPAN)."""
+    if count < 1:
+        raise ValueError(f"probe count must be at least 1, got {count}")
+    if count == 1:
+        return Probes((0.0,), (1.0,), (1.0,))
+    u = PROBE_SPAN * (2.0 * (np.arange(count) + 0.5) / count - 1.0)
+    return Probes(tuple(u), tuple(_marginal(kernel, u, 0.0)),
+                  tuple(_marginal(kernel, u, math.pi / 4.0)))
+
+
+@dataclass(frozen=True)
+class Footprints:
+    """Per lookup: read variance, levels and blend, probe line and weights' blend."""
+
+    read_variance: np.ndarray
+    level: np.ndarray
+    level_blend: np.ndarray
+    magnified_blend: np.ndarray
+    major: np.ndarray  # (N, 2) probe step per deviation, level-0 texels
+    diagonal: np.ndarray  # sin^2(2 alpha) of the pixel direction of the major axis
+
+
+def plan(J, kernel_variance, recon_variance, probes_, top_level,
+         max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY):
+    """The graph's footprint arithmetic for N lookups: ``J`` (N, 2, 2) level-0 texels per
+    pixel, ``kernel_variance`` the kernel's per-axis variance in pixels^2."""
+    J = np.nan_to_num(np.asarray(J, dtype=np.float64), nan=0.0, posinf=constants.MAX_AXIS_TEXELS,
+                      neginf=-constants.MAX_AXIS_TEXELS)
+    J = np.clip(J, -constants.MAX_AXIS_TEXELS, constants.MAX_AXIS_TEXELS)
+    a = J[:, 0, 0] ** 2 + J[:, 0, 1] ** 2
+    c = J[:, 1, 0] ** 2 + J[:, 1, 1] ** 2
+    b = J[:, 0, 0] * J[:, 1, 0] + J[:, 0, 1] * J[:, 1, 1]
+    half_sum, half_diff = 0.5 * (a + c), 0.5 * (a - c)
+    root = np.sqrt(half_diff * half_diff + b * b)
+    lam1, lam2 = half_sum + root, np.maximum(half_sum - root, 0.0)
+    # Major eigenvector at half the angle of (a - c, 2b): one atan2, as the graph does.
+    angle = 0.5 * np.arctan2(2.0 * b, a - c)
+    e1 = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    major_var = kernel_variance * lam1 + recon_variance
+    minor_var = kernel_variance * lam2 + recon_variance
+    minor_var = np.maximum(minor_var, major_var / (max_anisotropy * max_anisotropy))
+    # Probe spread per unit of the pattern's own variance, and the no-ripple floor on b.
+    K = probes_.count
+    u = np.asarray(probes_.positions)
+    spread = float(np.dot(probes_.axis_weights, u * u)) if K > 1 else 0.0
+    if K > 1:
+        gap = (u[1] - u[0]) ** 2 / (spread * PROBE_SPACING ** 2)
+        floor = major_var * gap / (1.0 + gap)
+    else:
+        floor = major_var
+    read_var = np.maximum(minor_var, floor)
+    # Levels around b: blend l and l + 1 so that the mixture's variance is b.
+    ratio = np.maximum(read_var / LEVEL0_VARIANCE, 1.0)
+    level = np.clip(np.floor(np.log2(ratio)), 0, top_level - 1).astype(np.int64)
+    low = LEVEL0_VARIANCE * 2.0 ** level
+    blend = np.clip((read_var - low) / low, 0.0, 1.0)
+    magnified = np.clip((read_var - recon_variance) / (LEVEL0_VARIANCE - recon_variance), 0.0, 1.0)
+    probe_var = np.maximum(major_var - np.maximum(read_var, LEVEL0_VARIANCE), 0.0)
+    step = np.sqrt(probe_var / spread) if K > 1 else np.zeros_like(probe_var)
+    # The pixel direction that maps to the major axis: J^T e1, its angle to the pixel axes.
+    pix = np.einsum("nij,ni->nj", J, e1)
+    pn = np.maximum(np.hypot(pix[:, 0], pix[:, 1]), 1e-300)
+    sin2 = 2.0 * pix[:, 0] * pix[:, 1] / (pn * pn)
+    return Footprints(read_var, level, blend, magnified, e1 * step[:, None], sin2 * sin2)
+
+
+def cubic_read(atlas, rect, position):
+    """Cycles' Cubic read of the atlas at level-texel ``position`` (N, 2) of the level at
+    ``rect`` (x, y, w, h; the caller wraps the position into the level)."""
+    x0, y0 = rect[:, 0], rect[:, 1]
+    (fx, wx), (fy, wy) = (reconstruction.weights(position[:, k], "cubic") for k in (0, 1))
+    out = np.zeros((position.shape[0], atlas.shape[2]))
+    h, w = atlas.shape[:2]
+    for j in range(4):
+        for i in range(4):
+            ix = np.clip(fx + i + x0.astype(np.int64), 0, w - 1)
+            iy = np.clip(fy + j + y0.astype(np.int64), 0, h - 1)
+            out += (wx[:, i] * wy[:, j])[:, None] * atlas[iy, ix]
+    return out
+
+
+def wrap_position(position, size, wrap):
+    """A level-texel position moved into the level per ``wrap`` (what the graph's
+    Wrap, Ping-Pong and Clamp nodes do); Clip keeps it, the caller zeroes outside."""
+    if wrap == "repeat":
+        return position - size * np.floor(position / size)
+    if wrap == "mirror":
+        period = 2.0 * size
+        m = position - period * np.floor(position / period)
+        return np.where(m < size, m, period - m)
+    if wrap == "extend":
+        return np.clip(position, 0.0, size)
+    return np.clip(position, -1.0, size + 1.0)
+
+
+def filter_lookups(atlas, table, size, p0, J, kernel_variance, recon_variance, probes_,
+                   wrap="repeat", source=None, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY):
+    """The node graph's result for N lookups at level-0 texel positions ``p0`` (N, 2),
+    x right, y down the rows; ``size`` (W, H); ``source(p0)`` the converted node's own
+    read there (N, C) for the magnified blend, or None for the level-0 read alone."""
+    p0 = np.asarray(p0, dtype=np.float64)
+    foot = plan(J, kernel_variance, recon_variance, probes_, len(table) - 1, max_anisotropy)
+    atlas = np.asarray(atlas, dtype=np.float64)
+    W, H = size
+    sums = [np.zeros((p0.shape[0], atlas.shape[2])) for _ in range(2)]
+    w_axis, w_diag = np.asarray(probes_.axis_weights), np.asarray(probes_.diagonal_weights)
+    for k, u in enumerate(probes_.positions):
+        weight = w_axis[k] + foot.diagonal * (w_diag[k] - w_axis[k])
+        position = p0 + u * foot.major
+        for side in (0, 1):
+            rect = table[foot.level + side].astype(np.float64)
+            scaled = position * (rect[:, 2:4] / np.array([W, H]))
+            wrapped = np.stack([wrap_position(scaled[:, a], rect[:, 2 + a], wrap)
+                                for a in (0, 1)], axis=-1)
+            value = cubic_read(atlas, rect, wrapped)
+            if wrap == "clip":
+                inside = np.all((scaled >= -1.0) & (scaled <= rect[:, 2:4] + 1.0), axis=1)
+                value = value * inside[:, None]
+            sums[side] += weight[:, None] * value
+    blend = foot.level_blend[:, None]
+    filtered = (1.0 - blend) * sums[0] + blend * sums[1]
+    if source is None:
+        return filtered
+    m = foot.magnified_blend[:, None]
+    return (1.0 - m) * source(p0) + m * filtered
+
+
+def source_read(texture, wrap, interpolation):
+    """The converted node's own read of an (H, W, C) texture at level-0 texel positions:
+    what Blender's Image Texture node returns there (for ``filter_lookups``' source)."""
+    from .reference import Pyramid, reconstruct
+    pyramid = Pyramid([np.asarray(texture, dtype=np.float64)] + _coarser_stub(texture))
+    return lambda p: reconstruct(pyramid, 0, p, wrap, interpolation)
+
+
+def _coarser_stub(texture):
+    """Placeholder levels a ``reference.Pyramid`` wants below level 0 (never read here)."""
+    from .footprint import level_sizes as box_sizes
+    h, w, c = texture.shape
+    return [np.zeros((hh, ww, c)) for ww, hh in box_sizes(w, h)[1:]]

@@ -1,0 +1,365 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The node path: the EWA filter built from Cycles' own shader nodes (no OSL), so it runs
+wherever Cycles runs, CPU and every GPU backend. ``core.node_filter`` is its NumPy
+mirror and holds the math (docs/math.md, "The node path").
+
+Inside an EWA group tree the path is a set of nodes marked ``ewa_node_path``, rebuilt
+whole when what they are built from changes (probe count, texture, wrap): SVM has no
+loops, so the probes are unrolled. What changes per render without a rebuild (the
+kernel's variance, the camera) sits in Value nodes the add-on writes before each
+render (``write_render_values``); a .blend keeps the last written, so it renders on a
+machine without the add-on.
+
+Graph, per shading point:
+1. UV gradients: two Bump nodes with the U and V of the group's Vector as heights
+   give the world-space surface gradients of u and v (NOTES: the ray cone cancels).
+2. dP per pixel from the camera (Vector Transform camera -> world of the origin and
+   the right and up axes): ``(depth / f_px) (R - V (R.N) / (V.N))`` for perspective,
+   ``px (R - F (R.N) / (F.N))`` for orthographic cameras; J = gradients . dP.
+3. The footprint arithmetic of ``node_filter.plan``: eigen-decomposition of J J^T, the
+   read blur, two level-table reads (Closest) giving the levels' rects, the level blend.
+4. K probes, each two Cubic reads of the atlas (level l and l + 1), weighted.
+5. Blended with the converted node's own read (the group's fallback Image Texture
+   node) where the footprint is below level 0: the node's look when magnified.
+"""
+
+import math
+
+import bpy
+
+from .core import constants, node_filter
+
+MARK = "ewa_node_path"
+#: Value nodes the add-on writes before each render (name -> default).
+RENDER_VALUES = {
+    "EWA Kernel Variance": 0.1726,  # the kernel's per-axis variance x scale^2, px^2
+    "EWA Focal Pixels": 1000.0,  # f / sensor x the fitted resolution (perspective)
+    "EWA Pixel Size": 0.01,  # world units per pixel (orthographic)
+    "EWA Perspective": 1.0,  # 1 perspective, 0 orthographic
+    "EWA Footprint": 1.0,  # 0: no footprint (panoramic cameras): the node's read
+}
+#: Bump distance: keeps d |grad u| within 1e-3 .. 1e3 for UV densities of 1e-3 .. 1e3 per unit.
+BUMP_DISTANCE = 1.0
+
+
+class _Graph:
+    """Node-making shorthands for one tree; every node made is marked as the path's."""
+
+    def __init__(self, tree, x0=-2400, y0=-900):
+        self.tree = tree
+        self.column = x0
+        self.y0 = y0
+        self.count = 0
+
+    def node(self, kind, **props):
+        node = self.tree.nodes.new(kind)
+        node[MARK] = 1
+        for key, value in props.items():
+            setattr(node, key, value)
+        node.location = (self.column + 180 * (self.count // 12), self.y0 - 40 * (self.count % 12))
+        node.hide = True
+        self.count += 1
+        return node
+
+    def link(self, source, target):
+        if isinstance(source, (int, float)):
+            target.default_value = source
+        elif isinstance(source, tuple):
+            target.default_value = source if len(target.default_value) == len(source) \
+                else source + (0.0,) * (len(target.default_value) - len(source))
+        else:
+            self.tree.links.new(source, target)
+
+    def math(self, op, a, b=0.0, c=0.0, clamp=False):
+        node = self.node("ShaderNodeMath", operation=op, use_clamp=clamp)
+        for socket, value in zip(node.inputs, (a, b, c)):
+            self.link(value, socket)
+        return node.outputs[0]
+
+    def vec(self, op, a, b=(0.0, 0.0, 0.0), c=(0.0, 0.0, 0.0), scale=None):
+        node = self.node("ShaderNodeVectorMath", operation=op)
+        self.link(a, node.inputs[0])
+        self.link(b, node.inputs[1])
+        self.link(c, node.inputs[2])
+        if scale is not None:
+            self.link(scale, node.inputs["Scale"])
+        out = node.outputs["Value"] if op in ("DOT_PRODUCT", "LENGTH", "DISTANCE") \
+            else node.outputs["Vector"]
+        return out
+
+    def combine(self, x, y, z=0.0):
+        node = self.node("ShaderNodeCombineXYZ")
+        for socket, value in zip(node.inputs, (x, y, z)):
+            self.link(value, socket)
+        return node.outputs[0]
+
+    def separate(self, vector):
+        node = self.node("ShaderNodeSeparateXYZ")
+        self.link(vector, node.inputs[0])
+        return node.outputs
+
+    def value(self, name, default):
+        node = self.node("ShaderNodeValue")
+        node.name = node.label = name
+        node.outputs[0].default_value = default
+        return node.outputs[0]
+
+    def mix(self, kind, factor, a, b):
+        node = self.node("ShaderNodeMix", data_type=kind)
+        suffix = {"RGBA": "Color", "FLOAT": "Float", "VECTOR": "Vector"}[kind]
+        sockets = {s.identifier: s for s in node.inputs}
+        self.link(factor, sockets["Factor_Float"])
+        self.link(a, sockets[f"A_{suffix}"])
+        self.link(b, sockets[f"B_{suffix}"])
+        return next(s for s in node.outputs if s.identifier == f"Result_{suffix}")
+
+
+def clear(tree):
+    """Remove the node path from ``tree`` (links go with the nodes)."""
+    for node in [n for n in tree.nodes if n.get(MARK)]:
+        tree.nodes.remove(node)
+
+
+def load_image(path, name):
+    """The atlas or level table as an image datablock that Cycles reads raw: float, data
+    (no colour conversion), channels as stored (no alpha association)."""
+    image = next((i for i in bpy.data.images if i.filepath == path), None)
+    if image is None:
+        image = bpy.data.images.load(path, check_existing=True)
+    image.name = name
+    image.colorspace_settings.is_data = True
+    image.alpha_mode = "CHANNEL_PACKED"
+    return image
+
+
+def footprint(g, uv):
+    """Sockets of J's rows in level-0 texels per pixel, as two vectors (J00, J01, 0) and
+    (J10, J11, 0), before the texture's size is applied (per unit of u and of v)."""
+    uv_parts = g.separate(uv)
+    geometry = g.node("ShaderNodeNewGeometry")
+    normal = geometry.outputs["Normal"]
+    gradients = []
+    for height in (uv_parts[0], uv_parts[1]):
+        bump = g.node("ShaderNodeBump")
+        g.link(1.0, bump.inputs["Strength"])
+        g.link(BUMP_DISTANCE, bump.inputs["Distance"])
+        g.link(height, bump.inputs["Height"])
+        g.link(normal, bump.inputs["Normal"])
+        nb = bump.outputs["Normal"]
+        along = g.vec("DOT_PRODUCT", nb, normal)
+        tangential = g.vec("SUBTRACT", nb, g.vec("SCALE", normal, scale=along))
+        # g = -(N_b - (N_b.N) N) / (d (N_b.N))
+        gradients.append(g.vec("SCALE", tangential,
+                               scale=g.math("DIVIDE", -1.0 / BUMP_DISTANCE, along)))
+    values = {name: g.value(name, default) for name, default in RENDER_VALUES.items()}
+    to_world = {}
+    for key, kind, vector in (("origin", "POINT", (0.0, 0.0, 0.0)), ("right", "VECTOR", (1.0, 0.0, 0.0)),
+                              ("up", "VECTOR", (0.0, 1.0, 0.0)), ("forward", "VECTOR", (0.0, 0.0, -1.0))):
+        node = g.node("ShaderNodeVectorTransform", vector_type=kind, convert_from="CAMERA",
+                      convert_to="WORLD")
+        g.link(vector, node.inputs[0])
+        to_world[key] = node.outputs[0]
+    position = geometry.outputs["Position"]
+    view = g.vec("SUBTRACT", position, to_world["origin"])
+    forward = g.vec("NORMALIZE", to_world["forward"])
+    depth = g.vec("DOT_PRODUCT", view, forward)
+    ray = g.mix("VECTOR", values["EWA Perspective"], forward, view)
+    per_pixel = g.mix("FLOAT", values["EWA Perspective"], values["EWA Pixel Size"],
+                      g.math("DIVIDE", depth, values["EWA Focal Pixels"]))
+    ray_n = g.vec("DOT_PRODUCT", ray, normal)
+    dp = []
+    for axis in (to_world["right"], to_world["up"]):
+        axis_n = g.vec("DOT_PRODUCT", axis, normal)
+        slide = g.vec("SCALE", ray, scale=g.math("DIVIDE", axis_n, ray_n))
+        dp.append(g.vec("SCALE", g.vec("SUBTRACT", axis, slide), scale=per_pixel))
+    rows = []
+    for grad in gradients:
+        rows.append(g.combine(g.vec("DOT_PRODUCT", grad, dp[0]), g.vec("DOT_PRODUCT", grad, dp[1])))
+    return rows, values
+
+
+def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap, probes,
+          recon_variance, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY, alpha=False):
+    """Build the node path into ``tree``; returns its (Color, Alpha) sockets.
+
+    ``uv``: the texture coordinate socket; ``source_color/alpha``: the converted node's own
+    read (the magnified blend); ``atlas``/``table``: images (``load_image``); ``size``
+    (W, H) of level 0; ``levels`` how many the table holds; ``probes`` a
+    ``node_filter.Probes``.
+    """
+    clear(tree)
+    g = _Graph(tree)
+    W, H = size
+    atlas_w, atlas_h = atlas.size
+    rows, values = footprint(g, uv)
+    # Rows in texels: x = u W, y = (1 - v) H, so the v row carries -H.
+    ju = g.vec("SCALE", rows[0], scale=float(W))
+    jv = g.vec("SCALE", rows[1], scale=-float(H))
+    kv = values["EWA Kernel Variance"]
+    a = g.vec("DOT_PRODUCT", ju, ju)
+    c = g.vec("DOT_PRODUCT", jv, jv)
+    b = g.vec("DOT_PRODUCT", ju, jv)
+    half_sum = g.math("MULTIPLY", g.math("ADD", a, c), 0.5)
+    half_diff = g.math("MULTIPLY", g.math("SUBTRACT", a, c), 0.5)
+    root = g.math("SQRT", g.math("ADD", g.math("MULTIPLY", half_diff, half_diff),
+                                 g.math("MULTIPLY", b, b)))
+    lam1 = g.math("ADD", half_sum, root)
+    lam2 = g.math("MAXIMUM", g.math("SUBTRACT", half_sum, root), 0.0)
+    angle = g.math("MULTIPLY", g.math("ARCTAN2", g.math("MULTIPLY", b, 2.0),
+                                      g.math("SUBTRACT", a, c)), 0.5)
+    e1 = g.combine(g.math("COSINE", angle), g.math("SINE", angle))
+    major_var = g.math("MULTIPLY_ADD", kv, lam1, recon_variance)
+    minor_var = g.math("MAXIMUM", g.math("MULTIPLY_ADD", kv, lam2, recon_variance),
+                       g.math("MULTIPLY", major_var, 1.0 / (max_anisotropy * max_anisotropy)))
+    u = probes.positions
+    K = probes.count
+    spread = sum(w * p * p for w, p in zip(probes.axis_weights, u)) if K > 1 else 0.0
+    if K > 1:
+        gap = (u[1] - u[0]) ** 2 / (spread * node_filter.PROBE_SPACING ** 2)
+        floor = g.math("MULTIPLY", major_var, gap / (1.0 + gap))
+    else:
+        floor = major_var
+    read_var = g.math("MAXIMUM", minor_var, floor)
+    ratio = g.math("MAXIMUM", g.math("DIVIDE", read_var, node_filter.LEVEL0_VARIANCE), 1.0)
+    level = g.math("MINIMUM", g.math("FLOOR", g.math("LOGARITHM", ratio, 2.0)), float(levels - 2))
+    low = g.math("MULTIPLY", g.math("POWER", 2.0, level), node_filter.LEVEL0_VARIANCE)
+    blend = g.math("DIVIDE", g.math("SUBTRACT", read_var, low), low, clamp=True)
+    magnified = g.math("DIVIDE", g.math("SUBTRACT", read_var, recon_variance),
+                       node_filter.LEVEL0_VARIANCE - recon_variance, clamp=True)
+    magnified = g.math("MULTIPLY", magnified, values["EWA Footprint"])
+    if K > 1:
+        probe_var = g.math("MAXIMUM", g.math("SUBTRACT", major_var, g.math(
+            "MAXIMUM", read_var, node_filter.LEVEL0_VARIANCE)), 0.0)
+        step = g.math("SQRT", g.math("DIVIDE", probe_var, spread))
+        major = g.vec("SCALE", e1, scale=step)
+        # sin^2(2 alpha) of the pixel direction J^T e1 (the weights' blend)
+        e1_parts = g.separate(e1)
+        px = g.math("MULTIPLY_ADD", g.separate(ju)[0], e1_parts[0],
+                    g.math("MULTIPLY", g.separate(jv)[0], e1_parts[1]))
+        py = g.math("MULTIPLY_ADD", g.separate(ju)[1], e1_parts[0],
+                    g.math("MULTIPLY", g.separate(jv)[1], e1_parts[1]))
+        sin2 = g.math("DIVIDE", g.math("MULTIPLY", g.math("MULTIPLY", px, py), 2.0),
+                      g.math("MAXIMUM", g.math("MULTIPLY_ADD", px, px, g.math("MULTIPLY", py, py)),
+                             1e-30))
+        diagonal = g.math("MULTIPLY", sin2, sin2)
+    uv_parts = g.separate(uv)
+    p0 = g.combine(g.math("MULTIPLY", uv_parts[0], float(W)),
+                   g.math("MULTIPLY", g.math("SUBTRACT", 1.0, uv_parts[1]), float(H)))
+    # The two levels' rects from the table (Closest reads of texel l and l + 1).
+    sides = []
+    for side in (0, 1):
+        index = g.math("ADD", level, side + 0.5)
+        read = g.node("ShaderNodeTexImage", image=table, interpolation="Closest",
+                      extension="EXTEND")
+        g.link(g.combine(g.math("DIVIDE", index, float(levels)), 0.5), read.inputs["Vector"])
+        rect = read.outputs["Color"]  # x, y, W_l
+        height = read.outputs["Alpha"]  # H_l
+        rect_parts = g.separate(rect)
+        level_size = g.combine(rect_parts[2], height, 1.0)
+        scale = g.vec("DIVIDE", level_size, (float(W), float(H), 1.0))
+        offset = g.combine(g.math("DIVIDE", rect_parts[0], float(atlas_w)),
+                           g.math("SUBTRACT", 1.0, g.math("DIVIDE", rect_parts[1], float(atlas_h))))
+        sides.append((scale, level_size, offset))
+    sums = [None, None]
+    alpha_sums = [None, None]
+    sequence = None
+    for k in range(K):
+        position = p0 if K == 1 else g.vec("MULTIPLY_ADD", major, (u[k],) * 3, p0)
+        if sequence is not None:  # probe k waits for probe k - 1 (the SVM stack, NOTES.md)
+            position = g.vec("ADD", position, g.vec("SUBTRACT", sequence, sequence))
+        if K == 1:
+            weight = 1.0
+        else:
+            weight = g.math("MULTIPLY_ADD", diagonal,
+                            probes.diagonal_weights[k] - probes.axis_weights[k],
+                            probes.axis_weights[k])
+        for side, (scale, level_size, offset) in enumerate(sides):
+            scaled = g.vec("MULTIPLY", position, scale)
+            wrapped = _wrap(g, scaled, level_size, wrap)
+            coords = g.vec("MULTIPLY_ADD", wrapped, (1.0 / atlas_w, -1.0 / atlas_h, 0.0), offset)
+            read = g.node("ShaderNodeTexImage", image=atlas, interpolation="Cubic",
+                          extension="EXTEND")
+            g.link(coords, read.inputs["Vector"])
+            color = read.outputs["Color"]
+            if wrap == "clip":
+                color = g.vec("SCALE", color, scale=_inside(g, scaled, level_size))
+            spread_weight = (weight,) * 3 if isinstance(weight, float) else weight
+            sums[side] = g.vec("SCALE", color, scale=weight) if sums[side] is None else \
+                g.vec("MULTIPLY_ADD", color, spread_weight, sums[side])
+            if alpha:
+                a_read = read.outputs["Alpha"]
+                alpha_sums[side] = g.math("MULTIPLY", a_read, weight) if alpha_sums[side] is None \
+                    else g.math("MULTIPLY_ADD", a_read, weight, alpha_sums[side])
+        sequence = sums[1]
+    color = g.mix("VECTOR", blend, sums[0], sums[1])
+    color = g.mix("VECTOR", magnified, source_color, color)
+    if alpha:
+        a_out = g.mix("FLOAT", blend, alpha_sums[0], alpha_sums[1])
+        a_out = g.mix("FLOAT", magnified, source_alpha, a_out)
+    else:
+        a_out = source_alpha
+    return color, a_out
+
+
+def _wrap(g, position, size, wrap):
+    """Level-texel position moved into the level as ``node_filter.wrap_position``."""
+    if wrap == "repeat":
+        return g.vec("WRAP", position, size, (0.0, 0.0, 0.0))
+    if wrap == "extend":
+        return g.vec("MINIMUM", g.vec("MAXIMUM", position, (0.0, 0.0, 0.0)), size)
+    if wrap == "clip":
+        return g.vec("MINIMUM", g.vec("MAXIMUM", position, (-1.0, -1.0, 0.0)),
+                     g.vec("ADD", size, (1.0, 1.0, 0.0)))
+    parts, limits = g.separate(position), g.separate(size)
+    return g.combine(g.math("PINGPONG", parts[0], limits[0]), g.math("PINGPONG", parts[1], limits[1]))
+
+
+def _inside(g, position, size):
+    """1 where a Clip position lies within [-1, size + 1] on both axes, else 0."""
+    parts, limits = g.separate(position), g.separate(size)
+    inside = 1.0
+    for axis in (0, 1):
+        low = g.math("GREATER_THAN", parts[axis], -1.0 - 1e-6)
+        high = g.math("LESS_THAN", parts[axis], g.math("ADD", limits[axis], 1.0 + 1e-6))
+        both = g.math("MULTIPLY", low, high)
+        inside = both if inside == 1.0 else g.math("MULTIPLY", inside, both)
+    return inside
+
+
+def camera_values(scene):
+    """The Value nodes' camera entries for ``scene``'s render camera."""
+    camera = scene.camera
+    render = scene.render
+    width = render.resolution_x * render.resolution_percentage / 100.0
+    height = render.resolution_y * render.resolution_percentage / 100.0
+    values = {"EWA Footprint": 1.0, "EWA Perspective": 1.0, "EWA Focal Pixels": 1000.0,
+              "EWA Pixel Size": 0.01}
+    if camera is None or camera.type != "CAMERA":
+        values["EWA Footprint"] = 0.0
+        return values
+    data = camera.data
+    aspect_x, aspect_y = render.pixel_aspect_x, render.pixel_aspect_y
+    fit = data.sensor_fit
+    if fit == "AUTO":
+        fit = "HORIZONTAL" if width * aspect_x >= height * aspect_y else "VERTICAL"
+    if fit == "HORIZONTAL":
+        fitted, sensor = width, data.sensor_width
+    else:
+        fitted, sensor = height, (data.sensor_height if data.sensor_fit == "VERTICAL"
+                                  else data.sensor_width)
+    if data.type == "PERSP":
+        values["EWA Focal Pixels"] = data.lens / sensor * fitted
+    elif data.type == "ORTHO":
+        values["EWA Perspective"] = 0.0
+        values["EWA Pixel Size"] = data.ortho_scale / fitted
+    else:
+        values["EWA Footprint"] = 0.0
+    return values
+
+
+def write_values(tree, values):
+    """Set the path's Value nodes by name, touching only those that change."""
+    for name, value in values.items():
+        node = tree.nodes.get(name)
+        if node is not None and node.get(MARK) and abs(node.outputs[0].default_value - value) > 0:
+            node.outputs[0].default_value = value
