@@ -37,8 +37,8 @@ def render_warnings(scene):
     """Why the scene's EWA nodes would not render as intended (engine, device)."""
     if scene.render.engine != "CYCLES":
         return [f"render engine is {scene.render.engine}: showing Blender's filtering here; "
-                "EWA is active in Cycles (OSL)"]
-    if scene.cycles.device == "GPU":
+                "EWA is active in Cycles"]
+    if scene.cycles.device == "GPU" and uses_osl(scene):
         device = bpy.context.preferences.addons["cycles"].preferences.compute_device_type
         if device != "OPTIX":
             return [f"Cycles renders on the GPU with {device}: showing Blender's filtering "
@@ -46,23 +46,31 @@ def render_warnings(scene):
     return []
 
 
+def uses_osl(scene):
+    """True when the scene's preset runs the filter in the OSL script (Reference)."""
+    return scene.ewa_texture_filter.path == "osl"
+
+
 def enable_osl(scene):
-    """Switch Cycles to OSL shading, remembering the previous setting for revert."""
+    """Switch Cycles to OSL shading, remembering the previous setting for revert, when
+    the preset runs the OSL script; the node path leaves the shading system alone."""
+    if not uses_osl(scene):
+        return
     if scene.render.engine == "CYCLES" and not scene.cycles.shading_system:
         scene[PREVIOUS_OSL] = 0
         scene.cycles.shading_system = True
 
 
 def prepare_scene(scene, report=None):
-    """What a scene needs once it has EWA nodes: OSL shading, and the preferences'
-    default preset if the scene has none yet."""
-    enable_osl(scene)
+    """What a scene needs once it has EWA nodes: the preferences' default preset if the
+    scene has none yet, and OSL shading if that preset runs the OSL script."""
     if not scene.ewa_texture_filter.preset:
         name = preferences.get().default_preset
         try:
             use_preset(scene, name)
         except EWAError as error:
             _say(report, f"warning: default preset {name!r} not applied: {error}")
+    enable_osl(scene)
 
 
 def _libraries(pairs):

@@ -15,8 +15,8 @@ import tempfile
 import bpy
 import numpy as np
 
-from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, frames, mip, probe, udim
+from . import node_path, nodes, preferences, render_settings, scan
+from .core import cache, constants, exr, frames, mip, node_filter, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -301,6 +301,10 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
                                                          folder),
                   projective_camera=int(scene.camera is None or scene.camera.type != "CAMERA"
                                         or scene.camera.data.type != "PANO"))
+    node_mode = resolved.settings["path"] == "nodes"
+    if node_mode:
+        spec = None  # the node path weighs its probes itself
+        total = len(jobs)
     if spec is not None:
         yield done, total, "weight map"
         asset = cache.ensure_weight_map(folder, spec)
@@ -317,6 +321,11 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
             # a render-farm node given the .blend and its baked folder, not the sources
             report.cached.extend(sorted({_baked_atlas(group) for group in members}))
             report.notes.append(f"{name}: source missing, using the atlas baked before")
+            done += 1
+            continue
+        if node_mode:
+            _bake_node_path(report, name, tiles, source, members, folder, shown_folder,
+                            (wrap, space, alpha, config), texture_progress)
             done += 1
             continue
         try:
@@ -350,7 +359,35 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
                 srgb_encoded=int(space == SRGB and image is not None and not image.is_float),
                 interpolation=nodes.interpolation_code(group)))
         done += 1
+    if node_mode:
+        render_settings.sync(scene)  # build the node paths the bake bound
     yield done, total, "done"
+
+
+def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, settings,
+                    texture_progress):
+    """Bake one texture's node-path atlas and bind its groups to it. UDIM images keep the
+    converted node's own read on the node path (noted): their tile table is OSL's."""
+    wrap, space, alpha, config = settings
+    if tiles:
+        for group in members:
+            node_path.unbind(group)
+        report.notes.append(f"{name}: UDIM tiles are filtered by the OSL path only (the "
+                            "Reference preset); the node path shows Blender's own read")
+        return
+    try:
+        asset = cache.ensure_node_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
+                                        ocio_config=config, progress=texture_progress)
+    except Exception as error:  # any failure of one texture is that texture's report
+        report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
+        for group in members:
+            node_path.unbind(group)
+        return
+    (report.baked if asset.baked else report.cached).append(asset.path)
+    table = node_filter.table_path(asset.path)
+    for group in members:
+        node_path.bind_atlas(group, _shader_path(asset.path, shown_folder, folder),
+                             _shader_path(table, shown_folder, folder), asset.meta)
 
 
 def bake_scene(scene, context=None, progress=None, groups=None):
@@ -402,6 +439,15 @@ def missing_assets(scene):
     """EWA group trees whose atlas (tile table, weight map) is not on disk: what a render
     would miss."""
     missing = []
+    if render_settings.resolve(scene).settings["path"] == "nodes":
+        for group in scan.ewa_trees(scene):
+            image = nodes.bound_image(group)
+            if image is not None and is_udim(image):
+                continue  # Blender's own read on the node path
+            paths = [group.get(key) for key in (node_path.ATLAS_PROP, node_path.TABLE_PROP)]
+            if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in paths):
+                missing.append(group)
+        return missing
     for group in scan.ewa_trees(scene):
         values = nodes.input_values(group, ("atlas", "tiles", "weight_source", "weight_map"))
         wanted = [values["atlas"]] + ([values["tiles"]] if values["tiles"] else [])

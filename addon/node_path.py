@@ -179,7 +179,8 @@ def footprint(g, uv):
 
 
 def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap, probes,
-          recon_variance, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY, alpha=False):
+          recon_variance, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY, alpha=False,
+          straight=False):
     """Build the node path into ``tree``; returns its (Color, Alpha) sockets.
 
     ``uv``: the texture coordinate socket; ``source_color/alpha``: the converted node's own
@@ -292,12 +293,14 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                     else g.math("MULTIPLY_ADD", a_read, weight, alpha_sums[side])
         sequence = sums[1]
     color = g.mix("VECTOR", blend, sums[0], sums[1])
-    color = g.mix("VECTOR", magnified, source_color, color)
     if alpha:
         a_out = g.mix("FLOAT", blend, alpha_sums[0], alpha_sums[1])
+        if straight:  # the atlas holds premultiplied colour; the node gave straight colour
+            color = g.vec("DIVIDE", color, g.combine(*(g.math("MAXIMUM", a_out, 1e-8),) * 3))
         a_out = g.mix("FLOAT", magnified, source_alpha, a_out)
     else:
         a_out = source_alpha
+    color = g.mix("VECTOR", magnified, source_color, color)
     return color, a_out
 
 
@@ -363,3 +366,114 @@ def write_values(tree, values):
         node = tree.nodes.get(name)
         if node is not None and node.get(MARK) and abs(node.outputs[0].default_value - value) > 0:
             node.outputs[0].default_value = value
+
+
+# -- the group's wiring and the per-render policy ------------------------------------------
+
+#: Tree properties binding the node path's baked files (set by the bake).
+ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP = ("ewa_node_atlas", "ewa_node_table",
+                                                  "ewa_node_size", "ewa_node_levels")
+WRAP_PROP, ALPHA_PROP, BUILT_PROP = "ewa_node_wrap", "ewa_node_alpha", "ewa_node_probes"
+
+
+def probe_count(spec):
+    """Probes per lookup for a render of ``spec``: the preset's at one sample per pixel,
+    where Cycles' single sample sits on the pixel centre and the filter is the pixel's
+    value; none beyond (the converted node's own read, which the jittered samples
+    integrate: docs/math.md, "The node path", measured there)."""
+    return spec.settings["node_probes"] if spec.samples == 1 else 0
+
+
+def bind_atlas(tree, atlas_path, table_path, meta):
+    """Point the tree's node path at a baked atlas (``//`` paths as Blender stores them)."""
+    values = {ATLAS_PROP: atlas_path, TABLE_PROP: table_path,
+              SIZE_PROP: [meta["width"], meta["height"]], LEVELS_PROP: meta["levels"],
+              WRAP_PROP: meta["wrap"], ALPHA_PROP: int(meta["channels"] == 4)}
+    current = {key: (list(tree[key]) if key == SIZE_PROP else tree[key])
+               for key in values if key in tree.keys()}
+    if current != values:
+        for key, value in values.items():
+            tree[key] = value
+        tree.pop(BUILT_PROP, None)  # rebuilt at the next apply
+
+
+def unbind(tree):
+    for key in (ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP, WRAP_PROP, ALPHA_PROP, BUILT_PROP):
+        tree.pop(key, None)
+
+
+def _group_output(tree):
+    return next(node for node in tree.nodes if node.bl_idname == "NodeGroupOutput")
+
+
+def _wire(tree, color, alpha):
+    out = _group_output(tree)
+    tree.links.new(color, out.inputs["Color"])
+    tree.links.new(alpha, out.inputs["Alpha"])
+
+
+def use_osl(tree):
+    """The OSL script's wiring (the group as ``nodes.new_group`` makes it)."""
+    if not any(n.get(MARK) for n in tree.nodes) and BUILT_PROP not in tree.keys():
+        return
+    clear(tree)
+    tree.pop(BUILT_PROP, None)
+    from .nodes import _socket
+    _wire(tree, _socket(tree.nodes["EWA or Fallback Color"].outputs, "Result_Color"),
+          _socket(tree.nodes["EWA or Fallback Alpha"].outputs, "Result_Float"))
+
+
+def _engine_select(g, fallback, result, kind):
+    """``result`` in Cycles, ``fallback`` in EEVEE: the factor is linked from a Shader to
+    RGB node, which Cycles skips (the factor's own 0 is used) and EEVEE evaluates to 1."""
+    emission = g.node("ShaderNodeEmission")
+    g.link((1.0, 1.0, 1.0, 1.0), emission.inputs["Color"])
+    to_rgb = g.node("ShaderNodeShaderToRGB")
+    g.link(emission.outputs[0], to_rgb.inputs[0])
+    mixed = g.mix(kind, to_rgb.outputs["Alpha"], result, fallback)
+    factor = next(s for s in mixed.node.inputs if s.identifier == "Factor_Float")
+    factor.default_value = 0.0  # what Cycles uses: the link is absent there
+    return mixed
+
+
+def apply(tree, spec, scene, fallback):
+    """Make the tree's node path what a render of ``spec`` needs: rebuilt when its probe
+    count changes, the converted node's own read where it has no probes or no atlas;
+    then the per-render values. ``fallback`` is the group's Image Texture node."""
+    count = probe_count(spec)
+    atlas_path = tree.get(ATLAS_PROP)
+    if count and atlas_path and _files_exist(tree):
+        if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
+            _build_bound(tree, spec, fallback, count)
+            tree[BUILT_PROP] = count
+        variance = spec.kernel.second_moment_px2() * spec.scale * spec.scale
+        write_values(tree, dict(camera_values(scene), **{"EWA Kernel Variance": variance}))
+    elif tree.get(BUILT_PROP) != 0 or any(n.get(MARK) for n in tree.nodes):
+        clear(tree)
+        _wire(tree, fallback.outputs["Color"], fallback.outputs["Alpha"])
+        tree[BUILT_PROP] = 0
+
+
+def _files_exist(tree):
+    import os
+    return all(os.path.isfile(bpy.path.abspath(tree[key])) for key in (ATLAS_PROP, TABLE_PROP))
+
+
+def _build_bound(tree, spec, fallback, count):
+    from .core import reconstruction
+    from . import nodes
+    group_in = next(node for node in tree.nodes if node.bl_idname == "NodeGroupInput")
+    atlas = load_image(tree[ATLAS_PROP], f".EWA atlas {tree.name}")
+    table = load_image(tree[TABLE_PROP], f".EWA levels {tree.name}")
+    interpolation = nodes.INTERPOLATIONS[nodes.bound_interpolation(tree)]
+    alpha = bool(tree.get(ALPHA_PROP, 0))
+    color, alpha_out = build(tree, group_in.outputs["Vector"], fallback.outputs["Color"],
+                             fallback.outputs["Alpha"], atlas, table, tuple(tree[SIZE_PROP]),
+                             int(tree[LEVELS_PROP]), tree[WRAP_PROP],
+                             node_filter.probes(spec.kernel, count),
+                             reconstruction.variance(interpolation),
+                             spec.settings["max_anisotropy"], alpha=alpha,
+                             straight=alpha and bool(tree.get("ewa_straight_alpha", 0)))
+    g = _Graph(tree, x0=600, y0=-700)
+    _wire(tree, _engine_select(g, fallback.outputs["Color"], color, "RGBA"),
+          _engine_select(g, fallback.outputs["Alpha"], alpha_out, "FLOAT"))

@@ -12,7 +12,7 @@ sample count) is open.
 
 import bpy
 
-from . import nodes, properties, scan
+from . import node_path, nodes, properties, scan
 from .core import constants, filter_spec, presets
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
@@ -94,6 +94,12 @@ def sync(scene, viewport=False):
     trees = scan.ewa_trees(scene)
     if not trees:
         return
-    inputs = render_inputs(resolve(scene, viewport))
+    spec = resolve(scene, viewport)
+    inputs = render_inputs(spec)
     for tree in trees:
         nodes.set_inputs(tree, inputs)
+        fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
+        if spec.settings["path"] == "nodes" and fallback is not None:
+            node_path.apply(tree, spec, scene, fallback)
+        else:
+            node_path.use_osl(tree)

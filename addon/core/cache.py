@@ -27,7 +27,7 @@ import re
 import time
 from dataclasses import dataclass
 
-from . import constants, exr, kernels, mip, weightmap
+from . import constants, exr, kernels, mip, node_filter, weightmap
 from .wrap import check as check_wrap
 
 try:
@@ -173,6 +173,51 @@ def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
         **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
+
+
+def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+    """SHA-256 (hex) of everything that decides a texture's node-path atlas."""
+    _check_settings(wrap, alpha)
+    return _node_key(_file_hash(os.path.abspath(os.fspath(source_path)), "texture file"),
+                     colorspace, alpha, wrap, ocio_config)
+
+
+def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
+    return _digest({"kind": node_filter.KIND, "source_sha256": source_hash,
+                    "spacing": constants.NODE_PROBE_SPACING,
+                    **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
+
+
+def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
+                      progress=None):
+    """The cached node-path atlas of a texture and its level table
+    (``node_filter.table_path``), baked into ``folder`` first if need be; as
+    ``ensure_atlas``."""
+    started = time.perf_counter()
+    source_path = os.path.abspath(os.fspath(source_path))
+    _check_settings(wrap, alpha)
+    source_hash = _file_hash(source_path, "texture file")
+    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    stem = os.path.splitext(os.path.basename(source_path))[0] + "-nodes"
+
+    def bake(target):
+        meta = node_filter.bake_atlas(source_path, target, wrap, colorspace=colorspace,
+                                      alpha=alpha, ocio_config=ocio_config,
+                                      compression=ATLAS_COMPRESSION, progress=progress,
+                                      extra_meta={KEY_FIELD: key})
+        if _file_hash(source_path, "texture file") != source_hash:
+            _remove(target)
+            _remove(node_filter.table_path(target))
+            raise CacheError(f"{source_path}: the file changed while it was being baked; "
+                             "bake again")
+        return meta
+
+    def table_matches(target, meta):
+        table = _cached_meta(node_filter.table_path(target), node_filter.TABLE_KIND, key)
+        return table is not None and table.get("content_hash") == meta.get("table_hash")
+
+    return _ensure(folder, _asset_name(stem, key), node_filter.KIND, key, bake, progress,
+                   started, table_matches)
 
 
 def table_path(atlas_path):

@@ -31,6 +31,7 @@ every Cycles device) filters with a few *probes* rather than a texel walk
 """
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -386,3 +387,43 @@ def _coarser_stub(texture):
     from .footprint import level_sizes as box_sizes
     h, w, c = texture.shape
     return [np.zeros((hh, ww, c)) for ww, hh in box_sizes(w, h)[1:]]
+
+
+#: EXR ``kind`` of the node path's atlas and of its level table.
+KIND = "node-atlas"
+TABLE_KIND = "node-table"
+
+
+def table_path(atlas_path):
+    """Where a node atlas's level table is: beside it, named after it."""
+    return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
+
+
+def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
+               compression="zips", progress=None, extra_meta=None):
+    """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
+    table beside it (``table_path``), both written atomically, the table first. Returns
+    the atlas metadata. The source is read as ``mip.load_texture`` reads it (scene
+    linear, premultiplied alpha)."""
+    from . import exr, mip
+    check_wrap(wrap)
+    report = progress or (lambda fraction: None)
+    report(0.0)
+    texture = mip.load_texture(path, colorspace=colorspace, ocio_config=ocio_config, alpha=alpha)
+    pixels = texture.pixels
+    height, width, channels = pixels.shape
+    levels = bake_levels(pixels, wrap, report=lambda done, total: report(0.8 * done / total))
+    del pixels, texture
+    atlas, table = build_atlas(levels, wrap, dtype=np.float16)
+    del levels
+    meta = dict(extra_meta or {}, kind=KIND, width=width, height=height, channels=channels,
+                levels=len(table), gutter=constants.ATLAS_GUTTER, wrap=wrap,
+                atlas_width=atlas.shape[1], atlas_height=atlas.shape[0],
+                source=os.fspath(path))
+    table_meta = exr.write(table_path(out_path), table[None, :, :],
+                           dict(extra_meta or {}, kind=TABLE_KIND), compression="none")
+    meta["table_hash"] = table_meta["content_hash"]
+    report(0.9)
+    written = exr.write(out_path, atlas, meta, compression=compression)
+    report(1.0)
+    return written

@@ -64,7 +64,7 @@ from . import constants, kernels
 #: Version of the preset file format this module writes; it reads 1 to FORMAT.
 FORMAT = 2
 #: What a format-1 file meant by leaving a field out (it predates the field).
-FORMAT_1_DEFAULTS = {"kernel_source": "gaussian"}
+FORMAT_1_DEFAULTS = {"kernel_source": "gaussian", "path": "osl"}
 SUFFIX = ".toml"
 #: Larger files are refused unread: presets are a dozen lines.
 MAX_FILE_BYTES = 64 * 1024
@@ -126,6 +126,17 @@ DERIVED_PARAMS = {"gaussian": {"sigma_px": "sigma", "cutoff": "cutoff"},
                   "elliptical_gaussian": {"cutoff": "cutoff"}}
 
 FIELDS = (
+    Field("path", "enum", "nodes",
+          choices=(("nodes", "Node Path",
+                    "Built from Cycles' own nodes: runs on every Cycles device (CPU and GPUs) "
+                    "with OSL off; Gaussian levels and probes along the footprint"),
+                   ("osl", "OSL Script",
+                    "The exact texel walk in an OSL script: Cycles on the CPU (or OptiX) with "
+                    "Open Shading Language on")),
+          label="Path", description="How the filter runs: Cycles' own nodes, or the exact OSL script"),
+    Field("node_probes", "int", 24, 1, 64, label="Probes",
+          description="Node path: probes along the footprint's major axis at 1 sample per pixel "
+                      "(more: sharper at grazing angles, slower)"),
     Field("kernel_source", "enum", "pixel_filter",
           choices=(("pixel_filter", "Scene's Pixel Filter",
                     "The render's own pixel filter (Blackman-Harris, Gaussian or Box, and its "
