@@ -308,8 +308,7 @@ def plan(J, kernel_variance, recon_variance, probes_, top_level,
     step = np.sqrt(probe_var / spread) if K > 1 else np.zeros_like(probe_var)
     # The pixel direction that maps to the major axis: J^T e1, its angle to the pixel axes.
     pix = np.einsum("nij,ni->nj", J, e1)
-    pn = np.maximum(np.hypot(pix[:, 0], pix[:, 1]), 1e-300)
-    sin2 = 2.0 * pix[:, 0] * pix[:, 1] / (pn * pn)
+    sin2 = 2.0 * pix[:, 0] * pix[:, 1] / np.maximum(pix[:, 0] ** 2 + pix[:, 1] ** 2, 1e-30)
     return Footprints(read_var, level, blend, magnified, e1 * step[:, None], sin2 * sin2)
 
 

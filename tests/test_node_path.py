@@ -1,0 +1,248 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The node path: its NumPy math, and renders of it as a user makes them (public API,
+Cycles' default pixel filter, OSL off) against that math, Blender's node and a machine
+without the add-on."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import skimage.data
+from PIL import Image
+
+from conftest import bpy42_python, bpy52_python
+from footprints import random_footprints, real_textures
+from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
+                                     synthetic)
+
+JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
+BH = kernels.blackman_harris(1.5)
+
+#: Blender shader nodes Cycles' Blender sync turns into Cycles nodes, every one compiled
+#: for SVM, which is what CUDA, HIP, Metal and oneAPI run (intern/cycles/blender/shader.cpp,
+#: add_node, 4.2 to 5.1; the Script node is OSL's only). Plus what the sync flattens.
+SVM_NODES = {
+    "ShaderNodeAddShader", "ShaderNodeAmbientOcclusion", "ShaderNodeAttribute",
+    "ShaderNodeBackground", "ShaderNodeBevel", "ShaderNodeBlackbody", "ShaderNodeBrightContrast",
+    "ShaderNodeBsdfAnisotropic", "ShaderNodeBsdfDiffuse", "ShaderNodeBsdfGlass",
+    "ShaderNodeBsdfHair", "ShaderNodeBsdfHairPrincipled", "ShaderNodeBsdfPrincipled",
+    "ShaderNodeBsdfRefraction", "ShaderNodeBsdfToon", "ShaderNodeBsdfTranslucent",
+    "ShaderNodeBsdfTransparent", "ShaderNodeBump", "ShaderNodeCameraData", "ShaderNodeClamp",
+    "ShaderNodeCombineColor", "ShaderNodeCombineXYZ", "ShaderNodeDisplacement",
+    "ShaderNodeEmission", "ShaderNodeFloatCurve", "ShaderNodeFresnel", "ShaderNodeGamma",
+    "ShaderNodeHairInfo", "ShaderNodeHoldout", "ShaderNodeHueSaturation", "ShaderNodeInvert",
+    "ShaderNodeLayerWeight", "ShaderNodeLightFalloff", "ShaderNodeLightPath",
+    "ShaderNodeMapRange", "ShaderNodeMapping", "ShaderNodeMath", "ShaderNodeMix",
+    "ShaderNodeMixRGB", "ShaderNodeMixShader", "ShaderNodeNewGeometry", "ShaderNodeNormal",
+    "ShaderNodeNormalMap", "ShaderNodeObjectInfo", "ShaderNodeParticleInfo",
+    "ShaderNodeRGB", "ShaderNodeRGBCurve", "ShaderNodeRGBToBW", "ShaderNodeSeparateColor",
+    "ShaderNodeSeparateXYZ", "ShaderNodeSubsurfaceScattering", "ShaderNodeTangent",
+    "ShaderNodeTexBrick", "ShaderNodeTexChecker", "ShaderNodeTexCoord",
+    "ShaderNodeTexEnvironment", "ShaderNodeTexGradient", "ShaderNodeTexImage",
+    "ShaderNodeTexMagic", "ShaderNodeTexNoise", "ShaderNodeTexSky", "ShaderNodeTexVoronoi",
+    "ShaderNodeTexWave", "ShaderNodeTexWhiteNoise", "ShaderNodeUVMap", "ShaderNodeValToRGB",
+    "ShaderNodeValue", "ShaderNodeVectorCurve", "ShaderNodeVectorDisplacement",
+    "ShaderNodeVectorMath", "ShaderNodeVectorRotate", "ShaderNodeVectorTransform",
+    "ShaderNodeVertexColor", "ShaderNodeVolumeAbsorption", "ShaderNodeVolumePrincipled",
+    "ShaderNodeVolumeScatter", "ShaderNodeWavelength", "ShaderNodeWireframe",
+    "ShaderNodeOutputMaterial", "ShaderNodeGroup", "NodeGroupInput", "NodeGroupOutput",
+    "NodeReroute",
+}
+#: Nodes Cycles skips on every device; the path uses one to pick Blender's node in EEVEE.
+SKIPPED_BY_CYCLES = {"ShaderNodeShaderToRGB"}
+
+
+def nmse(a, b):
+    return float(np.sum((a - b) ** 2) / np.sum(b ** 2))
+
+
+# -- the math --------------------------------------------------------------------------
+
+def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
+    texture = real_textures()["gravel"].astype(np.float32)
+    levels = node_filter.bake_levels(texture, "repeat")
+    atlas, table = node_filter.build_atlas(levels, "repeat")
+    W, H = texture.shape[1], texture.shape[0]
+    # an impulse: the Cubic read of each level is the Gaussian of its variance
+    impulse = np.zeros((64, 64, 1), dtype=np.float32)
+    impulse[32, 32] = 1.0
+    spikes = node_filter.bake_levels(impulse, "repeat")
+    s_atlas, s_table = node_filter.build_atlas(spikes, "repeat")
+    for level in range(1, 7):
+        rect = np.repeat(s_table[level:level + 1].astype(np.float64), 4096, axis=0)
+        x = np.linspace(0, 64, 4096, endpoint=False)
+        pos = np.stack([x * rect[0, 2] / 64, np.full_like(x, (32.5) * rect[0, 3] / 64)], axis=-1)
+        profile = node_filter.cubic_read(s_atlas, rect, pos)[:, 0]
+        mean = np.sum(profile * x) / profile.sum()
+        variance = np.sum(profile * (x - mean) ** 2) / profile.sum()
+        assert variance == pytest.approx(node_filter.level_variance(level), rel=0.04)
+    for level, (x, y, w, h) in enumerate(table.astype(int)):
+        assert atlas[y:y + h, x:x + w].mean() == pytest.approx(texture.mean(), rel=2e-3)
+    assert len(table) == len(node_filter.level_sizes(W, H))
+
+
+def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
+    probes = node_filter.probes(BH, 24)
+    assert sum(probes.axis_weights) == pytest.approx(1.0)
+    assert sum(probes.diagonal_weights) == pytest.approx(1.0)
+    t0, J = random_footprints(np.random.default_rng(1), 2000, 512, 512, max_anisotropy=16)
+    kv = BH.second_moment_px2()
+    foot = node_filter.plan(J, kv, 1 / 6, probes, 19)
+    low = node_filter.level_variance(foot.level)
+    mixed = (1 - foot.level_blend) * low + foot.level_blend * 2 * low
+    big = foot.read_variance >= 1.0
+    assert np.allclose(mixed[big], foot.read_variance[big], rtol=1e-9)
+    lam1 = np.linalg.eigvalsh(J @ np.swapaxes(J, 1, 2))[:, 1]
+    spread = np.dot(probes.axis_weights, np.square(probes.positions))
+    probe_var = np.sum(foot.major ** 2, axis=1) * spread
+    major_var = kv * lam1 + 1 / 6
+    spread_out = major_var > np.maximum(foot.read_variance, 1.0)
+    assert spread_out.mean() > 0.5
+    assert np.allclose((probe_var + np.maximum(foot.read_variance, 1.0))[spread_out],
+                       major_var[spread_out], rtol=1e-6)
+    assert np.all(probe_var[~spread_out] == 0.0)
+
+
+def test_grazing_plane_mirror_is_within_5e_5_of_the_blackman_harris_integral():
+    """1 spp as a user renders it is the pixel filter's integral of the node's look: the
+    mirror's probes against a dense quadrature of the Blackman-Harris pixel."""
+    texture = real_textures()["brick"]
+    view = synthetic.plane_view((128, 128), (512, 512))
+    mask = view.covered.copy()
+    mask[:, 1::4] = mask[:, 2::4] = mask[:, 3::4] = False
+    t0, J = view.t0[mask], view.J[mask]
+    source = node_filter.source_read(texture, "repeat", "linear")
+    n = 96
+    grid = (np.arange(n) + 0.5) / n * 2 - 1
+    gx, gy = np.meshgrid(grid, grid)
+    weights = BH.evaluate(gx, gy).ravel()
+    offsets = np.stack([gx.ravel(), gy.ravel()], -1) * BH.radius_px
+    keep = weights > 0
+    weights, offsets = weights[keep] / weights[keep].sum(), offsets[keep]
+    truth = np.zeros((len(t0), 1))
+    for w, q in zip(weights, offsets):
+        truth += w * source(t0 + np.einsum("nij,j->ni", J, q))
+    levels = node_filter.bake_levels(texture.astype(np.float32), "repeat")
+    atlas, table = node_filter.build_atlas(levels, "repeat", dtype=np.float16)
+    got = node_filter.filter_lookups(atlas, table, (512, 512), t0, J, BH.second_moment_px2(),
+                                     reconstruction.variance("linear"),
+                                     node_filter.probes(BH, 24), source=source)
+    assert nmse(got, truth) <= 5e-5
+    point = source(t0)  # the node at the pixel centre: what SVM renders at 1 spp
+    assert nmse(point, truth) > 100 * nmse(got, truth)
+
+
+@pytest.mark.parametrize("wrap", ["repeat", "extend", "clip", "mirror"])
+def test_a_million_random_footprints_give_finite_bounded_values(wrap):
+    texture = real_textures()["grass"][:128, :96].astype(np.float32)
+    levels = node_filter.bake_levels(texture, wrap)
+    atlas, table = node_filter.build_atlas(levels, wrap, dtype=np.float16)
+    rng = np.random.default_rng(7)
+    n = 250_000  # four wraps: a million footprints
+    t0 = rng.uniform(-1e9, 1e9, (n, 2)) * (rng.uniform(size=(n, 1)) < 0.1) + \
+        rng.uniform(-300, 300, (n, 2))
+    J = rng.standard_normal((n, 2, 2)) * np.exp(rng.uniform(-20, 25, (n, 1, 1)))
+    J[rng.uniform(size=n) < 0.02] = np.nan
+    J[rng.uniform(size=n) < 0.02] = np.inf
+    J[rng.uniform(size=n) < 0.02, 1] = 0.0  # rank one
+    got = node_filter.filter_lookups(atlas, table, (96, 128), t0, J, BH.second_moment_px2(),
+                                     1 / 6, node_filter.probes(BH, 12), wrap=wrap)
+    assert np.all(np.isfinite(got))
+    lo, hi = texture.min(), texture.max()
+    # cubic coefficients ring a little; the mean of the texture bounds nothing finer
+    assert got.min() >= lo - 0.1 * (hi - lo) and got.max() <= hi + 0.1 * (hi - lo)
+
+
+def test_node_atlas_bakes_once_into_the_cache(tmp_path):
+    from ewa_texture_filter.core import cache
+    path = tmp_path / "brick.png"
+    Image.fromarray(skimage.data.brick()).save(path)
+    first = cache.ensure_node_atlas(path, tmp_path / "out", "repeat")
+    again = cache.ensure_node_atlas(path, tmp_path / "out", "repeat")
+    assert first.baked and not again.baked and first.path == again.path
+    atlas, meta = exr.read(first.path, kind=node_filter.KIND)
+    table, _ = exr.read(node_filter.table_path(first.path), kind=node_filter.TABLE_KIND)
+    assert table.shape == (1, meta["levels"], 4)
+    assert atlas.shape[:2] == (meta["atlas_height"], meta["atlas_width"])
+    size = os.path.getsize(first.path) + os.path.getsize(node_filter.table_path(first.path))
+    raw = 512 * 512  # the 8-bit grey source's pixels
+    assert size < 12 * raw  # half-float levels, 3x the texels, zip-compressed
+
+
+# -- renders -----------------------------------------------------------------------------
+
+def run_job(folder, textures, res=64, spp=1, python=None, extension_zip=None):
+    folder.mkdir(parents=True, exist_ok=True)
+    job = {"out_dir": str(folder), "textures": [str(t) for t in textures], "res": res, "spp": spp}
+    path = folder / "job.json"
+    path.write_text(json.dumps(job))
+    env = dict(os.environ)
+    if extension_zip is not None:
+        env.update(EWA_EXTENSION_ZIP=extension_zip,
+                   BLENDER_USER_RESOURCES=str(folder / "user-resources"))
+    result = subprocess.run([python or sys.executable, JOB, str(path)], capture_output=True,
+                            text=True, cwd=folder, env=env)
+    assert result.returncode == 0, f"{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return json.loads((folder / "result.json").read_text())
+
+
+def read(folder, name):
+    import OpenImageIO as oiio
+    return oiio.ImageBuf(str(folder / f"{name}.exr")).get_pixels(oiio.FLOAT)
+
+
+@pytest.fixture(scope="module")
+def brick(tmp_path_factory):
+    path = tmp_path_factory.mktemp("tex") / "brick.png"
+    Image.fromarray(skimage.data.brick()).save(path)
+    return path
+
+
+def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_path, brick):
+    result = run_job(tmp_path, [brick], res=96)
+    assert not result["osl"]
+    assert set(result["types"]) <= SVM_NODES | SKIPPED_BY_CYCLES, \
+        set(result["types"]) - SVM_NODES - SKIPPED_BY_CYCLES
+    assert "ShaderNodeScript" not in result["types"] and "ShaderNodeBump" in result["types"]
+    assert result["groups"][0]["probes"] == 24
+    render, svm = read(tmp_path, "nodes"), read(tmp_path, "svm")
+    covered = render[:, :, 3] > 0.999
+    assert np.isfinite(render).all() and render[:, :, :3].min() >= 0.0
+    # the mirror fed the same footprints (the plane's exact Jacobian)
+    texture = mip.load_texture(str(brick)).pixels
+    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_filter.KIND)
+    table, _ = exr.read(node_filter.table_path(result["groups"][0]["atlas"]))
+    view = synthetic.plane_view((96, 96), (512, 512))
+    inside = covered & view.covered
+    mirror = node_filter.filter_lookups(
+        atlas, table[0], (512, 512), view.t0[inside], view.J[inside], BH.second_moment_px2(),
+        reconstruction.variance("linear"), node_filter.probes(BH, 24),
+        source=node_filter.source_read(texture, "repeat", "linear"))
+    assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
+    assert nmse(svm[:, :, :1][inside], mirror) > 1e-2  # Blender's node at 1 spp is far off
+    assert np.array_equal(read(tmp_path, "noaddon"), render)
+
+
+@pytest.mark.parametrize("version", ["5.0", "4.2", "5.2"])
+def test_eight_converted_textures_in_one_material_compile_in_svm(tmp_path, brick, version,
+                                                                 request):
+    textures = []
+    for k, name in enumerate(("brick", "grass", "gravel", "camera", "moon", "coins", "text",
+                              "page")):
+        image = getattr(skimage.data, name)()
+        path = tmp_path / f"{name}.png"
+        Image.fromarray(image if image.ndim == 2 else image[..., 0]).save(path)
+        textures.append(path)
+    kwargs = {}
+    if version != "5.0":
+        kwargs = {"python": {"4.2": bpy42_python, "5.2": bpy52_python}[version](),
+                  "extension_zip": request.getfixturevalue("package")}
+    result = run_job(tmp_path / "job", textures, res=32, **kwargs)
+    assert [g["probes"] for g in result["groups"]] == [24] * 8
+    total = read(tmp_path / "job", "nodes")[:, :, :3]
+    alone = sum(read(tmp_path / "job", f"alone_{k}")[:, :, :3] for k in range(8))
+    assert alone.max() > 0.5  # every texture renders something
+    assert np.allclose(total, alone, atol=2e-5), np.abs(total - alone).max()
