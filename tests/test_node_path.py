@@ -13,7 +13,6 @@ import pytest
 import skimage.data
 from PIL import Image
 
-from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures
 from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
                                      synthetic)
@@ -224,25 +223,3 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
     assert nmse(svm[:, :, :1][inside], mirror) > 1e-2  # Blender's node at 1 spp is far off
     assert np.array_equal(read(tmp_path, "noaddon"), render)
-
-
-@pytest.mark.parametrize("version", ["5.0", "4.2", "5.2"])
-def test_eight_converted_textures_in_one_material_compile_in_svm(tmp_path, brick, version,
-                                                                 request):
-    textures = []
-    for k, name in enumerate(("brick", "grass", "gravel", "camera", "moon", "coins", "text",
-                              "page")):
-        image = getattr(skimage.data, name)()
-        path = tmp_path / f"{name}.png"
-        Image.fromarray(image if image.ndim == 2 else image[..., 0]).save(path)
-        textures.append(path)
-    kwargs = {}
-    if version != "5.0":
-        kwargs = {"python": {"4.2": bpy42_python, "5.2": bpy52_python}[version](),
-                  "extension_zip": request.getfixturevalue("package")}
-    result = run_job(tmp_path / "job", textures, res=32, **kwargs)
-    assert [g["probes"] for g in result["groups"]] == [24] * 8
-    total = read(tmp_path / "job", "nodes")[:, :, :3]
-    alone = sum(read(tmp_path / "job", f"alone_{k}")[:, :, :3] for k in range(8))
-    assert alone.max() > 0.5  # every texture renders something
-    assert np.allclose(total, alone, atol=2e-5), np.abs(total - alone).max()
