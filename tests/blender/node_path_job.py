@@ -5,7 +5,7 @@
 
 The job: BENCHMARK's grazing brick plane (``res``², Blackman-Harris 1.5, ``spp``
 samples), its Image Texture node (Linear) converted and baked through the public API
-with the default preset. Writes ``nodes.exr`` (the render), ``svm.exr`` (the same scene
+with the preset's Path set to the node path. Writes ``nodes.exr`` (the render), ``svm.exr`` (the same scene
 unconverted), ``noaddon.exr`` (the saved .blend rendered after the add-on is
 unregistered) and ``result.json``: the node types the material's output reaches
 (through groups), the group's baked atlas and probe count, the render seconds and the
@@ -128,6 +128,7 @@ def main():
     sc, mat = scene(job, textures)
     render(sc, os.path.join(folder, "svm.exr"))
     api.convert_scene(sc, report=quiet)
+    sc.ewa_texture_filter.path = "nodes"  # the preset field a user picks in the sidebar
     api.bake_scene(sc, report=quiet)
     output = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
     render(sc, os.path.join(folder, "nodes.exr"))  # warm-up
