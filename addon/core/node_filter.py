@@ -376,16 +376,22 @@ def filter_lookups(atlas, table, size, p0, J, kernel_variance, recon_variance, p
 def source_read(texture, wrap, interpolation):
     """The converted node's own read of an (H, W, C) texture at level-0 texel positions:
     what Blender's Image Texture node returns there (for ``filter_lookups``' source)."""
-    from .reference import Pyramid, reconstruct
-    pyramid = Pyramid([np.asarray(texture, dtype=np.float64)] + _coarser_stub(texture))
-    return lambda p: reconstruct(pyramid, 0, p, wrap, interpolation)
+    texture = np.asarray(texture, dtype=np.float64)
+    height, width = texture.shape[:2]
+    zero = np.zeros(texture.shape[2])
 
+    def read(p):
+        (fx, wx), (fy, wy) = (reconstruction.weights(p[:, k], interpolation) for k in (0, 1))
+        out = np.zeros((p.shape[0], texture.shape[2]))
+        for b in range(wy.shape[-1]):
+            for a in range(wx.shape[-1]):
+                i, j = wrap_index(fx + a, width, wrap), wrap_index(fy + b, height, wrap)
+                texels = np.where(((i < 0) | (j < 0))[:, None], zero,
+                                  texture[np.maximum(j, 0), np.maximum(i, 0)])
+                out += (wx[:, a] * wy[:, b])[:, None] * texels
+        return out
 
-def _coarser_stub(texture):
-    """Placeholder levels a ``reference.Pyramid`` wants below level 0 (never read here)."""
-    from .footprint import level_sizes as box_sizes
-    h, w, c = texture.shape
-    return [np.zeros((hh, ww, c)) for ww, hh in box_sizes(w, h)[1:]]
+    return read
 
 
 #: EXR ``kind`` of the node path's atlas and of its level table.

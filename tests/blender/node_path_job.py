@@ -129,6 +129,7 @@ def main():
     render(sc, os.path.join(folder, "svm.exr"))
     api.convert_scene(sc, report=quiet)
     sc.ewa_texture_filter.path = "nodes"  # the preset field a user picks in the sidebar
+    sc.cycles.shading_system = False  # convert switched OSL on for the default (OSL) preset
     api.bake_scene(sc, report=quiet)
     output = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
     render(sc, os.path.join(folder, "nodes.exr"))  # warm-up
