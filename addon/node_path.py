@@ -446,7 +446,8 @@ def apply(tree, spec, scene, fallback):
         if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
             _build_bound(tree, spec, fallback, count)
             tree[BUILT_PROP] = count
-        variance = spec.kernel.second_moment_px2() * spec.scale * spec.scale
+        sigma = spec.shader_inputs()["kernel_sigma"]  # cached per kernel, not re-integrated
+        variance = sigma * sigma * spec.scale * spec.scale
         write_values(tree, dict(camera_values(scene), **{"EWA Kernel Variance": variance}))
     elif tree.get(BUILT_PROP) != 0 or any(n.get(MARK) for n in tree.nodes):
         clear(tree)
