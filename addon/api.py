@@ -17,8 +17,9 @@ import os
 
 import bpy
 
-from . import bake, convert, nodes, preferences, preset_ui, properties, scan
-from .core import cache, mip, preset_library, presets
+from . import (bake, convert, node_path, nodes, preferences, preset_ui, properties,
+               render_settings, scan)
+from .core import cache, mip, node_filter, preset_library, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -51,26 +52,51 @@ def uses_osl(scene):
     return scene.ewa_texture_filter.path == "osl"
 
 
-def enable_osl(scene):
-    """Switch Cycles to OSL shading, remembering the previous setting for revert, when
-    the preset runs the OSL script; the node path leaves the shading system alone."""
+def path_summary(scene):
+    """The sidebar's lines on the path the scene's EWA nodes take, and why."""
+    if uses_osl(scene):
+        return ["OSL script: the exact texel walk",
+                "OSL shading on: Cycles on the CPU or OptiX"]
+    return ["Node path: Cycles' own nodes, OSL off, every device",
+            "Probes at 1 spp; beyond, Blender's read (the samples filter)"]
+
+
+def apply_shading_system(scene):
+    """OSL shading on, the previous setting remembered for revert, while the preset runs
+    the OSL script; the node path needs no OSL, so choosing it gives back what EWA
+    switched on (a user's own OSL setting is never touched)."""
     if not uses_osl(scene):
+        if PREVIOUS_OSL in scene.keys():
+            scene.cycles.shading_system = bool(scene[PREVIOUS_OSL])
+            del scene[PREVIOUS_OSL]
         return
     if scene.render.engine == "CYCLES" and not scene.cycles.shading_system:
         scene[PREVIOUS_OSL] = 0
         scene.cycles.shading_system = True
 
 
+def use_path(scene, path):
+    """Run the scene's EWA nodes on ``path``: "nodes" (Cycles' own nodes, every device,
+    OSL off) or "osl" (the exact script), as the sidebar's Path field does; the shading
+    system and the groups follow at once."""
+    choices = [choice[0] for choice in presets.FIELD_BY_NAME["path"].choices]
+    if path not in choices:
+        raise EWAError(f"unknown path {path!r}: one of {', '.join(choices)}")
+    scene.ewa_texture_filter.path = path
+    apply_shading_system(scene)
+    render_settings.sync(scene)
+
+
 def prepare_scene(scene, report=None):
     """What a scene needs once it has EWA nodes: the preferences' default preset if the
-    scene has none yet, and OSL shading if that preset runs the OSL script."""
+    scene has none yet, and the shading system its path needs."""
     if not scene.ewa_texture_filter.preset:
         name = preferences.get().default_preset
         try:
             use_preset(scene, name)
         except EWAError as error:
             _say(report, f"warning: default preset {name!r} not applied: {error}")
-    enable_osl(scene)
+    apply_shading_system(scene)
 
 
 def _libraries(pairs):
@@ -182,8 +208,12 @@ def scene_info(scene):
     """What a bake of ``scene`` would do: its EWA textures and whether each is cached."""
     shown, folder = bake.asset_folder()
     cached = {asset["key"]: asset["path"] for asset in cache.list_assets(folder)
-              if asset["key"] and asset["complete"] and asset["kind"] != mip.TABLE_KIND
+              if asset["key"] and asset["complete"]
+              and asset["kind"] not in (mip.TABLE_KIND, node_filter.TABLE_KIND)
               } if os.path.isdir(folder) else {}
+    node_mode = not uses_osl(scene)
+    atlas_key = cache.node_atlas_key if node_mode else cache.texture_key
+    spec = render_settings.resolve(scene)
     textures = []
     config = bake.blender_colour_config()
     reach = scan.tile_reach(scene)
@@ -192,7 +222,8 @@ def scene_info(scene):
         entry = {"group": group.name, "image": image.name if image else None,
                  "extension": nodes.bound_extension(group),
                  "interpolation": nodes.bound_interpolation(group), "source": None,
-                 "cached": False, "atlas": None, "problem": None}
+                 "cached": False, "atlas": None, "problem": None,
+                 "path": node_path.status(group, spec)}
         if image is None:
             entry["problem"] = "no image"
         else:
@@ -202,19 +233,19 @@ def scene_info(scene):
                 if bake.is_udim(image):
                     numbers = bake.tile_numbers(image, reach.get(group.as_pointer()))
                     entry["tiles"] = numbers
-                    if image.packed_file is None:
+                    if image.packed_file is None and not node_mode:
                         entry["source"] = bake.udim_template(group)
                         key = cache.tiles_key(bake.tile_sources(image, folder, numbers), space,
                                               alpha, wrap, config)
                 elif bake.in_memory(image):  # baked from its pixels: cached if written
                     source, alpha = bake.memory_source(image, folder, write=False)
                     if os.path.isfile(source):
-                        key = cache.texture_key(source, space, alpha, wrap, config)
+                        key = atlas_key(source, space, alpha, wrap, config)
                 elif image.packed_file is None:
                     entry["source"] = (
                         bake.frame_source(image, group, scene.frame_current)
                         if bake.is_sequence(image) else bake.image_source(image, folder))
-                    key = cache.texture_key(entry["source"], space, alpha, wrap, config)
+                    key = atlas_key(entry["source"], space, alpha, wrap, config)
                 if key is not None:
                     entry["atlas"] = cached.get(key)
                     entry["cached"] = entry["atlas"] is not None

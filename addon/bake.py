@@ -316,10 +316,10 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
         files = list(tiles.values()) if tiles else [source]
         name = os.path.basename(files[0] if not tiles else udim_template(members[0]))
         yield done, total, name
-        if not all(os.path.isfile(path) for path in files) and all(_baked_atlas(group)
-                                                                  for group in members):
+        if not all(os.path.isfile(path) for path in files) and all(
+                _baked_atlas(group, node_mode) for group in members):
             # a render-farm node given the .blend and its baked folder, not the sources
-            report.cached.extend(sorted({_baked_atlas(group) for group in members}))
+            report.cached.extend(sorted({_baked_atlas(group, node_mode) for group in members}))
             report.notes.append(f"{name}: source missing, using the atlas baked before")
             done += 1
             continue
@@ -366,13 +366,17 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
 
 def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, settings,
                     texture_progress):
-    """Bake one texture's node-path atlas and bind its groups to it. UDIM images keep the
-    converted node's own read on the node path (noted): their tile table is OSL's."""
+    """Bake one texture's node-path atlas and bind its groups to it. UDIM images and
+    image sequences keep the converted node's own read on the node path (noted): a tile
+    table is OSL's, and a .blend opened without the add-on would show one frame's atlas
+    on every frame (Blender's node reads each frame's file)."""
     wrap, space, alpha, config = settings
-    if tiles:
+    image = nodes.bound_image(members[0])
+    if tiles or (image is not None and is_sequence(image)):
         for group in members:
             node_path.unbind(group)
-        report.notes.append(f"{name}: UDIM tiles are filtered by the OSL path only (the "
+        what = "UDIM tiles" if tiles else "image sequences"
+        report.notes.append(f"{name}: {what} are filtered by the OSL path only (the "
                             "Reference preset); the node path shows Blender's own read")
         return
     try:
@@ -419,12 +423,16 @@ def _udim_stem(name):
     return stem.strip("._-") or "udim"
 
 
-def _baked_atlas(group):
+def _baked_atlas(group, node_mode=False):
     """The absolute path of the complete atlas the group reads (with its complete tile
-    table, for a UDIM image), or None."""
-    values = nodes.input_values(group, ("atlas", "tiles"))
-    paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
-             for name in ("atlas", "tiles") if name == "atlas" or values[name]]
+    table, for a UDIM image, or its level table on the node path), or None."""
+    if node_mode:
+        paths = [os.path.normpath(bpy.path.abspath(group.get(key, "")))
+                 if group.get(key) else "" for key in (node_path.ATLAS_PROP, node_path.TABLE_PROP)]
+    else:
+        values = nodes.input_values(group, ("atlas", "tiles"))
+        paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
+                 for name in ("atlas", "tiles") if name == "atlas" or values[name]]
     try:
         for path in paths:
             if not path or not os.path.isfile(path):
@@ -442,7 +450,7 @@ def missing_assets(scene):
     if render_settings.resolve(scene).settings["path"] == "nodes":
         for group in scan.ewa_trees(scene):
             image = nodes.bound_image(group)
-            if image is not None and is_udim(image):
+            if image is not None and (is_udim(image) or is_sequence(image)):
                 continue  # Blender's own read on the node path
             paths = [group.get(key) for key in (node_path.ATLAS_PROP, node_path.TABLE_PROP)]
             if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in paths):

@@ -3,7 +3,8 @@
 render (pixel filter, samples, Blender version: ``render_settings``).
 
 A file without EWA groups costs one pass over ``bpy.data.node_groups`` and nothing
-else. With EWA nodes in the render, OSL shading is switched on and missing or stale
+else. With EWA nodes in the render, the shading system follows the preset's path (OSL on
+for the OSL script, given back for the node path) and missing or stale
 assets are baked (the cache makes an unchanged scene cost one hash per texture); if
 that fails the render is stopped in background mode — a render farm job then fails
 with the reason instead of writing frames with black textures. Between renders the
@@ -43,8 +44,7 @@ def ensure_assets(scene, depsgraph=None):
     if not nodes.any_ewa_trees() or not scan.ewa_trees(scene):
         return
     _rendering = True
-    api.enable_osl(scene)
-    _sync(scene, viewport=False)
+    _sync(scene, viewport=False, shading=True)
     for warning in api.render_warnings(scene):
         print(f"EWA Texture Filter: warning: {warning}", file=sys.stderr, flush=True)
     if preferences.get().auto_bake:
@@ -59,8 +59,12 @@ def ensure_assets(scene, depsgraph=None):
                   "(Shader Editor > sidebar > EWA > Bake) or enable Bake Before Render")
 
 
-def _sync(scene, viewport):
+def _sync(scene, viewport, shading=False):
+    """``shading``: also the shading system the path needs (before a render, and when the
+    user edits the settings; not at load or save, which keep the file as it is)."""
     try:
+        if shading:
+            api.apply_shading_system(scene)
         render_settings.sync(scene, viewport)
     except Exception as error:  # a handler must not raise; the bake reports the fault
         print(f"EWA Texture Filter: warning: {error}", file=sys.stderr, flush=True)
@@ -90,7 +94,7 @@ def follow_scene(scene, depsgraph=None):
     signature = (viewport, len(bpy.data.node_groups), render_settings.signature(scene))
     if _synced.get(scene.as_pointer()) != signature:
         _synced[scene.as_pointer()] = signature
-        _sync(scene, viewport)
+        _sync(scene, viewport, shading=True)
 
 
 @persistent

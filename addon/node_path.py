@@ -24,10 +24,12 @@ Graph, per shading point:
 """
 
 import math
+import os
 
 import bpy
 
-from .core import constants, node_filter
+from . import nodes
+from .core import constants, node_filter, reconstruction
 
 MARK = "ewa_node_path"
 #: Value nodes the add-on writes before each render (name -> default).
@@ -180,22 +182,27 @@ def footprint(g, uv):
 
 def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap, probes,
           recon_variance, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY, alpha=False,
-          straight=False):
+          straight=False, sequence=None):
     """Build the node path into ``tree``; returns its (Color, Alpha) sockets.
 
     ``uv``: the texture coordinate socket; ``source_color/alpha``: the converted node's own
     read (the magnified blend); ``atlas``/``table``: images (``load_image``); ``size``
     (W, H) of level 0; ``levels`` how many the table holds; ``probes`` a
-    ``node_filter.Probes``.
+    ``node_filter.Probes``; ``sequence``: a socket whose value everything after the
+    footprint waits for (the previous texture's result, ``sequence_tree``).
     """
     clear(tree)
     g = _Graph(tree)
     W, H = size
     atlas_w, atlas_h = atlas.size
     rows, values = footprint(g, uv)
+    # A run-time zero (x - x is not folded): what follows the footprint's Bump nodes waits
+    # for ``sequence``; the Bump heights stay free of it (Cycles copies a Bump's upstream).
+    zero = 0.0 if sequence is None else g.math("SUBTRACT", sequence, sequence)
     # Rows in texels: x = u W, y = (1 - v) H, so the v row carries -H.
-    ju = g.vec("SCALE", rows[0], scale=float(W))
-    jv = g.vec("SCALE", rows[1], scale=-float(H))
+    offset = (0.0, 0.0, 0.0) if sequence is None else zero
+    ju = g.vec("MULTIPLY_ADD", rows[0], (float(W),) * 3, offset)
+    jv = g.vec("MULTIPLY_ADD", rows[1], (-float(H),) * 3, offset)
     kv = values["EWA Kernel Variance"]
     a = g.vec("DOT_PRODUCT", ju, ju)
     c = g.vec("DOT_PRODUCT", jv, jv)
@@ -244,7 +251,7 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                              1e-30))
         diagonal = g.math("MULTIPLY", sin2, sin2)
     uv_parts = g.separate(uv)
-    p0 = g.combine(g.math("MULTIPLY", uv_parts[0], float(W)),
+    p0 = g.combine(g.math("MULTIPLY_ADD", uv_parts[0], float(W), zero),
                    g.math("MULTIPLY", g.math("SUBTRACT", 1.0, uv_parts[1]), float(H)))
     # The two levels' rects from the table (Closest reads of texel l and l + 1).
     sides = []
@@ -261,19 +268,25 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         offset = g.combine(g.math("DIVIDE", rect_parts[0], float(atlas_w)),
                            g.math("SUBTRACT", 1.0, g.math("DIVIDE", rect_parts[1], float(atlas_h))))
         sides.append((scale, level_size, offset))
-    sums = [None, None]
-    alpha_sums = [None, None]
-    sequence = None
+    # One running sum over probes and both levels (each read weighted by its probe's weight
+    # times its level's share of the blend), the next probe waiting for it: with a single
+    # chain nothing of a finished probe stays live, whichever order Cycles schedules in
+    # (sweeps up to 5.1, Sethi-Ullman from 5.2).
+    # Every value of probe k depends on probe k - 1's sum through a run-time zero, so no
+    # part of a probe is computed ahead and left waiting on the stack (Sethi-Ullman
+    # numbers stop at shared values and would schedule such parts first).
+    shares = (g.math("SUBTRACT", 1.0, blend), blend)
+    total = alpha_total = sequence = None
     for k in range(K):
-        position = p0 if K == 1 else g.vec("MULTIPLY_ADD", major, (u[k],) * 3, p0)
-        if sequence is not None:  # probe k waits for probe k - 1 (the SVM stack, NOTES.md)
-            position = g.vec("ADD", position, g.vec("SUBTRACT", sequence, sequence))
-        if K == 1:
-            weight = 1.0
-        else:
+        zero = None if sequence is None else g.vec("SUBTRACT", sequence, sequence)
+        origin = p0 if zero is None else g.vec("ADD", p0, zero)
+        position = origin if K == 1 else g.vec("MULTIPLY_ADD", major, (u[k],) * 3, origin)
+        weight = None
+        if K > 1:
+            base = probes.axis_weights[k] if zero is None else \
+                g.math("ADD", zero, probes.axis_weights[k])  # the vector zero read as a float
             weight = g.math("MULTIPLY_ADD", diagonal,
-                            probes.diagonal_weights[k] - probes.axis_weights[k],
-                            probes.axis_weights[k])
+                            probes.diagonal_weights[k] - probes.axis_weights[k], base)
         for side, (scale, level_size, offset) in enumerate(sides):
             scaled = g.vec("MULTIPLY", position, scale)
             wrapped = _wrap(g, scaled, level_size, wrap)
@@ -284,17 +297,17 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
             color = read.outputs["Color"]
             if wrap == "clip":
                 color = g.vec("SCALE", color, scale=_inside(g, scaled, level_size))
-            spread_weight = (weight,) * 3 if isinstance(weight, float) else weight
-            sums[side] = g.vec("SCALE", color, scale=weight) if sums[side] is None else \
-                g.vec("MULTIPLY_ADD", color, spread_weight, sums[side])
+            share = shares[side] if weight is None else g.math("MULTIPLY", weight, shares[side])
+            total = g.vec("SCALE", color, scale=share) if total is None else \
+                g.vec("MULTIPLY_ADD", color, share, total)
             if alpha:
                 a_read = read.outputs["Alpha"]
-                alpha_sums[side] = g.math("MULTIPLY", a_read, weight) if alpha_sums[side] is None \
-                    else g.math("MULTIPLY_ADD", a_read, weight, alpha_sums[side])
-        sequence = sums[1]
-    color = g.mix("VECTOR", blend, sums[0], sums[1])
+                alpha_total = g.math("MULTIPLY", a_read, share) if alpha_total is None \
+                    else g.math("MULTIPLY_ADD", a_read, share, alpha_total)
+        sequence = g.vec("ADD", total, alpha_total) if alpha else total
+    color = total
     if alpha:
-        a_out = g.mix("FLOAT", blend, alpha_sums[0], alpha_sums[1])
+        a_out = alpha_total
         if straight:  # the atlas holds premultiplied colour; the node gave straight colour
             color = g.vec("DIVIDE", color, g.combine(*(g.math("MAXIMUM", a_out, 1e-8),) * 3))
         a_out = g.mix("FLOAT", magnified, source_alpha, a_out)
@@ -384,6 +397,27 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
+def status(tree, spec):
+    """Which path the group renders on for ``spec``, and why: one line for the sidebar
+    and ``info``."""
+    if spec.settings["path"] == "osl":
+        return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
+    image = nodes.bound_image(tree)
+    source = image.source if image is not None else None
+    if source == "TILED":
+        return "Blender's read: UDIM tiles are filtered on the OSL path only"
+    if source == "SEQUENCE":
+        return "Blender's read: image sequences are filtered on the OSL path only"
+    if not tree.get(ATLAS_PROP):
+        return "Blender's read until baked"
+    if not _files_exist(tree):
+        return "Blender's read: the baked files are missing (bake again)"
+    count = probe_count(spec)
+    if not count:
+        return f"Blender's read: at {spec.samples} spp the samples integrate the pixel"
+    return f"Node path, {count} probes (1 spp)"
+
+
 def bind_atlas(tree, atlas_path, table_path, meta):
     """Point the tree's node path at a baked atlas (``//`` paths as Blender stores them)."""
     values = {ATLAS_PROP: atlas_path, TABLE_PROP: table_path,
@@ -418,9 +452,8 @@ def use_osl(tree):
         return
     clear(tree)
     tree.pop(BUILT_PROP, None)
-    from .nodes import _socket
-    _wire(tree, _socket(tree.nodes["EWA or Fallback Color"].outputs, "Result_Color"),
-          _socket(tree.nodes["EWA or Fallback Alpha"].outputs, "Result_Float"))
+    _wire(tree, nodes._socket(tree.nodes["EWA or Fallback Color"].outputs, "Result_Color"),
+          nodes._socket(tree.nodes["EWA or Fallback Alpha"].outputs, "Result_Float"))
 
 
 def _engine_select(g, fallback, result, kind):
@@ -456,13 +489,11 @@ def apply(tree, spec, scene, fallback):
 
 
 def _files_exist(tree):
-    import os
     return all(os.path.isfile(bpy.path.abspath(tree[key])) for key in (ATLAS_PROP, TABLE_PROP))
 
 
 def _build_bound(tree, spec, fallback, count):
-    from .core import reconstruction
-    from . import nodes
+    nodes.add_sequence_input(tree)
     group_in = next(node for node in tree.nodes if node.bl_idname == "NodeGroupInput")
     atlas = load_image(tree[ATLAS_PROP], f".EWA atlas {tree.name}")
     table = load_image(tree[TABLE_PROP], f".EWA levels {tree.name}")
@@ -474,7 +505,71 @@ def _build_bound(tree, spec, fallback, count):
                              node_filter.probes(spec.kernel, count),
                              reconstruction.variance(interpolation),
                              spec.settings["max_anisotropy"], alpha=alpha,
-                             straight=alpha and bool(tree.get("ewa_straight_alpha", 0)))
+                             straight=alpha and bool(tree.get("ewa_straight_alpha", 0)),
+                             sequence=group_in.outputs[nodes.SEQUENCE_INPUT])
     g = _Graph(tree, x0=600, y0=-700)
     _wire(tree, _engine_select(g, fallback.outputs["Color"], color, "RGBA"),
           _engine_select(g, fallback.outputs["Alpha"], alpha_out, "FLOAT"))
+
+
+# -- one texture after another in a material ------------------------------------------------
+
+#: Inputs whose upstream Cycles copies (a Bump's height is evaluated three times): an EWA
+#: group feeding one stays out of the sequence, or the copies would hold the whole chain.
+_COPIED_INPUTS = {("ShaderNodeBump", "Height"), ("ShaderNodeDisplacement", "Height"),
+                  ("ShaderNodeVectorDisplacement", "Vector"),
+                  ("ShaderNodeOutputMaterial", "Displacement")}
+
+
+def _feeds_copied_input(node):
+    stack, seen = [node], set()
+    while stack:
+        current = stack.pop()
+        if current.name in seen:
+            continue
+        seen.add(current.name)
+        for socket in current.outputs:
+            for link in socket.links:
+                if (link.to_node.bl_idname, link.to_socket.identifier) in _COPIED_INPUTS:
+                    return True
+                stack.append(link.to_node)
+    return False
+
+
+def _upstream_count(node, memo):
+    """How many nodes feed ``node`` (an upstream node always has fewer: a topological key)."""
+    if node.name not in memo:
+        seen, stack = set(), [node]
+        while stack:
+            for socket in stack.pop().inputs:
+                for link in socket.links:
+                    if link.from_node.name not in seen:
+                        seen.add(link.from_node.name)
+                        stack.append(link.from_node)
+        memo[node.name] = len(seen)
+    return memo[node.name]
+
+
+def sequence_tree(tree, is_ewa_node):
+    """Link each EWA group of ``tree`` (on the node path) to the previous one's Color
+    through its Sequence input, in the graph's order: Cycles' SVM compiler then filters
+    one texture after another and a material with many textures stays inside its
+    255-float stack (docs/math.md, "The SVM stack"). Only links that differ are made, so
+    a second call changes nothing. Returns the groups in sequence."""
+    members = [n for n in tree.nodes if is_ewa_node(n) and nodes.SEQUENCE_INPUT in n.inputs]
+    chain = [n for n in members if not _feeds_copied_input(n)]
+    for node in members:
+        if node not in chain:
+            for link in list(node.inputs[nodes.SEQUENCE_INPUT].links):
+                tree.links.remove(link)
+    memo = {}
+    chain.sort(key=lambda n: (_upstream_count(n, memo), n.name))
+    if chain:
+        for link in list(chain[0].inputs[nodes.SEQUENCE_INPUT].links):
+            tree.links.remove(link)
+    for previous, node in zip(chain, chain[1:]):
+        socket = node.inputs[nodes.SEQUENCE_INPUT]
+        source = previous.outputs["Color"]
+        if not (len(socket.links) == 1 and socket.links[0].from_socket == source):
+            tree.links.new(source, socket)
+    return chain

@@ -96,6 +96,22 @@ def _new_socket(tree, name, in_out, socket_type, description):
     return socket
 
 
+#: The group input through which the node path filters one texture of a material after
+#: another (``node_path.sequence_tree``).
+SEQUENCE_INPUT = "Sequence"
+
+
+def add_sequence_input(tree):
+    """The Sequence input (groups made before it get it when first synced)."""
+    if any(item.item_type == "SOCKET" and item.in_out == "INPUT" and item.name == SEQUENCE_INPUT
+           for item in tree.interface.items_tree):
+        return
+    socket = _new_socket(tree, SEQUENCE_INPUT, "INPUT", "NodeSocketFloat",
+                         "Set by the add-on: the material's previous EWA texture, so that the "
+                         "node path filters one texture at a time (Cycles' SVM stack)")
+    socket.hide_value = True
+
+
 def new_group():
     """A fresh group tree: Vector in; Color and Alpha out; the Script node between."""
     tree = bpy.data.node_groups.new(GROUP_NAME, "ShaderNodeTree")
@@ -103,6 +119,7 @@ def new_group():
     vector = _new_socket(tree, "Vector", "INPUT", "NodeSocketVector",
                          "Texture coordinates (UV); connect a UV Map or Texture Coordinate node")
     vector.hide_value = True
+    add_sequence_input(tree)
     _new_socket(tree, "Color", "OUTPUT", "NodeSocketColor", "EWA-filtered colour")
     _new_socket(tree, "Alpha", "OUTPUT", "NodeSocketFloat", "EWA-filtered alpha")
     group_in = tree.nodes.new("NodeGroupInput")

@@ -4,7 +4,7 @@ image, the operators, and what stands between the scene and a correct render."""
 
 import bpy
 
-from . import api, bake, nodes, preset_ui, render_settings, scan
+from . import api, bake, node_path, nodes, preset_ui, render_settings, scan
 from .core import presets
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
@@ -26,7 +26,8 @@ class EWA_PT_texture_filter(bpy.types.Panel):
         for warning in warnings:
             layout.box().label(text=warning, icon="INFO")
         if scan.ewa_trees(scene) and not warnings:
-            layout.label(text="EWA active in Cycles (OSL)", icon="CHECKMARK")
+            for line in api.path_summary(scene):
+                layout.label(text=line, icon="CHECKMARK")
 
         preset_ui.draw_preset_header(layout, context)
         settings = scene.ewa_texture_filter
@@ -56,6 +57,10 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             box.template_ID(node.node_tree, "ewa_image", open="image.open")
             box.prop(node.node_tree, "ewa_extension_mode")
             box.prop(node.node_tree, "ewa_interpolation_mode")
+            try:
+                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene)))
+            except presets.PresetError:
+                pass  # the settings' error is shown above
 
         layout.operator(EWA_OT_add_texture.bl_idname, icon="ADD")
         row = layout.row(align=True)

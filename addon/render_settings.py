@@ -103,3 +103,6 @@ def sync(scene, viewport=False):
             node_path.apply(tree, spec, scene, fallback)
         else:
             node_path.use_osl(tree)
+    if spec.settings["path"] == "nodes":
+        for tree in scan.trees_holding_ewa_nodes(scene):
+            node_path.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)

@@ -98,6 +98,31 @@ def shader_trees(scene):
     return trees
 
 
+def trees_holding_ewa_nodes(scene):
+    """The rendered shader trees (and user groups inside them) that hold EWA group nodes
+    themselves, each once."""
+    found, seen = [], set()
+
+    def visit(tree):
+        if tree is None or tree.as_pointer() in seen:
+            return
+        seen.add(tree.as_pointer())
+        holds = False
+        for node in tree.nodes:
+            if node.bl_idname != "ShaderNodeGroup" or node.mute:
+                continue
+            if nodes.is_ewa_node(node):
+                holds = True
+            else:
+                visit(node.node_tree)
+        if holds:
+            found.append(tree)
+
+    for tree in shader_trees(scene):
+        visit(tree)
+    return found
+
+
 def ewa_trees(scene):
     """The EWA group trees a render of ``scene`` uses, each once."""
     seen, groups, found = set(), set(), []

@@ -77,8 +77,11 @@ def test_convert_then_revert_gives_back_the_original_graph(tmp_path, blender):
     result = run_case("roundtrip", {"materials": gallery(tmp_path)}, tmp_path, **blender)
     assert [m for m, _ in result["converted"]] == ["mat0", "mat1", "mat2", "mat3"]
     assert any("mat4" in m and "box projection" in m for m in result["messages"])
-    assert len(result["groups"]) == 4 and result["osl"]
+    assert len(result["groups"]) == 4
     assert result["preset"] == "Production"  # the preferences' default, for a first conversion
+    assert result["path"] == "nodes" and result["osl"] is False  # the node path needs no OSL
+    # choosing the OSL script switches OSL on; the node path gives it back
+    assert result["switched"] == [True, False, True]
     assert result["changed_by_convert"]
     assert result["reverted"] == 4
     assert result["before"] == result["after"]
@@ -120,15 +123,25 @@ def test_second_bake_bakes_nothing_and_a_changed_image_rebakes_only_itself(tmp_p
     assert len(third["cached"]) == 2
 
 
-def test_render_handler_bakes_what_is_missing_and_switches_osl_on(tmp_path, blender):
+def test_render_handler_bakes_what_is_missing_and_leaves_osl_off(tmp_path, blender):
     materials = gallery(tmp_path)[:2]
     result = run_case("handler", {"materials": materials, "out": str(tmp_path)}, tmp_path,
                       **blender)
     assert result["before"] == ["", ""]
     assert all(path.endswith(".exr") for path in result["after"])
-    assert result["osl"]
+    assert result["osl"] is False  # the default (node) path
     ewa = read_exr(tmp_path / "ewa.exr")
     assert ewa[..., :3].mean() > 0.1
+
+
+def test_render_handler_switches_osl_on_for_the_osl_path(tmp_path):
+    materials = gallery(tmp_path)[:2]
+    result = run_case("handler", {"materials": materials, "out": str(tmp_path), "path": "osl"},
+                      tmp_path)
+    assert result["before"] == ["", ""]
+    assert all(path.endswith(".exr") for path in result["after"])
+    assert result["osl"]
+    assert read_exr(tmp_path / "ewa.exr")[..., :3].mean() > 0.1
 
 
 def test_every_render_tells_the_nodes_its_pixel_filter_and_samples(tmp_path, blender):
@@ -151,13 +164,26 @@ def test_every_render_tells_the_nodes_its_pixel_filter_and_samples(tmp_path, ble
 
 
 def test_where_osl_does_not_run_the_group_shows_blenders_own_node(tmp_path):
-    """EEVEE, and Cycles with SVM in a file opened without the add-on, render a converted
-    scene as the unconverted one; with OSL the EWA path renders (it differs)."""
+    """OSL path: EEVEE, and Cycles with SVM in a file opened without the add-on, render a
+    converted scene as the unconverted one; with OSL the EWA path renders (it differs)."""
     materials = gallery(tmp_path)[:4]
-    result = run_case("fallback", {"materials": materials, "out": str(tmp_path)}, tmp_path)
+    result = run_case("fallback", {"materials": materials, "out": str(tmp_path), "path": "osl"},
+                      tmp_path)
     assert result["groups"] == 4
     assert result["svm"] <= 1e-6 and result["eevee"] <= 1e-6, result
     assert result["osl"] > 1e-5, result
+
+
+def test_the_node_path_renders_without_the_add_on_and_eevee_keeps_blenders_node(tmp_path):
+    """Node path (the default): Cycles SVM renders the filter (it differs from Blender's
+    node), the same from a file opened without the add-on; EEVEE shows Blender's node
+    (the Shader to RGB selector)."""
+    materials = gallery(tmp_path)[:4]
+    result = run_case("fallback", {"materials": materials, "out": str(tmp_path)}, tmp_path)
+    assert result["groups"] == 4
+    assert result["eevee"] <= 1e-6, result
+    assert result["without_add_on"] <= 1e-6, result
+    assert result["svm"] > 1e-5, result
 
 
 def test_magnified_textures_look_as_the_converted_nodes_interpolation(tmp_path, blender):
@@ -166,7 +192,7 @@ def test_magnified_textures_look_as_the_converted_nodes_interpolation(tmp_path, 
     texels Cycles blends encoded), not as any other interpolation."""
     image = write_png(tmp_path / "small.png", 4, size=(8, 8))
     kinds = ["Closest", "Linear", "Cubic"]
-    result = run_case("magnified", {"image_path": image, "interpolations": kinds,
+    result = run_case("magnified", {"image_path": image, "interpolations": kinds, "path": "osl",
                                     "samples": 256, "out": str(tmp_path)}, tmp_path, **blender)
     for kind in kinds:
         assert result[kind]["osl"]
@@ -286,7 +312,7 @@ def test_udim_asset_converts_bakes_the_tiles_it_uses_renders_exactly_and_falls_b
     in Cycles SVM (within 1e-6)."""
     tiles = udim_set(tmp_path)
     result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
-                               "out": str(tmp_path), "fallback": True}, tmp_path)
+                               "out": str(tmp_path), "fallback": True, "path": "osl"}, tmp_path)
     check_udim_render(result, tiles, tmp_path)
     assert result["svm"] <= 1e-6 and result["eevee"] <= 1e-6, result
     assert result["osl"] > 1e-5, result  # with OSL the EWA result, not the fallback
@@ -297,7 +323,7 @@ def test_udim_asset_renders_exactly_on_other_blenders(tmp_path, version, request
     python = {"4.2": bpy42_python, "5.2": bpy52_python}[version]()
     tiles = udim_set(tmp_path)
     result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
-                               "out": str(tmp_path)}, tmp_path, python=python,
+                               "out": str(tmp_path), "path": "osl"}, tmp_path, python=python,
                       extension_zip=request.getfixturevalue("package"))
     check_udim_render(result, tiles, tmp_path)
 
@@ -318,7 +344,7 @@ def test_a_packed_udim_asset_bakes_from_the_blend(tmp_path):
     tiles = udim_set(tmp_path)
     sources = {number: open(path, "rb").read() for number, path in tiles.items()}
     result = run_case("udim", {"image_path": tiles[1001], "quad_tiles": QUAD_TILES,
-                               "out": str(tmp_path), "pack": True}, tmp_path)
+                               "out": str(tmp_path), "pack": True, "path": "osl"}, tmp_path)
     assert not os.path.exists(tiles[1001])
     for number, path in tiles.items():  # the truth reads the tiles' own bytes again
         with open(path, "wb") as handle:
@@ -367,7 +393,7 @@ def test_an_image_sequence_reads_the_frame_blender_shows_baked_per_frame(tmp_pat
     materials = [{"image_path": str(tmp_path / "shot_001.png")}]
     settings = {"frame_start": 2, "frame_duration": 3, "frame_offset": 1, "use_cyclic": True}
     result = run_case("sequence", {"materials": materials, "out": str(tmp_path), "last": 6,
-                                   "frames": settings}, tmp_path)
+                                   "frames": settings, "path": "osl"}, tmp_path)
     shown = {}
     for frame in range(1, 7):  # the files Blender's node reads: 4 2 3 4 2 3
         key = str(frame)

@@ -244,6 +244,9 @@ def test_info_lists_what_a_bake_would_bake_and_what_is_cached(project):
     after = json.loads(succeeded(cli("info", blend, "--convert", "--json")).stdout)
     assert [(t["image"], t["cached"]) for t in after["textures"]] == [("brick.png", True)]
     assert os.path.isfile(after["textures"][0]["atlas"])
+    # which path the texture renders on, and why (the default preset: the node path)
+    assert after["textures"][0]["path"].startswith(("Node path", "Blender's read: at"))
+    assert "renders: " in succeeded(cli("info", blend, "--convert")).stdout
 
 
 def test_bake_saves_only_when_asked_and_only_what_changed(project):

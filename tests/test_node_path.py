@@ -13,6 +13,7 @@ import pytest
 import skimage.data
 from PIL import Image
 
+from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures
 from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
                                      synthetic)
@@ -173,9 +174,10 @@ def test_node_atlas_bakes_once_into_the_cache(tmp_path):
 
 # -- renders -----------------------------------------------------------------------------
 
-def run_job(folder, textures, res=64, spp=1, python=None, extension_zip=None):
+def run_job(folder, textures, res=64, spp=1, python=None, extension_zip=None, **options):
     folder.mkdir(parents=True, exist_ok=True)
-    job = {"out_dir": str(folder), "textures": [str(t) for t in textures], "res": res, "spp": spp}
+    job = {"out_dir": str(folder), "textures": [str(t) for t in textures], "res": res, "spp": spp,
+           **options}
     path = folder / "job.json"
     path.write_text(json.dumps(job))
     env = dict(os.environ)
@@ -193,6 +195,18 @@ def read(folder, name):
     return oiio.ImageBuf(str(folder / f"{name}.exr")).get_pixels(oiio.FLOAT)
 
 
+@pytest.fixture(params=["5.0", "4.2", "5.2"])
+def blender(request):
+    """run_job's keyword arguments per Blender: 5.0.1 runs the repository's add-on, 4.2
+    LTS and 5.2 LTS the built extension; 5.2 with its texture cache auto-generating
+    mipmapped .tx files for every file image (the atlases must still be read as baked)."""
+    if request.param == "5.0":
+        return {}
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[request.param]()
+    return {"python": python, "extension_zip": request.getfixturevalue("package"),
+            "auto_texture_cache": request.param == "5.2"}
+
+
 @pytest.fixture(scope="module")
 def brick(tmp_path_factory):
     path = tmp_path_factory.mktemp("tex") / "brick.png"
@@ -200,9 +214,10 @@ def brick(tmp_path_factory):
     return path
 
 
-def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_path, brick):
-    result = run_job(tmp_path, [brick], res=96)
-    assert not result["osl"]
+def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_path, brick,
+                                                                           blender):
+    result = run_job(tmp_path, [brick], res=96, **blender)
+    assert result["path"] == "nodes" and not result["osl"]  # the default preset's path
     assert set(result["types"]) <= SVM_NODES | SKIPPED_BY_CYCLES, \
         set(result["types"]) - SVM_NODES - SKIPPED_BY_CYCLES
     assert "ShaderNodeScript" not in result["types"] and "ShaderNodeBump" in result["types"]
@@ -222,4 +237,71 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
         source=node_filter.source_read(texture, "repeat", "linear"))
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
     assert nmse(svm[:, :, :1][inside], mirror) > 1e-2  # Blender's node at 1 spp is far off
-    assert np.array_equal(read(tmp_path, "noaddon"), render)
+    if blender.get("auto_texture_cache"):
+        # 5.2's cache is not repeatable: one file rendered twice without the add-on
+        # differs by up to 8.5e-6 (the converted node's own read of its .tx, measured)
+        assert nmse(read(tmp_path, "noaddon"), render) <= 1e-10
+    else:
+        assert np.array_equal(read(tmp_path, "noaddon"), render)
+
+
+def read_aovs(path, count):
+    import OpenImageIO as oiio
+    channels = {}
+    for part in range(oiio.ImageBuf(str(path)).nsubimages):  # one EXR part per pass
+        buf = oiio.ImageBuf(str(path), part, 0)
+        pixels = buf.get_pixels(oiio.FLOAT)
+        for index, name in enumerate(buf.spec().channelnames):
+            channels[name] = pixels[:, :, index]
+    return [np.stack([channels[f"ViewLayer.tex{k}.{c}"] for c in "RGB"], axis=2)
+            for k in range(count)]
+
+
+def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, blender):
+    """Issue 15: a Principled material with 8 converted textures (base colour, roughness,
+    metallic, a Normal Map, ...) compiles in SVM (a graph over the 255-float stack renders
+    empty) and each texture renders as it does alone: the add-on sequences the groups."""
+    textures = []
+    for k, name in enumerate(["brick", "grass", "gravel"] * 3):
+        if len(textures) == 8:
+            break
+        pixels = getattr(skimage.data, name)()
+        pixels = np.rot90(pixels, k % 4)[: 256 + 32 * k, : 320 - 16 * k]  # 8 distinct images
+        path = tmp_path / f"tex{k}.png"
+        Image.fromarray(np.ascontiguousarray(pixels)).save(path)
+        textures.append(path)
+    result = run_job(tmp_path / "job", textures, res=48, **blender)
+    assert not result["osl"] and all(g["probes"] == 24 for g in result["groups"])
+    # one group waits for another: all but the first are sequenced
+    assert sorted(result["sequence"]) == [False] + [True] * 7
+    aovs = read_aovs(tmp_path / "job" / "aov.exr", 8)
+    for k in range(8):
+        alone = read(tmp_path / "job", f"alone_{k}")[:, :, :3]
+        covered = alone.max(axis=2) > 0.0
+        assert covered.mean() > 0.3, k
+        assert aovs[k][covered].mean() > 0.05, f"texture {k} renders empty in the material"
+        assert nmse(aovs[k][covered], alone[covered]) <= 1e-6, k
+
+
+#: The stress scenes of the OSL path (addon/bench/scenes.py STRESS) as node-path jobs.
+STRESS = {
+    "uv scale 1e9": {"uv_scale": 1e9},
+    "uv offset 1e7": {"uv_offset": 1e7},
+    "zero-area uv faces": {"uv_scale": 0.0, "uv_offset": 0.3},
+    "mirrored uvs": {"uv_scale": -8.0},
+    "plane at 89.9 degrees": {"camera": {"location": [0, -8.0, 0.004], "rotation_deg": [89.9, 0, 0]}},
+    "silhouette": {"camera": {"location": [0, -10.5, 0.0], "rotation_deg": [90, 0, 0]}},
+    "orthographic camera": {"camera": {"location": [0, -6, 5], "rotation_deg": [50, 0, 20],
+                                       "type": "ORTHO", "ortho_scale": 4}},
+    "bake pass": {"bake": 48},
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRESS))
+def test_stress_scenes_render_finite_non_negative_values(tmp_path, brick, case):
+    run_job(tmp_path, [brick], res=32, **STRESS[case])
+    images = [read(tmp_path, "nodes")] + ([read(tmp_path, "bake")] if "bake" in STRESS[case] else [])
+    for image in images:
+        assert np.isfinite(image).all(), case
+        assert image.min() >= 0.0, case
+        assert image[..., :3].max() <= 1.0 + 1e-4, case  # brick's range: nothing overshoots

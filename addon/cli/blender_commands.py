@@ -250,6 +250,8 @@ def _describe(info):
                 where = t["atlas"] if t["cached"] else t["problem"] or t["source"]
                 lines.append(f"  {t['image'] or '(no image)'} [{t['group']}, "
                              f"{t['extension'].lower()}]: {where}")
+                if t.get("path"):
+                    lines.append(f"    renders: {t['path']}")
     else:
         lines.append("no EWA nodes")
     convertible = [n for n in info["image_texture_nodes"] if not n["skipped"]]

@@ -126,7 +126,7 @@ DERIVED_PARAMS = {"gaussian": {"sigma_px": "sigma", "cutoff": "cutoff"},
                   "elliptical_gaussian": {"cutoff": "cutoff"}}
 
 FIELDS = (
-    Field("path", "enum", "osl",
+    Field("path", "enum", "nodes",
           choices=(("nodes", "Node Path",
                     "Built from Cycles' own nodes: runs on every Cycles device (CPU and GPUs) "
                     "with OSL off; Gaussian levels and probes along the footprint"),

@@ -31,6 +31,21 @@ api = importlib.import_module(".api", ewa_texture_filter.__name__)
 convert = importlib.import_module(".convert", ewa_texture_filter.__name__)
 nodes = importlib.import_module(".nodes", ewa_texture_filter.__name__)
 scan = importlib.import_module(".scan", ewa_texture_filter.__name__)
+node_path = importlib.import_module(".node_path", ewa_texture_filter.__name__)
+
+
+def choose_path(scene, args):
+    """The path a case asks for (``args["path"]``), chosen as a user does in the sidebar;
+    without one the preset's (Production: the node path)."""
+    if args.get("path"):
+        api.use_path(scene, args["path"])
+
+
+def atlas_of(group):
+    """The atlas the group renders from on the scene's path ("" before a bake)."""
+    if bpy.context.scene.ewa_texture_filter.path == "nodes":
+        return group.get(node_path.ATLAS_PROP, "")
+    return nodes.input_values(group, ("atlas",))["atlas"]
 
 
 def new_material(name):
@@ -193,11 +208,15 @@ def case_roundtrip(args):
     after_convert = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
     groups = [g.name for g in scan.ewa_trees(scene)]
     osl = scene.cycles.shading_system
-    preset = scene.ewa_texture_filter.preset
+    preset, path = scene.ewa_texture_filter.preset, scene.ewa_texture_filter.path
+    switched = []  # the shading system as the user switches paths back and forth
+    for choice in ("osl", "nodes", "osl"):
+        api.use_path(scene, choice)
+        switched.append(scene.cycles.shading_system)
     reverted = api.revert_scene(scene, report=None)
     after = {m.name: dump_tree(m.node_tree) for m in bpy.data.materials}
     return {"converted": converted, "messages": messages, "groups": groups, "osl": osl,
-            "preset": preset,
+            "preset": preset, "path": path, "switched": switched,
             "osl_after_revert": scene.cycles.shading_system, "reverted": reverted,
             "same": before == after, "changed_by_convert": before != after_convert,
             "before": before, "after": after,
@@ -243,13 +262,15 @@ def case_bake_twice(args):
 
 
 def case_handler(args):
-    """Render without baking first: the render_pre handler must bake and switch OSL on."""
+    """Render without baking first: the render_pre handler must bake, and switch OSL on
+    for the OSL path (the user had switched it off)."""
     scene = gallery(args)
     api.convert_scene(scene, report=None)
+    choose_path(scene, args)
     scene.cycles.shading_system = False
-    before = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    before = [atlas_of(g) for g in scan.ewa_trees(scene)]
     render_to(scene, args["out"] + "/ewa.exr")
-    after = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    after = [atlas_of(g) for g in scan.ewa_trees(scene)]
     return {"before": before, "after": after, "osl": scene.cycles.shading_system}
 
 
@@ -328,8 +349,9 @@ def case_fallback(args):
     eevee_seconds = time.perf_counter() - start
     scene.render.engine = "CYCLES"
     api.convert_scene(scene, report=None)
+    choose_path(scene, args)
     api.bake_scene(scene, report=None)
-    render_to(scene, f"{out}/osl-ewa.exr")  # the handler keeps OSL on
+    render_to(scene, f"{out}/osl-ewa.exr")  # with the add-on (OSL on for the OSL path)
     render_where_osl_does_not_run(scene, out)
     reference = pixels(f"{out}/svm-node.exr")
 
@@ -340,6 +362,7 @@ def case_fallback(args):
     eevee = pixels(f"{out}/eevee-node.exr")
     return {"svm": nmse("svm-ewa", reference), "eevee": nmse("eevee-ewa", eevee),
             "osl": nmse("osl-ewa", reference), "eevee_seconds": eevee_seconds,
+            "without_add_on": nmse("svm-ewa", pixels(f"{out}/osl-ewa.exr")),
             "groups": len([g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)])}
 
 
@@ -362,6 +385,7 @@ def case_magnified(args):
         scene.cycles.shading_system = False
         node_seconds = render_to(scene, f"{out}/node-{interpolation}.exr")
         api.convert_scene(scene, report=None)
+        choose_path(scene, args)
         api.bake_scene(scene, report=None)
         render_to(scene, f"{out}/ewa-{interpolation}.exr")  # the handler switches OSL on
         result[interpolation] = {
@@ -465,6 +489,7 @@ def case_udim(args):
         scene.render.engine = "CYCLES"
     messages = []
     converted = api.convert_scene(scene, report=messages.append)
+    choose_path(scene, args)
     notes = []
     report = api.bake_scene(scene, report=notes.append)
     group = scan.ewa_trees(scene)[0]
@@ -585,7 +610,7 @@ def case_memory(args):
     def atlases():
         found = {}
         for group in scan.ewa_trees(scene):
-            path = bpy.path.abspath(nodes.input_values(group, ("atlas",))["atlas"])
+            path = bpy.path.abspath(atlas_of(group))
             found[nodes.bound_image(group).name] = [path, exr.read_meta(path)["content_hash"]]
         return found
 
@@ -640,10 +665,11 @@ def case_sequence(args):
         render_to(scene, f"{out}/node-{frame}.exr")
         result["node"][frame] = colour(f"{out}/node-{frame}.exr")
     api.convert_scene(scene, report=None)
+    choose_path(scene, args)
     group = scan.ewa_trees(scene)[0]
     for frame in frames:  # outside a render: the frame handler bakes and binds
         scene.frame_set(frame)
-        result["atlas"][frame] = nodes.input_values(group, ("atlas",))["atlas"]
+        result["atlas"][frame] = atlas_of(group)
     scene.frame_start, scene.frame_end = frames[0], frames[-1]
     scene.render.filepath = f"{out}/ewa-"
     bpy.ops.render.render(animation=True)
@@ -762,7 +788,7 @@ def case_operators(args):
     results = {"convert": list(bpy.ops.ewa_texture_filter.convert(scope="SCENE"))}
     results["groups"] = len(scan.ewa_trees(scene))
     results["bake"] = list(bpy.ops.ewa_texture_filter.bake())
-    results["atlases"] = [nodes.input_values(g, ("atlas",))["atlas"] for g in scan.ewa_trees(scene)]
+    results["atlases"] = [atlas_of(g) for g in scan.ewa_trees(scene)]
     results["clean"] = list(bpy.ops.ewa_texture_filter.clean_cache())
     results["revert"] = list(bpy.ops.ewa_texture_filter.revert(scope="SCENE"))
     results["groups_after"] = len(scan.ewa_trees(scene))

@@ -10,7 +10,12 @@ unconverted), ``noaddon.exr`` (the saved .blend rendered after the add-on is
 unregistered) and ``result.json``: the node types the material's output reaches
 (through groups), the group's baked atlas and probe count, the render seconds and the
 shading system. ``textures`` > 1 feeds that many converted textures (each its own
-image) into one Principled BSDF and renders each alone too (``alone_<k>.exr``).
+image) into one Principled BSDF (base colour, roughness, metallic, a Normal Map, ...)
+and writes each texture's colour to an AOV ``tex<k>`` (``aov.exr``, multilayer); then
+renders each texture alone in a material of its own (``alone_<k>.exr``). ``auto_texture_cache`` (Blender 5.2): the scene's texture cache
+with auto-generated mipmaps on, as a user may tick it. Stress keys: ``uv_scale`` and
+``uv_offset`` (the plane's UVs, 8 and 0), ``camera`` (location, rotation_deg, type,
+ortho_scale), ``bake`` (an emission bake of that size, ``bake.exr``).
 """
 
 import json
@@ -45,20 +50,22 @@ def scene(job, texture_paths):
     cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
     sc.collection.objects.link(cam)
     sc.camera = cam
-    cam.location = (0.0, -10.5, 1.2)
-    cam.rotation_euler = (math.radians(84), 0.0, 0.0)
+    camera = job.get("camera", {})
+    cam.location = camera.get("location", (0.0, -10.5, 1.2))
+    cam.rotation_euler = [math.radians(a) for a in camera.get("rotation_deg", (84, 0, 0))]
+    cam.data.type = camera.get("type", "PERSP")
+    cam.data.ortho_scale = camera.get("ortho_scale", 6.0)
     bpy.ops.mesh.primitive_plane_add(size=20)
     obj = bpy.context.active_object
+    scale, offset = job.get("uv_scale", 8.0), job.get("uv_offset", 0.0)
     for loop in obj.data.uv_layers.active.data:
-        loop.uv = (loop.uv[0] * 8, loop.uv[1] * 8)
+        loop.uv = (loop.uv[0] * scale + offset, loop.uv[1] * scale + offset)
     mat = bpy.data.materials.new("m")
     if mat.node_tree is None:
         mat.use_nodes = True
     nt = mat.node_tree
     nt.nodes.clear()
     out = nt.nodes.new("ShaderNodeOutputMaterial")
-    emission = nt.nodes.new("ShaderNodeEmission")
-    nt.links.new(emission.outputs[0], out.inputs["Surface"])
     images = []
     for path in texture_paths:
         node = nt.nodes.new("ShaderNodeTexImage")
@@ -66,20 +73,48 @@ def scene(job, texture_paths):
         node.interpolation = "Linear"
         images.append(node)
     if len(images) == 1:
+        emission = nt.nodes.new("ShaderNodeEmission")
+        nt.links.new(emission.outputs[0], out.inputs["Surface"])
         nt.links.new(images[0].outputs["Color"], emission.inputs["Color"])
-    else:  # every texture feeds the emission through a chain of adds
+    elif job.get("surface") == "emission_sum":  # a study: the textures added, emitted
+        emission = nt.nodes.new("ShaderNodeEmission")
+        nt.links.new(emission.outputs[0], out.inputs["Surface"])
         total = images[0].outputs["Color"]
         for node in images[1:]:
-            add = nt.nodes.new("ShaderNodeMix")
-            add.data_type = "RGBA"
-            add.blend_type = "ADD"
-            add.inputs["Factor"].default_value = 1.0
-            nt.links.new(total, add.inputs["A"])
-            nt.links.new(node.outputs["Color"], add.inputs["B"])
-            total = add.outputs["Result"]
+            add = nt.nodes.new("ShaderNodeVectorMath")
+            nt.links.new(total, add.inputs[0])
+            nt.links.new(node.outputs["Color"], add.inputs[1])
+            total = add.outputs[0]
         nt.links.new(total, emission.inputs["Color"])
+    else:
+        principled(nt, out, images)
+    if len(images) > 1:
+        for k, node in enumerate(images):
+            sc.view_layers[0].aovs.add().name = f"tex{k}"
+            aov = nt.nodes.new("ShaderNodeOutputAOV")
+            aov.aov_name = f"tex{k}"
+            nt.links.new(node.outputs["Color"], aov.inputs["Color"])
     obj.data.materials.append(mat)
     return sc, mat
+
+
+#: What the textures feed in the Principled material, in order (a Normal Map for "Normal").
+PRINCIPLED_INPUTS = ("Base Color", "Roughness", "Metallic", "Normal", "Specular IOR Level",
+                     "Coat Weight", "Sheen Weight", "Emission Color")
+
+
+def principled(nt, out, images):
+    bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
+    if "Emission Strength" in bsdf.inputs:
+        bsdf.inputs["Emission Strength"].default_value = 1.0
+    for node, name in zip(images, PRINCIPLED_INPUTS):
+        if name == "Normal":
+            normal_map = nt.nodes.new("ShaderNodeNormalMap")
+            nt.links.new(node.outputs["Color"], normal_map.inputs["Color"])
+            nt.links.new(normal_map.outputs["Normal"], bsdf.inputs["Normal"])
+        else:
+            nt.links.new(node.outputs["Color"], bsdf.inputs[name])
 
 
 def reached_types(tree, socket_nodes):
@@ -100,6 +135,32 @@ def reached_types(tree, socket_nodes):
             for link in socket.links:
                 stack.append((link.from_node, owner))
     return sorted(kinds)
+
+
+def bake_emission(sc, mat, size, path):
+    image = bpy.data.images.new("bake", size, size, float_buffer=True)
+    target = mat.node_tree.nodes.new("ShaderNodeTexImage")
+    target.image = image
+    mat.node_tree.nodes.active = target
+    obj = next(o for o in sc.objects if o.type == "MESH")
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    bpy.ops.object.bake(type="EMIT")
+    image.filepath_raw = path
+    image.file_format = "OPEN_EXR"
+    image.save()
+    mat.node_tree.nodes.remove(target)
+
+
+def multilayer(sc, on):
+    """Multilayer EXR output (5.0 names it a media type, 4.2 a file format)."""
+    settings = sc.render.image_settings
+    if hasattr(settings, "media_type"):
+        settings.media_type = "MULTI_LAYER_IMAGE" if on else "IMAGE"
+        settings.file_format = "OPEN_EXR_MULTILAYER" if on else "OPEN_EXR"
+    else:
+        settings.file_format = "OPEN_EXR_MULTILAYER" if on else "OPEN_EXR"
+    settings.color_depth = "32"
 
 
 def render(sc, path):
@@ -126,29 +187,58 @@ def main():
     textures = job["textures"]
     result = {"version": list(bpy.app.version)}
     sc, mat = scene(job, textures)
+    if job.get("auto_texture_cache"):  # Blender 5.2: every file image gets a mipmapped .tx
+        sc.render.use_texture_cache = sc.render.use_auto_generate_texture_cache = True
     render(sc, os.path.join(folder, "svm.exr"))
     api.convert_scene(sc, report=quiet)
-    sc.ewa_texture_filter.path = "nodes"  # the preset field a user picks in the sidebar
-    sc.cycles.shading_system = False  # convert switched OSL on for the default (OSL) preset
+    result["path"] = sc.ewa_texture_filter.path  # the default preset's
+    if job.get("probes"):
+        sc.ewa_texture_filter.node_probes = job["probes"]
     api.bake_scene(sc, report=quiet)
-    output = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
+    outputs = [n for n in mat.node_tree.nodes
+               if n.bl_idname in ("ShaderNodeOutputMaterial", "ShaderNodeOutputAOV")]
+    if len(textures) > 1:
+        multilayer(sc, True)
+        render(sc, os.path.join(folder, "aov.exr"))
+        multilayer(sc, False)
     render(sc, os.path.join(folder, "nodes.exr"))  # warm-up
     result["seconds"] = render(sc, os.path.join(folder, "nodes.exr"))
-    result["types"] = reached_types(mat.node_tree, [(output, mat.node_tree)])
+    if job.get("bake"):  # Cycles' bake of the emission: no camera rays
+        bake_emission(sc, mat, job["bake"], os.path.join(folder, "bake.exr"))
+    result["types"] = reached_types(mat.node_tree, [(n, mat.node_tree) for n in outputs])
     result["osl"] = bool(sc.cycles.shading_system)
     groups = [n.node_tree for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
     result["groups"] = [{"atlas": bpy.path.abspath(g[node_path.ATLAS_PROP]),
                          "probes": g.get(node_path.BUILT_PROP), "nodes": len(g.nodes)}
                         for g in groups]
-    if len(textures) > 1:  # each texture alone: the others' groups bypassed
-        links = mat.node_tree.links
-        for k, group_node in enumerate(n for n in mat.node_tree.nodes
-                                       if n.bl_idname == "ShaderNodeGroup"):
-            emission = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeEmission")
-            saved = emission.inputs["Color"].links[0].from_socket
-            links.new(group_node.outputs["Color"], emission.inputs["Color"])
+    # texture k's group (the AOV tex<k> it feeds)
+    result["group_names"] = [
+        next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputAOV"
+             and n.aov_name == f"tex{k}"
+             ).inputs["Color"].links[0].from_node.node_tree.name
+        for k in range(len(textures))] if len(textures) > 1 else []
+    if len(textures) > 1:  # each texture alone, in a material of its own (emission)
+        result["sequence"] = [n.inputs["Sequence"].is_linked for n in mat.node_tree.nodes
+                              if n.bl_idname == "ShaderNodeGroup"]
+        blend = os.path.join(folder, "multi.blend")
+        bpy.ops.wm.save_as_mainfile(filepath=blend)
+        for k in range(len(textures)):
+            bpy.ops.wm.open_mainfile(filepath=blend)
+            sc = bpy.context.scene
+            nt = bpy.data.materials["m"].node_tree
+            groups = [n for n in nt.nodes if n.bl_idname == "ShaderNodeGroup"]
+            keep = next(n for n in groups if n.node_tree.name == result["group_names"][k])
+            for node in list(nt.nodes):
+                if node.bl_idname not in ("ShaderNodeOutputMaterial", "ShaderNodeUVMap") \
+                        and node != keep:
+                    nt.nodes.remove(node)
+            emission = nt.nodes.new("ShaderNodeEmission")
+            nt.links.new(keep.outputs["Color"], emission.inputs["Color"])
+            output = next(n for n in nt.nodes if n.bl_idname == "ShaderNodeOutputMaterial")
+            nt.links.new(emission.outputs[0], output.inputs["Surface"])
             render(sc, os.path.join(folder, f"alone_{k}.exr"))
-            links.new(saved, emission.inputs["Color"])
+        bpy.ops.wm.open_mainfile(filepath=blend)
+        sc = bpy.context.scene
     blend = os.path.join(folder, "scene.blend")
     bpy.ops.wm.save_as_mainfile(filepath=blend)
     if os.environ.get("EWA_EXTENSION_ZIP"):
