@@ -222,8 +222,7 @@ def scene_info(scene):
         entry = {"group": group.name, "image": image.name if image else None,
                  "extension": nodes.bound_extension(group),
                  "interpolation": nodes.bound_interpolation(group), "source": None,
-                 "cached": False, "atlas": None, "problem": None,
-                 "path": node_path.status(group, spec)}
+                 "cached": False, "atlas": None, "problem": None}
         if image is None:
             entry["problem"] = "no image"
         else:
@@ -251,6 +250,7 @@ def scene_info(scene):
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
+        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None)
         textures.append(entry)
     return {"folder": folder, "shown_folder": shown, "ewa_nodes": len(textures),
             "textures": textures, "settings": properties.settings_dict(scene),

@@ -198,9 +198,9 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     rows, values = footprint(g, uv)
     # A run-time zero (x - x is not folded): what follows the footprint's Bump nodes waits
     # for ``sequence``; the Bump heights stay free of it (Cycles copies a Bump's upstream).
-    zero = 0.0 if sequence is None else g.math("SUBTRACT", sequence, sequence)
+    waits = 0.0 if sequence is None else g.math("SUBTRACT", sequence, sequence)
     # Rows in texels: x = u W, y = (1 - v) H, so the v row carries -H.
-    offset = (0.0, 0.0, 0.0) if sequence is None else zero
+    offset = (0.0, 0.0, 0.0) if sequence is None else waits
     ju = g.vec("MULTIPLY_ADD", rows[0], (float(W),) * 3, offset)
     jv = g.vec("MULTIPLY_ADD", rows[1], (-float(H),) * 3, offset)
     kv = values["EWA Kernel Variance"]
@@ -251,7 +251,7 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                              1e-30))
         diagonal = g.math("MULTIPLY", sin2, sin2)
     uv_parts = g.separate(uv)
-    p0 = g.combine(g.math("MULTIPLY_ADD", uv_parts[0], float(W), zero),
+    p0 = g.combine(g.math("MULTIPLY_ADD", uv_parts[0], float(W), waits),
                    g.math("MULTIPLY", g.math("SUBTRACT", 1.0, uv_parts[1]), float(H)))
     # The two levels' rects from the table (Closest reads of texel l and l + 1).
     sides = []
@@ -269,16 +269,14 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                            g.math("SUBTRACT", 1.0, g.math("DIVIDE", rect_parts[1], float(atlas_h))))
         sides.append((scale, level_size, offset))
     # One running sum over probes and both levels (each read weighted by its probe's weight
-    # times its level's share of the blend), the next probe waiting for it: with a single
-    # chain nothing of a finished probe stays live, whichever order Cycles schedules in
-    # (sweeps up to 5.1, Sethi-Ullman from 5.2).
-    # Every value of probe k depends on probe k - 1's sum through a run-time zero, so no
-    # part of a probe is computed ahead and left waiting on the stack (Sethi-Ullman
-    # numbers stop at shared values and would schedule such parts first).
+    # times its level's share of the blend), and every value of probe k (origin, weight)
+    # waits for probe k - 1's sum through a run-time zero: nothing of a probe is computed
+    # ahead or left waiting on the stack, whichever order Cycles schedules in (sweeps up
+    # to 5.1; from 5.2 Sethi-Ullman numbers, which stop at shared values, docs/math.md §8).
     shares = (g.math("SUBTRACT", 1.0, blend), blend)
-    total = alpha_total = sequence = None
+    total = alpha_total = previous = None
     for k in range(K):
-        zero = None if sequence is None else g.vec("SUBTRACT", sequence, sequence)
+        zero = None if previous is None else g.vec("SUBTRACT", previous, previous)
         origin = p0 if zero is None else g.vec("ADD", p0, zero)
         position = origin if K == 1 else g.vec("MULTIPLY_ADD", major, (u[k],) * 3, origin)
         weight = None
@@ -304,7 +302,7 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                 a_read = read.outputs["Alpha"]
                 alpha_total = g.math("MULTIPLY", a_read, share) if alpha_total is None \
                     else g.math("MULTIPLY_ADD", a_read, share, alpha_total)
-        sequence = g.vec("ADD", total, alpha_total) if alpha else total
+        previous = g.vec("ADD", total, alpha_total) if alpha else total
     color = total
     if alpha:
         a_out = alpha_total
@@ -397,9 +395,10 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
-def status(tree, spec):
+def status(tree, spec, baked=None):
     """Which path the group renders on for ``spec``, and why: one line for the sidebar
-    and ``info``."""
+    and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
+    binds a cached atlas itself); by default, whether the group is bound to one."""
     if spec.settings["path"] == "osl":
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
     image = nodes.bound_image(tree)
@@ -408,10 +407,13 @@ def status(tree, spec):
         return "Blender's read: UDIM tiles are filtered on the OSL path only"
     if source == "SEQUENCE":
         return "Blender's read: image sequences are filtered on the OSL path only"
-    if not tree.get(ATLAS_PROP):
+    if baked is None:
+        if not tree.get(ATLAS_PROP):
+            return "Blender's read until baked"
+        if not _files_exist(tree):
+            return "Blender's read: the baked files are missing (bake again)"
+    elif not baked:
         return "Blender's read until baked"
-    if not _files_exist(tree):
-        return "Blender's read: the baked files are missing (bake again)"
     count = probe_count(spec)
     if not count:
         return f"Blender's read: at {spec.samples} spp the samples integrate the pixel"
