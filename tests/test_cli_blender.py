@@ -310,10 +310,13 @@ def test_demo_writes_its_pictures_and_the_error_table(tmp_path):
     out = tmp_path / "demo"
     result = succeeded(cli("demo", "--resolution", 48, "-o", out))
     for name in ("blender-svm.png", "blender-osl.png", "ewa.png", "reference.png",
-                 "side_by_side.png", "errors.md", "demo.blend", "brick.exr"):
+                 "side_by_side.png", "details.png", "errors.md", "demo.blend", "brick.exr"):
         assert (out / name).is_file(), name
     assert pixels(out / "ewa.png").shape[:2] == (48, 48)
     assert pixels(out / "side_by_side.png").shape[1] > 2 * 48
+    details = pixels(out / "details.png")  # 4 columns of crops and false-colour error maps
+    assert details.shape[2] == 3 and details.shape[1] > 4 * 48
+    assert np.ptp(details.astype(float), axis=2).max() > 0.5  # colour, not grey
     table = (out / "errors.md").read_text()
     assert table in result.stdout
     rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ")[1:]

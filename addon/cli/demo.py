@@ -249,22 +249,83 @@ def caption(text, width, height=28):
         return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)[:, :, 3]
 
 
-def side_by_side(tiles, captions, rows, columns=2, gap=4):
-    """Display-space images in a grid: the given ``rows`` of each (the plane, not the
-    sky), enlarged (nearest pixel, so aliasing shows) to about 512 pixels, captioned."""
-    scale = max(1, 512 // tiles[0].shape[1])
+def side_by_side(tiles, captions, rows, columns=2, gap=4, columns_shown=slice(None), width=512):
+    """Display-space images (grey H x W or colour H x W x 3) in a grid: the given ``rows``
+    and ``columns_shown`` of each (the plane, not the sky), enlarged (nearest pixel, so
+    aliasing shows) to about ``width`` pixels, captioned."""
+    tiles = [np.repeat(t[:, :, None], 3, axis=2) if t.ndim == 2 else t for t in tiles]
+    colour = any(t.shape[2] == 3 and not (np.ptp(t, axis=2) == 0).all() for t in tiles)
+    scale = max(1, width // tiles[0][rows, columns_shown].shape[1])
     cells = []
     for tile, text in zip(tiles, captions):
-        big = np.repeat(np.repeat(tile[rows], scale, axis=0), scale, axis=1)
-        cells.append(np.vstack([caption(text, big.shape[1]) * 0.95, big]))
-    height, width = cells[0].shape
+        big = np.repeat(np.repeat(tile[rows, columns_shown], scale, axis=0), scale, axis=1)
+        label = np.repeat(caption(text, big.shape[1])[:, :, None] * 0.95, 3, axis=2)
+        cells.append(np.vstack([label, big]))
+    height, width = cells[0].shape[:2]
     lines = -(-len(cells) // columns)
-    grid = np.full((lines * height + (lines - 1) * gap, columns * width + (columns - 1) * gap), 0.12)
+    grid = np.full((lines * height + (lines - 1) * gap, columns * width + (columns - 1) * gap, 3),
+                   0.12)
     for k, cell in enumerate(cells):
         row, column = divmod(k, columns)
         grid[row * (height + gap):row * (height + gap) + height,
              column * (width + gap):column * (width + gap) + width] = cell
-    return grid
+    return grid if colour else grid[:, :, 0]
+
+
+#: The false-colour ramp of the error maps (black, purple, red, orange, pale yellow) and
+#: the relative errors its ends stand for (log scale).
+ERROR_RAMP = np.array([(0.0, 0.0, 0.02), (0.35, 0.05, 0.45), (0.85, 0.2, 0.2),
+                       (1.0, 0.65, 0.1), (1.0, 1.0, 0.85)])
+ERROR_RANGE = (1e-3, 1.0)
+
+
+def error_map(image, reference, mask):
+    """|image - reference| per pixel over the reference's mean on the plane, in false
+    colour on a log scale (ERROR_RANGE); the sky black."""
+    scale = max(float(reference[mask].mean()), 1e-12) if mask.any() else 1.0
+    error = np.abs(image - reference) / scale
+    low, high = np.log10(ERROR_RANGE[0]), np.log10(ERROR_RANGE[1])
+    colour = _ramp(np.clip((np.log10(np.maximum(error, 1e-30)) - low) / (high - low), 0.0, 1.0))
+    colour[~mask] = 0.0
+    return colour
+
+
+def _ramp(t):
+    """ERROR_RAMP's colour at ``t`` in [0, 1] (any shape; a colour axis appended)."""
+    position = t * (len(ERROR_RAMP) - 1)
+    index = np.minimum(position.astype(int), len(ERROR_RAMP) - 2)
+    fraction = (position - index)[..., None]
+    return ERROR_RAMP[index] * (1.0 - fraction) + ERROR_RAMP[index + 1] * fraction
+
+
+def error_legend(height, width):
+    """The ramp of ``error_map`` from left (ERROR_RANGE[0]) to right (ERROR_RANGE[1])."""
+    row = _ramp(np.linspace(0.0, 1.0, width))
+    return np.broadcast_to(row[None], (height, width, 3)).copy()
+
+
+def detail_picture(equal_time_renders, one_spp_renders, truth, view, plane_rows):
+    """Near the horizon, magnified: each method at equal render time and at one sample
+    each, beside the reference, with false-colour maps of each one's error."""
+    resolution = truth.shape[0]
+    top = plane_rows[0] if len(plane_rows) else 0
+    rows = slice(top, min(top + max(resolution // 8, 8), resolution))
+    columns = slice(resolution // 4, resolution * 3 // 4)
+    tiles, captions = [], []
+    legend = error_legend(truth.shape[0], truth.shape[1])
+    for label, renders in (("equal time", equal_time_renders), ("1 spp each", one_spp_renders)):
+        for stem, name in METHODS:
+            render = renders[stem]
+            tiles.append(srgb(render.pixels))
+            captions.append(f"{name.replace('Image Texture, ', '')}: {render.spp} spp ({label})")
+        tiles.append(srgb(truth))
+        captions.append(f"reference, {REFERENCE_SPP} spp")
+        for stem, name in METHODS:
+            tiles.append(error_map(renders[stem].pixels, truth, view.covered))
+            captions.append(f"error, {renders[stem].spp} spp")
+        tiles.append(legend)
+        captions.append(f"error / mean: {ERROR_RANGE[0]:g} .. {ERROR_RANGE[1]:g} (log)")
+    return side_by_side(tiles, captions, rows, columns=4, columns_shown=columns, width=384)
 
 
 def error_table(rows, bands, resolution):
@@ -372,16 +433,21 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
     plane_rows = np.flatnonzero(view.covered.any(axis=1))
     shown = slice(max(plane_rows[0] - 4, 0), plane_rows[-1] + 1) if len(plane_rows) else slice(None)
     save_png(combined, side_by_side(pictures, captions, shown))
+    details = os.path.join(output_dir, "details.png")
+    save_png(details, detail_picture(picked, {"blender-svm": svm[0], "blender-osl": osl[0],
+                                              "ewa": ewa}, truth, view, plane_rows))
     table = error_table(rows, list(bands), resolution)
     with replacing(os.path.join(output_dir, "errors.md")) as temporary:
         with open(temporary, "w", encoding="utf-8") as handle:
             handle.write(table)
     if docs_image is not None:
         _copy_atomically(combined, docs_image)
+        _copy_atomically(details, os.path.join(os.path.dirname(docs_image), "demo-details.png"))
 
     say(f"converted {len(converted)} Image Texture node(s); {len(report.baked)} file(s) baked, "
         f"{len(report.cached)} cached in {report.folder}")
     say("")
     say(table)
-    say(f"pictures: {combined}" + (f" (and {docs_image})" if docs_image else ""))
+    say(f"pictures: {combined}, {details}" + (f" (and in {os.path.dirname(docs_image)})"
+                                                  if docs_image else ""))
     say(f"scene: {blend}; all done in {time.perf_counter() - started:.1f} s")
