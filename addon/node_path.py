@@ -539,11 +539,16 @@ def _feeds_copied_input(node):
 
 
 def _upstream_count(node, memo):
-    """How many nodes feed ``node`` (an upstream node always has fewer: a topological key)."""
+    """How many nodes feed ``node`` other than through Sequence inputs (an upstream node
+    always has fewer: a topological key of the graph without the sequence's own links,
+    so linking in that order never makes a cycle)."""
     if node.name not in memo:
         seen, stack = set(), [node]
         while stack:
-            for socket in stack.pop().inputs:
+            current = stack.pop()
+            for socket in current.inputs:
+                if socket.name == nodes.SEQUENCE_INPUT and current.bl_idname == "ShaderNodeGroup":
+                    continue
                 for link in socket.links:
                     if link.from_node.name not in seen:
                         seen.add(link.from_node.name)

@@ -232,6 +232,21 @@ def test_sidebar_panel_and_add_menu_draw(tmp_path):
     assert result["in_menu"]
 
 
+def test_the_node_path_sequences_a_materials_textures_in_graph_order_without_a_cycle(tmp_path):
+    """tex1's colour warps tex2's UVs: tex2 must follow tex1 (never the reverse, a
+    cycle), and a second sync leaves every link as it was."""
+    result = run_case("sequence_chain", {"materials": gallery(tmp_path)[:3]}, tmp_path)
+    follows = result["follows"]
+    assert sorted(follows) == ["tex0.png", "tex1.png", "tex2.png"]
+    assert list(follows.values()).count(None) == 1  # one chain
+    order, current = [], next(name for name, previous in follows.items() if previous is None)
+    while current is not None:
+        order.append(current)
+        current = next((name for name, previous in follows.items() if previous == current), None)
+    assert len(order) == 3 and order.index("tex1.png") < order.index("tex2.png"), follows
+    assert result["invalid"] == [] and result["same_after_sync"]
+
+
 def test_a_bake_without_the_source_files_keeps_the_baked_atlases(tmp_path):
     result = run_case("source_gone", {"materials": gallery(tmp_path)[:2]}, tmp_path)
     assert len(result["first"]) == 2

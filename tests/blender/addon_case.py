@@ -749,6 +749,44 @@ def case_missing(args):
     return result
 
 
+def case_sequence_chain(args):
+    """Three textures in one material, the second's colour distorting the third's UVs:
+    after convert and bake (the node path), which group each Sequence input follows,
+    whether any link is invalid (a cycle), and whether a second sync changes a link."""
+    scene = gallery(dict(args, materials=args["materials"][:1]))
+    tree = bpy.data.materials["mat0"].node_tree
+    first = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage")
+    second, third = (tree.nodes.new("ShaderNodeTexImage") for _ in range(2))
+    second.image = bpy.data.images.load(args["materials"][1]["image_path"])
+    third.image = bpy.data.images.load(args["materials"][2]["image_path"])
+    warp = tree.nodes.new("ShaderNodeVectorMath")
+    tree.links.new(second.outputs["Color"], warp.inputs[0])
+    tree.links.new(warp.outputs[0], third.inputs["Vector"])
+    target = first.outputs["Color"].links[0].to_socket
+    mix = tree.nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    tree.links.new(first.outputs["Color"], mix.inputs["A"])
+    tree.links.new(third.outputs["Color"], mix.inputs["B"])
+    tree.links.new(mix.outputs["Result"], target)
+    api.convert_scene(scene, report=None)
+    api.bake_scene(scene, report=None)
+
+    def state():
+        follows = {}
+        for node in tree.nodes:
+            if nodes.is_ewa_node(node):
+                links = node.inputs["Sequence"].links
+                follows[nodes.bound_image(node.node_tree).name] = (
+                    nodes.bound_image(links[0].from_node.node_tree).name if links else None)
+        return follows, sorted((l.from_node.name, l.to_node.name) for l in tree.links)
+
+    before = state()
+    render_settings = importlib.import_module(".render_settings", ewa_texture_filter.__name__)
+    render_settings.sync(scene)
+    return {"follows": before[0], "same_after_sync": state() == before,
+            "invalid": [l.to_node.name for l in tree.links if not l.is_valid]}
+
+
 def case_source_gone(args):
     """Baked, then the texture files vanish (a farm node given only the .blend and its
     ewa_textures folder): the next bake keeps the baked atlases."""
