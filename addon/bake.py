@@ -427,8 +427,7 @@ def _baked_atlas(group, node_mode=False):
     """The absolute path of the complete atlas the group reads (with its complete tile
     table, for a UDIM image, or its level table on the node path), or None."""
     if node_mode:
-        paths = [os.path.normpath(bpy.path.abspath(group.get(key, "")))
-                 if group.get(key) else "" for key in (node_path.ATLAS_PROP, node_path.TABLE_PROP)]
+        paths = node_path.bound_files(group)
     else:
         values = nodes.input_values(group, ("atlas", "tiles"))
         paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
@@ -452,8 +451,7 @@ def missing_assets(scene):
             image = nodes.bound_image(group)
             if image is not None and (is_udim(image) or is_sequence(image)):
                 continue  # Blender's own read on the node path
-            paths = [group.get(key) for key in (node_path.ATLAS_PROP, node_path.TABLE_PROP)]
-            if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in paths):
+            if not node_path.files_exist(group):
                 missing.append(group)
         return missing
     for group in scan.ewa_trees(scene):

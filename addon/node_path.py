@@ -410,7 +410,7 @@ def status(tree, spec, baked=None):
     if baked is None:
         if not tree.get(ATLAS_PROP):
             return "Blender's read until baked"
-        if not _files_exist(tree):
+        if not files_exist(tree):
             return "Blender's read: the baked files are missing (bake again)"
     elif not baked:
         return "Blender's read until baked"
@@ -476,8 +476,7 @@ def apply(tree, spec, scene, fallback):
     count changes, the converted node's own read where it has no probes or no atlas;
     then the per-render values. ``fallback`` is the group's Image Texture node."""
     count = probe_count(spec)
-    atlas_path = tree.get(ATLAS_PROP)
-    if count and atlas_path and _files_exist(tree):
+    if count and files_exist(tree):
         if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
             _build_bound(tree, spec, fallback, count)
             tree[BUILT_PROP] = count
@@ -490,8 +489,15 @@ def apply(tree, spec, scene, fallback):
         tree[BUILT_PROP] = 0
 
 
-def _files_exist(tree):
-    return all(os.path.isfile(bpy.path.abspath(tree[key])) for key in (ATLAS_PROP, TABLE_PROP))
+def bound_files(tree):
+    """Absolute paths of the atlas and level table the tree is bound to ("" if unbound)."""
+    return [os.path.normpath(bpy.path.abspath(tree[key])) if tree.get(key) else ""
+            for key in (ATLAS_PROP, TABLE_PROP)]
+
+
+def files_exist(tree):
+    """True when the tree is bound to an atlas and a level table that are on disk."""
+    return all(path and os.path.isfile(path) for path in bound_files(tree))
 
 
 def _build_bound(tree, spec, fallback, count):
