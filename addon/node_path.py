@@ -18,9 +18,9 @@ Graph, per shading point:
    ``px (R - F (R.N) / (F.N))`` for orthographic cameras; J = gradients . dP.
 3. The footprint arithmetic of ``node_filter.plan``: eigen-decomposition of J J^T, the
    read blur, two level-table reads (Closest) giving the levels' rects, the level blend.
-4. K probes, each two Cubic reads of the atlas (level l and l + 1), weighted.
+4. K probes, each two Cubic reads of the atlas (level l and l + 1; level 0 the texels), weighted.
 5. Blended with the converted node's own read (the group's fallback Image Texture
-   node) where the footprint is below level 0: the node's look when magnified.
+   node) where the footprint is finer than the texels' B-spline: its look when magnified.
 """
 
 import math
@@ -228,16 +228,29 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     else:
         floor = major_var
     read_var = g.math("MAXIMUM", minor_var, floor)
-    ratio = g.math("MAXIMUM", g.math("DIVIDE", read_var, node_filter.LEVEL0_VARIANCE), 1.0)
-    level = g.math("MINIMUM", g.math("FLOOR", g.math("LOGARITHM", ratio, 2.0)), float(levels - 2))
-    low = g.math("MULTIPLY", g.math("POWER", 2.0, level), node_filter.LEVEL0_VARIANCE)
-    blend = g.math("DIVIDE", g.math("SUBTRACT", read_var, low), low, clamp=True)
-    magnified = g.math("DIVIDE", g.math("SUBTRACT", read_var, recon_variance),
-                       node_filter.LEVEL0_VARIANCE - recon_variance, clamp=True)
-    magnified = g.math("MULTIPLY", magnified, values["EWA Footprint"])
+    # Levels around b (node_filter.level_blend): below 1 the texels and level 1, from 1 on
+    # the Gaussian levels l and l + 1, 2^(l - 1) apart.
+    gauss_var, source_var = node_filter.GAUSSIAN_VARIANCE, node_filter.SOURCE_VARIANCE
+    gaussian = g.math("GREATER_THAN", read_var, gauss_var)
+    octave = g.math("FLOOR", g.math("LOGARITHM", g.math(
+        "MAXIMUM", g.math("DIVIDE", read_var, gauss_var), 1.0), 2.0))
+    level = g.math("MINIMUM", g.math("ADD", octave, gaussian), float(levels - 2))
+    low_gaussian = g.math("MULTIPLY", g.math("POWER", 2.0, g.math("SUBTRACT", level, 1.0)),
+                          gauss_var)
+    low = g.math("MULTIPLY_ADD", gaussian, g.math("SUBTRACT", low_gaussian, source_var),
+                 source_var)
+    width = g.math("MULTIPLY_ADD", gaussian, g.math(
+        "SUBTRACT", low_gaussian, gauss_var - source_var), gauss_var - source_var)
+    blend = g.math("DIVIDE", g.math("SUBTRACT", read_var, low), width, clamp=True)
+    if recon_variance < source_var:  # a Cubic source is the texels' B-spline: no blend
+        magnified = g.math("DIVIDE", g.math("SUBTRACT", read_var, recon_variance),
+                           source_var - recon_variance, clamp=True)
+        magnified = g.math("MULTIPLY", magnified, values["EWA Footprint"])
+    else:
+        magnified = values["EWA Footprint"]
     if K > 1:
         probe_var = g.math("MAXIMUM", g.math("SUBTRACT", major_var, g.math(
-            "MAXIMUM", read_var, node_filter.LEVEL0_VARIANCE)), 0.0)
+            "MAXIMUM", read_var, node_filter.SOURCE_VARIANCE)), 0.0)
         step = g.math("SQRT", g.math("DIVIDE", probe_var, spread))
         major = g.vec("SCALE", e1, scale=step)
         # sin^2(2 alpha) of the pixel direction J^T e1 (the weights' blend)

@@ -71,7 +71,7 @@ def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
     impulse[32, 32] = 1.0
     spikes = node_filter.bake_levels(impulse, "repeat")
     s_atlas, s_table = node_filter.build_atlas(spikes, "repeat")
-    for level in range(1, 7):
+    for level in range(0, 7):  # level 0: the texels, whose B-spline has variance 1/3
         rect = np.repeat(s_table[level:level + 1].astype(np.float64), 4096, axis=0)
         x = np.linspace(0, 64, 4096, endpoint=False)
         pos = np.stack([x * rect[0, 2] / 64, np.full_like(x, (32.5) * rect[0, 3] / 64)], axis=-1)
@@ -92,18 +92,50 @@ def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     kv = BH.second_moment_px2()
     foot = node_filter.plan(J, kv, 1 / 6, probes, 19)
     low = node_filter.level_variance(foot.level)
-    mixed = (1 - foot.level_blend) * low + foot.level_blend * 2 * low
-    big = foot.read_variance >= 1.0
-    assert np.allclose(mixed[big], foot.read_variance[big], rtol=1e-9)
+    high = node_filter.level_variance(foot.level + 1)
+    mixed = (1 - foot.level_blend) * low + foot.level_blend * high
+    covered = foot.read_variance >= node_filter.SOURCE_VARIANCE
+    assert 0.05 < np.mean(foot.read_variance < 1.0) < 0.95  # both kinds of pair are tried
+    assert np.allclose(mixed[covered], foot.read_variance[covered], rtol=1e-9)
+    finer = ~covered  # finer than the texels: level 0 alone, blended with the node's read
+    assert finer.any()
+    assert np.all(foot.level[finer] == 0) and np.all(foot.level_blend[finer] == 0)
+    m = foot.magnified_blend
+    assert np.allclose(m[finer], (foot.read_variance[finer] - 1 / 6) / (1 / 3 - 1 / 6))
+    assert np.all(m[covered] == 1.0)
     lam1 = np.linalg.eigvalsh(J @ np.swapaxes(J, 1, 2))[:, 1]
     spread = np.dot(probes.axis_weights, np.square(probes.positions))
     probe_var = np.sum(foot.major ** 2, axis=1) * spread
     major_var = kv * lam1 + 1 / 6
-    spread_out = major_var > np.maximum(foot.read_variance, 1.0)
+    floor = np.maximum(foot.read_variance, node_filter.SOURCE_VARIANCE)
+    spread_out = major_var > floor
     assert spread_out.mean() > 0.5
-    assert np.allclose((probe_var + np.maximum(foot.read_variance, 1.0))[spread_out],
+    assert np.allclose((probe_var + floor)[spread_out],
                        major_var[spread_out], rtol=1e-6)
     assert np.all(probe_var[~spread_out] == 0.0)
+
+
+def _pixel_integral(source, t0, J, n=96):
+    """The Blackman-Harris pixel's integral of ``source`` over linearised footprints
+    (a dense midpoint quadrature): what a converged render of the node shows."""
+    grid = (np.arange(n) + 0.5) / n * 2 - 1
+    gx, gy = np.meshgrid(grid, grid)
+    weights = BH.evaluate(gx, gy).ravel()
+    offsets = np.stack([gx.ravel(), gy.ravel()], -1) * BH.radius_px
+    keep = weights > 0
+    weights, offsets = weights[keep] / weights[keep].sum(), offsets[keep]
+    truth = 0.0
+    for w, q in zip(weights, offsets):
+        truth = truth + w * source(t0 + np.einsum("nij,j->ni", J, q))
+    return truth
+
+
+def _mirror(texture, t0, J, source):
+    levels = node_filter.bake_levels(texture.astype(np.float32), "repeat")
+    atlas, table = node_filter.build_atlas(levels, "repeat", dtype=np.float16)
+    return node_filter.filter_lookups(atlas, table, texture.shape[1::-1], t0, J,
+                                      BH.second_moment_px2(), reconstruction.variance("linear"),
+                                      node_filter.probes(BH, 24), source=source)
 
 
 def test_grazing_plane_mirror_is_within_5e_5_of_the_blackman_harris_integral():
@@ -115,24 +147,28 @@ def test_grazing_plane_mirror_is_within_5e_5_of_the_blackman_harris_integral():
     mask[:, 1::4] = mask[:, 2::4] = mask[:, 3::4] = False
     t0, J = view.t0[mask], view.J[mask]
     source = node_filter.source_read(texture, "repeat", "linear")
-    n = 96
-    grid = (np.arange(n) + 0.5) / n * 2 - 1
-    gx, gy = np.meshgrid(grid, grid)
-    weights = BH.evaluate(gx, gy).ravel()
-    offsets = np.stack([gx.ravel(), gy.ravel()], -1) * BH.radius_px
-    keep = weights > 0
-    weights, offsets = weights[keep] / weights[keep].sum(), offsets[keep]
-    truth = np.zeros((len(t0), 1))
-    for w, q in zip(weights, offsets):
-        truth += w * source(t0 + np.einsum("nij,j->ni", J, q))
-    levels = node_filter.bake_levels(texture.astype(np.float32), "repeat")
-    atlas, table = node_filter.build_atlas(levels, "repeat", dtype=np.float16)
-    got = node_filter.filter_lookups(atlas, table, (512, 512), t0, J, BH.second_moment_px2(),
-                                     reconstruction.variance("linear"),
-                                     node_filter.probes(BH, 24), source=source)
+    truth = _pixel_integral(source, t0, J)
+    got = _mirror(texture, t0, J, source)
     assert nmse(got, truth) <= 5e-5
     point = source(t0)  # the node at the pixel centre: what SVM renders at 1 spp
     assert nmse(point, truth) > 100 * nmse(got, truth)
+
+
+def test_footprints_of_a_texel_or_two_are_the_pixels_blur_not_the_nodes_point_read():
+    """The grazing plane at 512^2: its near band sees a texel or two per pixel, between
+    the texels' B-spline (level 0) and level 1. Measured: NMSE 4e-5 (2.1e-3 when that
+    band blended the node's centre read with level 1, docs/math.md section 8)."""
+    texture = real_textures()["brick"]
+    view = synthetic.plane_view((512, 512), (512, 512))
+    near = synthetic.bands(view)["near"]
+    pixels = np.argwhere(near)[np.random.default_rng(3).choice(int(near.sum()), 1500,
+                                                                replace=False)]
+    t0, J = view.t0[tuple(pixels.T)], view.J[tuple(pixels.T)]
+    source = node_filter.source_read(texture, "repeat", "linear")
+    truth = _pixel_integral(source, t0, J, n=64)
+    foot = node_filter.plan(J, BH.second_moment_px2(), 1 / 6, node_filter.probes(BH, 24), 19)
+    assert np.mean(foot.read_variance < 1.0) > 0.5  # the band this test is about
+    assert nmse(_mirror(texture, t0, J, source), truth) <= 1e-4
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "extend", "clip", "mirror"])

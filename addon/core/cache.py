@@ -185,6 +185,8 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
     return _digest({"kind": node_filter.KIND, "source_sha256": source_hash,
                     "spacing": constants.NODE_PROBE_SPACING,
+                    "level_variances": [node_filter.SOURCE_VARIANCE,
+                                        node_filter.GAUSSIAN_VARIANCE],
                     **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
 
 

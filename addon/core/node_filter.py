@@ -5,11 +5,13 @@ The node path (``addon/node_path.py`` builds it from Cycles' own nodes, so it ru
 every Cycles device) filters with a few *probes* rather than a texel walk
 (docs/math.md, "The node path"):
 
-- **Levels** hold the texture blurred by Gaussians of variance ``2^l`` level-0
-  texels^2 (``level_sizes``, ``bake_levels``), stored as cubic B-spline coefficients,
-  so that one Cubic read of the Image Texture node *is* that Gaussian-blurred texture
-  (the cardinal spline of its samples). Level ``l`` is sampled every ``2^(l // 2)``
-  texels: its deviation stays 1 to 1.4 samples.
+- **Levels**: level 0 is the texture's own texels, whose Cubic read is their cubic
+  B-spline (variance 1/3 texel^2: Blender's Cubic look, the Linear look blurred a little);
+  level ``l >= 1`` holds the texture blurred by a Gaussian of variance ``2^(l - 1)``
+  level-0 texels^2 (``level_sizes``, ``bake_levels``), stored as cubic B-spline
+  coefficients, so that one Cubic read of the Image Texture node *is* that
+  Gaussian-blurred texture (the cardinal spline of its samples). Level ``l >= 1`` is
+  sampled every ``2^((l - 1) // 2)`` texels: its deviation stays 1 to 1.4 samples.
 - **Footprint**: the pixel kernel's covariance in texture space is ``v_k J J^T``
   (``v_k`` its per-axis variance in pixels^2, equal in every direction for the
   square-symmetric filters Cycles has), plus the reconstruction's variance (the
@@ -24,8 +26,10 @@ every Cycles device) filters with a few *probes* rather than a texel walk
   major axis, weighted by that marginal (the separable Blackman-Harris differs along
   an axis and along a diagonal: the weights blend the two by sin^2(2 alpha)),
   spread so that their variance plus ``b`` is the major variance.
-- **Magnified**: where ``b`` is below level 0's variance the source node's own read
-  at the centre (the look of the node it converted) is blended in.
+- **Magnified**: where ``b`` is below level 0's variance (1/3) the source node's own
+  read at the centre (the look of the node it converted) is blended in; between 1/3
+  and 1 the probes blend the texels' B-spline with level 1, so a footprint of a texel
+  or two is the kernel's blur of the texels along both axes, not the node's point read.
 
 ``filter_lookups`` mirrors the graph lookup by lookup; tests compare renders with it.
 """
@@ -40,8 +44,11 @@ from . import constants, reconstruction
 from .wrap import check as check_wrap
 from .wrap import wrap_index
 
-#: Level 0's Gaussian variance, in level-0 texels^2; level l has 2^l times it.
-LEVEL0_VARIANCE = 1.0
+#: Level 0 holds the texels themselves: their Cubic read (the cubic B-spline) has this
+#: variance, level-0 texels^2.
+SOURCE_VARIANCE = 4.0 / 12.0
+#: Level 1's Gaussian variance, level-0 texels^2; level l >= 1 has 2^(l - 1) times it.
+GAUSSIAN_VARIANCE = 1.0
 #: The probes stand at most this many read deviations apart along the major axis.
 PROBE_SPACING = constants.NODE_PROBE_SPACING
 #: The probes cover +- this many deviations of the kernel's marginal.
@@ -52,7 +59,7 @@ _PREFILTER_REACH = 10
 
 def level_step(level):
     """Level-0 texels per sample of ``level`` (before rounding sizes up)."""
-    return 2 ** (level // 2)
+    return 1 if level == 0 else 2 ** ((level - 1) // 2)
 
 
 def level_sizes(width, height):
@@ -64,14 +71,17 @@ def level_sizes(width, height):
         step = level_step(level)
         size = (-(-width // step), -(-height // step))
         sizes.append(size)
-        if size == (1, 1) and level % 2 == 1:
+        if size == (1, 1) and level >= 2 and level % 2 == 0:
             return sizes
         level += 1
 
 
 def level_variance(level):
-    """The Gaussian variance that a Cubic read of ``level`` carries, level-0 texels^2."""
-    return LEVEL0_VARIANCE * 2.0 ** level
+    """The variance that a Cubic read of ``level`` carries, level-0 texels^2."""
+    level = np.asarray(level)
+    gaussian = GAUSSIAN_VARIANCE * 2.0 ** (np.maximum(level, 1) - 1.0)
+    out = np.where(level == 0, SOURCE_VARIANCE, gaussian)
+    return float(out) if out.ndim == 0 else out
 
 
 def _gaussian_taps(variance):
@@ -136,8 +146,9 @@ def _resample_variance(size, new_size):
 
 
 def bake_levels(pixels, wrap, report=None):
-    """The node path's levels of an (H, W, C) float texture: B-spline coefficients of the
-    texture blurred by Gaussians of variance ``level_variance(l)``, float32, finest first.
+    """The node path's levels of an (H, W, C) float texture, float32, finest first: the
+    texels (level 0), then B-spline coefficients of the texture blurred by Gaussians of
+    variance ``level_variance(l)``.
 
     Channel by channel and level by level, so the peak is a few copies of one channel.
     """
@@ -151,8 +162,9 @@ def bake_levels(pixels, wrap, report=None):
     prefilter = _prefilter_taps()
     for c in range(channels):
         samples = np.asarray(pixels[:, :, c], dtype=np.float32)
-        have = 0.0  # variance the samples carry, level-0 texels^2
-        for level, (w, h) in enumerate(sizes):
+        levels[0][:, :, c] = samples
+        have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
+        for level, (w, h) in enumerate(sizes[1:], start=1):
             step_x, step_y = width / w, height / h
             prev_h, prev_w = samples.shape
             # Blur on the previous grid, leaving room for what resampling adds.
@@ -182,26 +194,27 @@ class Layout:
 
 
 def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
-    """Level 0, then level 1 to its right, then the coarser levels in pairs side by side,
-    one pair per row, in a third column: about 3 W x (H + 2g) pixels."""
+    """The three full-size levels in two rows (0 and 1, then 2 below 0), the coarser
+    levels in pairs side by side below level 1, one pair per row: about 2 W x 2 H pixels
+    (every level framed by its gutter)."""
     sizes = level_sizes(width, height)
     g = gutter
-    rects = [(g, g) + sizes[0]]
-    if len(sizes) > 1:
-        rects.append((sizes[0][0] + 3 * g, g) + sizes[1])
-    x0 = sizes[0][0] + (sizes[1][0] if len(sizes) > 1 else 0) + 5 * g
-    y, right = g, x0
-    for pair in range(2, len(sizes), 2):
-        x = x0
-        row_height = 0
+    (w0, h0), rest = sizes[0], sizes[1:]
+    rects = [(g, g, w0, h0)]
+    if rest:
+        rects.append((w0 + 3 * g, g) + rest[0])
+    if len(rest) > 1:
+        rects.append((g, h0 + 3 * g) + rest[1])
+    x0, y = w0 + 3 * g, max(h0, rest[0][1] if rest else 0) + 3 * g
+    for pair in range(3, len(sizes), 2):
+        x, row_height = x0, 0
         for w, h in sizes[pair:pair + 2]:
             rects.append((x, y, w, h))
             x += w + 2 * g
             row_height = max(row_height, h)
-        right = max(right, x - g)
         y += row_height + 2 * g
-    atlas_width = max(right, x0 - g) + g
-    atlas_height = max(sizes[0][1] + 2 * g, y - g)
+    atlas_width = max(x + w for x, _, w, _ in rects) + g
+    atlas_height = max(y + h for _, y, _, h in rects) + g
     return Layout(int(atlas_width), int(atlas_height), g, tuple(rects))
 
 
@@ -298,18 +311,39 @@ def plan(J, kernel_variance, recon_variance, probes_, top_level,
     else:
         floor = major_var
     read_var = np.maximum(minor_var, floor)
-    # Levels around b: blend l and l + 1 so that the mixture's variance is b.
-    ratio = np.maximum(read_var / LEVEL0_VARIANCE, 1.0)
-    level = np.clip(np.floor(np.log2(ratio)), 0, top_level - 1).astype(np.int64)
-    low = LEVEL0_VARIANCE * 2.0 ** level
-    blend = np.clip((read_var - low) / low, 0.0, 1.0)
-    magnified = np.clip((read_var - recon_variance) / (LEVEL0_VARIANCE - recon_variance), 0.0, 1.0)
-    probe_var = np.maximum(major_var - np.maximum(read_var, LEVEL0_VARIANCE), 0.0)
+    level, blend = level_blend(read_var, top_level)
+    magnified = magnified_blend(read_var, recon_variance)
+    probe_var = np.maximum(major_var - np.maximum(read_var, SOURCE_VARIANCE), 0.0)
     step = np.sqrt(probe_var / spread) if K > 1 else np.zeros_like(probe_var)
     # The pixel direction that maps to the major axis: J^T e1, its angle to the pixel axes.
     pix = np.einsum("nij,ni->nj", J, e1)
     sin2 = 2.0 * pix[:, 0] * pix[:, 1] / np.maximum(pix[:, 0] ** 2 + pix[:, 1] ** 2, 1e-30)
     return Footprints(read_var, level, blend, magnified, e1 * step[:, None], sin2 * sin2)
+
+
+def level_blend(read_var, top_level):
+    """The level pair (l, l + 1) around the read variance and the blend between them
+    whose mixture's variance is ``read_var``; as the graph computes it. Below 1 the pair
+    is the texels (1/3) and level 1; from 1 on the Gaussian levels, 2^(l - 1) apart."""
+    read_var = np.asarray(read_var, dtype=np.float64)
+    gaussian = (read_var > GAUSSIAN_VARIANCE).astype(np.float64)
+    octave = np.floor(np.log2(np.maximum(read_var / GAUSSIAN_VARIANCE, 1.0)))
+    level = np.minimum(octave + gaussian, top_level - 1)
+    low_gaussian = GAUSSIAN_VARIANCE * 2.0 ** (level - 1.0)
+    low = gaussian * (low_gaussian - SOURCE_VARIANCE) + SOURCE_VARIANCE
+    width = gaussian * (low_gaussian - (GAUSSIAN_VARIANCE - SOURCE_VARIANCE)) + \
+        (GAUSSIAN_VARIANCE - SOURCE_VARIANCE)
+    return level.astype(np.int64), np.clip((read_var - low) / width, 0.0, 1.0)
+
+
+def magnified_blend(read_var, recon_variance):
+    """The share of the filtered result; the rest is the source node's read at the centre
+    (where the footprint is finer than the texels' B-spline). A Cubic source *is* the
+    texels' B-spline: always 1."""
+    read_var = np.asarray(read_var, dtype=np.float64)
+    if recon_variance >= SOURCE_VARIANCE:
+        return np.ones_like(read_var)
+    return np.clip((read_var - recon_variance) / (SOURCE_VARIANCE - recon_variance), 0.0, 1.0)
 
 
 def cubic_read(atlas, rect, position):
