@@ -4,11 +4,14 @@
 Test 2: three scenes (grazing plane, tilted plane, tunnel) with two textures (scikit-image's
 brick, a zone plate), an emission shader, Cycles CPU with its default pixel filter
 (Blackman-Harris 1.5) and jittered samples. Methods: the Image Texture node (Closest, Linear,
-Cubic with SVM; Linear with OSL shading) and the material converted through the public API
-(``api.convert_scene`` with a preset, ``api.bake_scene``, a plain render). For each sample
-count: NMSE over the covered pixels against a point-sampled (SVM Closest) reference of
-another seed, and the wall time of ``bpy.ops.render.render`` alone (median of the repeats,
-after a warm-up render that compiles the shaders). Then the time each method needs to reach
+Cubic with SVM; Linear with OSL shading; Linear with Blender 5.2's texture cache and
+auto-generated .tx mipmaps, rendered by a bpy 5.2 process, ``--bpy52``, beside SVM Linear
+there, its time carried over as its ratio to that SVM Linear) and the material converted
+through the public API (``api.convert_scene`` with a preset, ``api.bake_scene``, a plain
+render). For each sample count: NMSE over the covered pixels against a point-sampled (SVM
+Closest) reference of another seed, and the wall time of ``bpy.ops.render.render`` alone
+(median of the repeats, after a warm-up render that compiles the shaders; a converted
+scene's at the timed sample count, since the add-on builds its material for it). Then the time each method needs to reach
 NMSE 1e-3 and 1e-4 and, for each preset, the ratio to the best built-in, and the plateau
 check: the preset's NMSE over SVM Linear's at 64 and 256 spp (target <= 1.2).
 
@@ -61,7 +64,8 @@ DENOISE_JSON = {f"denoiser {text}": denoise for denoise, text in DENOISE_KEY.ite
 COVERED_ALPHA = 0.999
 #: one colour per method in every plot: the presets strong, the built-ins muted
 COLOURS = {"SVM Closest": "#a3a3a3", "SVM Linear": "#8c9fb8", "SVM Cubic": "#b9ad85",
-           "OSL Linear": "#c29a9a", "EWA Production": "#1346d1", "EWA Fast": "#e0157f",
+           "OSL Linear": "#c29a9a", "5.2 texture cache": "#7fa87f",
+           "EWA Production": "#1346d1", "EWA Fast": "#e0157f",
            "EWA default": "#6a1b9a", "EWA Paper": "#00897b", "EWA Reference": "#e65100"}
 #: presets COLOURS does not name take these, in the order --presets gave them
 SPARE_COLOURS = ("#2e7d32", "#c62828", "#283593", "#f9a825")
@@ -89,6 +93,9 @@ class Method(NamedTuple):
     interpolation: str = "Linear"
     osl: bool = False
     preset: str | None = None  # the EWA preset ("default": the add-on's); None: Blender's node
+    #: measured in a process of this other bpy (``--bpy52``), its time carried over as its
+    #: ratio to SVM Linear's measured in that process
+    other_bpy: str | None = None
 
     @property
     def is_ewa(self):
@@ -98,11 +105,16 @@ class Method(NamedTuple):
 BUILT_INS = (Method("SVM Closest", "Closest"), Method("SVM Linear", "Linear"),
              Method("SVM Cubic", "Cubic"), Method("OSL Linear", "Linear", osl=True))
 REFERENCE_METHOD, SVM_LINEAR, OSL_NODE = BUILT_INS[0], BUILT_INS[1], BUILT_INS[3]
+#: Blender 5.2's texture cache with auto-generated mipmaps (.tx), the Image Texture node
+#: Linear: mip level from ray differentials. Test 2 only.
+TEXTURE_CACHE = Method("5.2 texture cache", "Linear", other_bpy="5.2")
 
 
-def methods_of(presets):
-    """The methods of a run, in the order of its tables: the built-ins, then the presets."""
-    return list(BUILT_INS) + [Method(f"EWA {preset}", preset=preset) for preset in presets]
+def methods_of(presets, texture_cache=False):
+    """The methods of a run, in the order of its tables: the built-ins (with 5.2's texture
+    cache when a bpy 5.2 measures it), then the presets."""
+    return (list(BUILT_INS) + ([TEXTURE_CACHE] if texture_cache else [])
+            + [Method(f"EWA {preset}", preset=preset) for preset in presets])
 
 
 class ConversionFailed(Exception):
@@ -283,10 +295,10 @@ def add_lights(scene):
 def apply_method(scene, method):
     """Pick the shading system, or convert and bake through the public API as a user
     would (the add-on then switches OSL on by itself)."""
-    from ewa_texture_filter import api
     scene.cycles.shading_system = method.osl
     if not method.is_ewa:
         return None
+    from ewa_texture_filter import api
 
     def say(message):
         progress(f"  add-on: {message}")
@@ -354,11 +366,14 @@ def load(path):
     return oiio.ImageBuf(path).get_pixels(oiio.FLOAT).astype(np.float64)
 
 
-def warm_up(scene, path, denoise):
-    """One cheap render of the same scene (1 spp) before the timed ones: it compiles the
-    OSL shaders and loads the images (and the denoiser) that every later render reuses."""
+def warm_up(scene, path, denoise, same_samples=False):
+    """One render of the same scene before the timed ones: it compiles the shaders and
+    loads the images (and the denoiser) that every later render reuses. At 1 spp, cheap,
+    unless ``same_samples``: the add-on builds a material for the sample count it
+    renders at (the node path's probes at 1 spp, the node's read beyond), so a converted
+    scene warms up at its own count, or its first timed render would rebuild it."""
     samples, denoising = scene.cycles.samples, scene.cycles.use_denoising
-    scene.cycles.samples, scene.cycles.use_denoising = 1, denoise
+    scene.cycles.samples, scene.cycles.use_denoising = (samples if same_samples else 1), denoise
     render(scene, path)
     scene.cycles.samples, scene.cycles.use_denoising = samples, denoising
 
@@ -463,7 +478,7 @@ def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_
     converting), warm up, time the renders.
     Returns {label: {"spp": {spp: {denoise: result}}, "convert_seconds": {spp: s}}}."""
     results = {}
-    for method in methods:
+    for method in (m for m in methods if m.other_bpy is None):
         entry = results.setdefault(method.label, {"spp": {}, "convert_seconds": {}})
         for spp in spps:
             progress(f"{tag}: {method.label}, {spp} spp")
@@ -471,7 +486,7 @@ def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_
             if convert_seconds is not None:
                 entry["convert_seconds"][spp] = convert_seconds
             path = os.path.join(workdir, "frame.exr")
-            warm_up(scene, path, warm_denoise)
+            warm_up(scene, path, warm_denoise, same_samples=method.is_ewa)
             by_denoise = entry["spp"].setdefault(spp, {})
             for denoise in denoise_settings:
                 scene.cycles.use_denoising = denoise
@@ -494,7 +509,7 @@ def ladder(results, label, spps, denoise=False):
 
 def summarise_test2(results, methods, spps):
     """Time to each threshold, the best built-in's, each preset's ratio, the plateau."""
-    built_in_labels = [method.label for method in BUILT_INS]
+    built_in_labels = [method.label for method in methods if not method.is_ewa]
     summary = {"time_to": {}, "best_built_in": {}, "ratio_to_best": {}, "plateau": {}}
     for threshold in THRESHOLDS:
         key = f"{threshold:.0e}"
@@ -586,6 +601,9 @@ def run_test2(args, textures, methods, workdir, out):
 
             results = run_case(methods, args.spp, args.repeats, build, reference, mask,
                                workdir, tag)
+            if TEXTURE_CACHE in methods:
+                results[TEXTURE_CACHE.label] = texture_cache_results(
+                    args, scene_name, texture_name, textures, results, tag)
             key = f"{scene_name}/{texture_name}"
             case = {"covered_pixels": int(mask.sum()), "results": results,
                     "summary": summarise_test2(results, methods, args.spp)}
@@ -593,6 +611,66 @@ def run_test2(args, textures, methods, workdir, out):
             out.flush()
             report[key] = jsonable(case)
     return report
+
+
+def texture_cache_results(args, scene_name, texture_name, textures, results, tag):
+    """5.2's texture cache on one test-2 case, rendered by a bpy 5.2 process (``--bpy52``)
+    beside SVM Linear there: its NMSE as measured, its seconds as its ratio to that SVM
+    Linear times SVM Linear's seconds here (so one machine's clock and one Blender's
+    overheads set every time of the table)."""
+    import subprocess
+    progress(f"{tag}: {TEXTURE_CACHE.label} (bpy 5.2 process)")
+    reference = os.path.join(CACHE, f"ref_{scene_name}_{texture_name}_{args.res}_{args.ref_spp}.exr")
+    job = {"scene": scene_name, "texture": textures[texture_name], "res": args.res,
+           "spp": args.spp, "repeats": args.repeats, "reference": reference}
+    done = subprocess.run([args.bpy52, os.path.abspath(__file__), "--texture-cache-job",
+                           json.dumps(job)], stdout=subprocess.PIPE, text=True)
+    if done.returncode != 0:
+        raise ConversionFailed(f"the bpy 5.2 process ({args.bpy52}) failed: exit {done.returncode}")
+    measured = json.loads(done.stdout.strip().splitlines()[-1])
+    entry = {"spp": {}, "convert_seconds": {}, "bpy": measured["bpy"]}
+    for spp in args.spp:
+        there = measured["spp"][str(spp)]
+        here = result_of(results, SVM_LINEAR.label, spp)["seconds"]
+        ratio = there["cache"]["seconds"] / there["svm_linear"]["seconds"]
+        entry["spp"][spp] = {False: {"nmse": there["cache"]["nmse"], "seconds": ratio * here,
+                                     "ratio_to_svm_linear": ratio,
+                                     "measured_there": there}}
+    return entry
+
+
+def texture_cache_job(job):
+    """In a bpy 5.2 process: SVM Linear without the cache, then the cache with .tx files
+    generated (by the warm-up render, as Blender makes them on a user's first render),
+    at every spp. Prints one JSON line."""
+    import bpy
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()
+    if bpy.app.version < (5, 2, 0):
+        raise SystemExit(f"--texture-cache-job needs bpy 5.2, this is {bpy.app.version_string}")
+    try:  # the tunnel is the benchmark's own: the source checkout's package, by its name
+        import ewa_texture_filter  # noqa: F401
+    except ImportError:
+        packages = tempfile.mkdtemp(prefix="ewa-bench-")
+        os.symlink(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "addon"), os.path.join(packages, "ewa_texture_filter"))
+        sys.path.insert(0, packages)
+    reference = load(job["reference"])
+    mask = reference[..., 3] > COVERED_ALPHA
+    out = {"bpy": bpy.app.version_string, "spp": {}}
+    with tempfile.TemporaryDirectory() as workdir:
+        path = os.path.join(workdir, "frame.exr")
+        for spp in job["spp"]:
+            entry = out["spp"][str(spp)] = {}
+            for name, cache in (("svm_linear", False), ("cache", True)):
+                progress(f"  bpy {bpy.app.version_string}: {name}, {spp} spp")
+                scene = build_test2(job["scene"], job["texture"], SVM_LINEAR, job["res"], spp,
+                                    TEST_SEED)[0]
+                scene.render.use_texture_cache = cache
+                scene.render.use_auto_generate_texture_cache = cache
+                warm_up(scene, path, False)
+                entry[name] = timed(scene, path, job["repeats"], reference, mask)
+    print(json.dumps(out), flush=True)
 
 
 # --- test 5 ------------------------------------------------------------------------------
@@ -661,6 +739,7 @@ def denoise_settings_of(denoiser_available):
 
 def print_lit_case(out, args, lit, methods):
     """Test 5's tables from its part of the report."""
+    methods = [method for method in methods if method.label in lit["results"]]
     print_lit(out, lit_title(args, lit["plane_pixels"]), lit["results"],
               lit["time_ratio_to_osl_node"], lit["nmse_at_equal_time"], methods, args.lit_spp,
               denoise_settings_of(lit["denoiser_available"]))
@@ -716,6 +795,12 @@ def config_of(report):
     return argparse.Namespace(**report["config"])
 
 
+def report_methods(report):
+    """The methods a report holds (5.2's texture cache when a bpy 5.2 measured it)."""
+    cache = any(TEXTURE_CACHE.label in case["results"] for case in report.get("test2", {}).values())
+    return methods_of(config_of(report).presets, texture_cache=cache)
+
+
 def header_line(report):
     seeds = report.get("seeds")
     seeds_text = (f"seeds: tests {seeds['tests']}, references {seeds['references']}" if seeds
@@ -726,7 +811,7 @@ def header_line(report):
 def print_report(out, report):
     """Every table of a run, as the run printed them while it measured."""
     args = config_of(report)
-    methods = methods_of(args.presets)
+    methods = report_methods(report)
     print(header_line(report), file=out)
     for key, case in report.get("test2", {}).items():
         print_test2_case(out, args, key, case, methods)
@@ -809,16 +894,29 @@ def write_plots(report, directory):
     import matplotlib.pyplot as plt
     os.makedirs(directory, exist_ok=True)
     args = config_of(report)
-    methods = methods_of(args.presets)
+    methods = report_methods(report)
     paths = {}
     for key, case in report.get("test2", {}).items():
         paths[key] = os.path.join(directory, f"user-render-{key.replace('/', '-')}.png")
         plot_test2(plt, paths[key], args, key, case, methods)
     if "lit" in report:
         paths["lit"] = os.path.join(directory, "user-render-lit.png")
-        plot_lit(plt, paths["lit"], args, report["lit"], methods)
+        plot_lit(plt, paths["lit"], args, report["lit"],
+                 [method for method in methods if method.label in report["lit"]["results"]])
     progress(f"{len(paths)} plots in {directory}")
     return paths
+
+
+def cache_text(report):
+    """How 5.2's texture cache was measured, if it was."""
+    bpys = {case["results"][TEXTURE_CACHE.label]["bpy"] for case in report.get("test2", {}).values()
+            if TEXTURE_CACHE.label in case["results"]}
+    if not bpys:
+        return "Blender 5.2's texture cache: not measured (no bpy 5.2 given). "
+    return (f"{TEXTURE_CACHE.label}: the Image Texture node (Linear) with the scene's texture "
+            f"cache and auto-generated .tx mipmaps, rendered by a bpy {', '.join(sorted(bpys))} "
+            "process beside SVM Linear (cache off) there; its NMSE as measured, its time that "
+            "SVM Linear's time here times its ratio to SVM Linear's there. ")
 
 
 def measured_text(report):
@@ -841,7 +939,7 @@ def measured_text(report):
         f"default pixel filter ({PIXEL_FILTER}) and jittered samples; "
         + (f"test 2 at {', '.join(map(str, args.spp))} spp" if "test2" in report
            else "test 2 not measured")
-        + f", {lit}. The EWA presets ({', '.join(args.presets)}) convert and bake the "
+        + f", {lit}. " + cache_text(report) + f"The EWA presets ({', '.join(args.presets)}) convert and bake the "
         "material through the add-on's public API (`convert_scene`, `bake_scene`), then a plain "
         f"render. NMSE is over the covered pixels against a {args.ref_spp}-spp point-sampled "
         "(SVM Closest) reference of "
@@ -979,7 +1077,7 @@ def write_markdown(path, report, plots):
     """The whole document: how it was measured, every table (each test-2 case and the lit
     scene followed by its plot, linked relative to the document), the acceptance checks."""
     args = config_of(report)
-    methods = methods_of(args.presets)
+    methods = report_methods(report)
     folder = os.path.dirname(os.path.abspath(path))
 
     def image(key, text):
@@ -1041,6 +1139,10 @@ def parse_args(argv):
                         help="write the plots there (with --markdown: its folder's images/)")
     parser.add_argument("--markdown", metavar="PATH",
                         help="write the tables, plots and acceptance checks as a document")
+    parser.add_argument("--bpy52", metavar="PYTHON", default=default_bpy52(),
+                        help="a Python with bpy 5.2, to measure its texture cache (default: "
+                             "$EWA_BPY52_PYTHON, else .venv-bpy52/bin/python if there; "
+                             "'' to skip)")
     parser.add_argument("--quick", action="store_true",
                         help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit at 16 spp")
     if "--quick" in argv:
@@ -1066,6 +1168,12 @@ def parse_args(argv):
     return args
 
 
+def default_bpy52():
+    here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        ".venv-bpy52", "bin", "python")
+    return os.environ.get("EWA_BPY52_PYTHON") or (here if os.path.exists(here) else "")
+
+
 def tables_stream():
     """A stream on the original stdout for the tables alone: from here on, whatever Blender's
     own code writes to stdout (Cycles' log lines) goes to stderr with the progress."""
@@ -1085,7 +1193,7 @@ def measure(args, out):
     from ewa_texture_filter.bench import machine
     ewa_texture_filter.register()
     textures = make_textures()
-    methods = methods_of(args.presets)
+    methods = methods_of(args.presets, texture_cache=bool(args.bpy52) and not args.lit_only)
     report = {"config": {key: value for key, value in vars(args).items()
                          if key not in ("json", "from_json", "plots", "markdown")},
               "bpy": bpy.app.version_string, "cpus": os.cpu_count(),
@@ -1099,7 +1207,8 @@ def measure(args, out):
             if not args.lit_only:
                 report["test2"] = run_test2(args, textures, methods, workdir, out)
             if not args.no_lit:
-                report["lit"] = run_lit(args, textures, methods, workdir, out)
+                report["lit"] = run_lit(args, textures, [m for m in methods if m.other_bpy is None],
+                                        workdir, out)
     except ConversionFailed as error:
         print(f"error: {error}", file=sys.stderr)
         return None
@@ -1109,6 +1218,9 @@ def measure(args, out):
 
 
 def main(argv):
+    if argv[:1] == ["--texture-cache-job"]:
+        texture_cache_job(json.loads(argv[1]))
+        return 0
     args = parse_args(argv)
     if args.from_json:
         with open(args.from_json, encoding="utf-8") as handle:
