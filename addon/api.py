@@ -18,7 +18,7 @@ import os
 import bpy
 
 from . import (bake, convert, node_path, nodes, preferences, preset_ui, properties,
-               render_settings, scan)
+               render_settings, scan, usage)
 from .core import cache, mip, node_filter, preset_library, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
@@ -217,6 +217,7 @@ def scene_info(scene):
     textures = []
     config = bake.blender_colour_config()
     reach = scan.tile_reach(scene)
+    usages = usage.scene_usages(scene)
     for group in scan.ewa_trees(scene):
         image = nodes.bound_image(group)
         entry = {"group": group.name, "image": image.name if image else None,
@@ -251,6 +252,9 @@ def scene_info(scene):
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
         entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None)
+        found = usages[group.as_pointer()]
+        entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
+                          "feeds": list(found.uses)}
         textures.append(entry)
     return {"folder": folder, "shown_folder": shown, "ewa_nodes": len(textures),
             "textures": textures, "settings": properties.settings_dict(scene),

@@ -6,7 +6,7 @@ import os
 
 import bpy
 
-from . import api, bake, convert, nodes, scan
+from . import api, bake, convert, nodes, scan, usage
 from .core import cache
 
 SCOPES = (
@@ -230,6 +230,23 @@ def _set_interpolation(tree, value):
     nodes.sync_fallback(tree)
 
 
+def _get_usage(tree):
+    return [mode for mode, _, _ in USAGE_MODES].index(tree.get(usage.OVERRIDE_PROP, usage.AUTO))
+
+
+def _set_usage(tree, value):
+    tree[usage.OVERRIDE_PROP] = USAGE_MODES[value][0]
+
+
+USAGE_MODES = [
+    (usage.AUTO, "Automatic", "From what the texture feeds: data when any use of it is "
+     "not linear in it (roughness, normal, bump, displacement, coordinates)"),
+    (usage.COLOUR, "Colour", "Shading is linear in this texture: filter it as colour"),
+    (usage.DATA, "Data", "Shading is not linear in this texture (roughness, normals, "
+     "heights)"),
+]
+
+
 def draw_add_menu(menu, context):
     menu.layout.operator(EWA_OT_add_texture.bl_idname, text="EWA Image Texture",
                          icon="TEXTURE")
@@ -252,11 +269,15 @@ def register():
         items=[(name, name, f"Between texel centres the texture reads as {kind}, as the Image "
                 "Texture node's " + name) for name, kind in nodes.INTERPOLATIONS.items()],
         get=_get_interpolation, set=_set_interpolation)
+    bpy.types.ShaderNodeTree.ewa_usage_mode = bpy.props.EnumProperty(
+        name="Use", items=USAGE_MODES, get=_get_usage, set=_set_usage,
+        description="Whether shading uses this texture linearly (colour) or not (data)")
     bpy.types.NODE_MT_category_shader_texture.append(draw_add_menu)
 
 
 def unregister():
     bpy.types.NODE_MT_category_shader_texture.remove(draw_add_menu)
+    del bpy.types.ShaderNodeTree.ewa_usage_mode
     del bpy.types.ShaderNodeTree.ewa_interpolation_mode
     del bpy.types.ShaderNodeTree.ewa_extension_mode
     del bpy.types.ShaderNodeTree.ewa_image

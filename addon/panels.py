@@ -4,7 +4,7 @@ image, the operators, and what stands between the scene and a correct render."""
 
 import bpy
 
-from . import api, bake, node_path, nodes, preset_ui, render_settings, scan
+from . import api, bake, node_path, nodes, preset_ui, render_settings, scan, usage
 from .core import presets
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
@@ -57,6 +57,9 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             box.template_ID(node.node_tree, "ewa_image", open="image.open")
             box.prop(node.node_tree, "ewa_extension_mode")
             box.prop(node.node_tree, "ewa_interpolation_mode")
+            box.prop(node.node_tree, "ewa_usage_mode")
+            found = usage.classify(node.node_tree, [node])
+            box.label(text=f"Use: {found.describe()}")
             try:
                 box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene)))
             except presets.PresetError:

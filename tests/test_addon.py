@@ -425,3 +425,23 @@ def test_an_image_sequence_reads_the_frame_blender_shows_baked_per_frame(tmp_pat
 def test_a_file_converted_by_an_older_add_on_bakes_with_this_shader(tmp_path):
     result = run_case("old_shader", {"materials": gallery(tmp_path)[:1]}, tmp_path)
     assert not result["before"] and result["after"] and len(result["baked"]) == 1
+
+
+def test_textures_are_classified_by_what_shading_does_with_them(tmp_path):
+    """Issue 16: colour that shading uses linearly, data it does not, on 30 setups."""
+    result = run_case("usage", {}, str(tmp_path))
+    setups = result["setups"]
+    assert len(setups) >= 20
+    wrong = {name: got for name, got in setups.items() if got["class"] != got["expected"]}
+    assert not wrong, wrong
+    assert setups["base colour and roughness"]["uses"] == [
+        "Principled BSDF: Base Color", "Principled BSDF: Roughness"]
+    assert setups["nothing"]["uses"] == []
+    assert setups["colour ramp to base colour"]["uses"] == [
+        "Principled BSDF: Base Color (after Color Ramp)"]
+    assert result["inside"] == ["data", ["Principled BSDF: Roughness"]]
+    assert result["info"] == [{"class": "data", "set_by_hand": False,
+                               "feeds": ["Principled BSDF: Roughness"]}]
+    assert result["overridden"][:2] == ["colour", True]
+    assert "set by hand" in result["overridden"][2]
+    assert result["back"] == "data"

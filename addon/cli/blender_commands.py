@@ -252,6 +252,10 @@ def _describe(info):
                              f"{t['extension'].lower()}]: {where}")
                 if t.get("path"):
                     lines.append(f"    renders: {t['path']}")
+                if t.get("usage"):
+                    u = t["usage"]
+                    lines.append(f"    use: {u['class']}{' (set by hand)' if u['set_by_hand'] else ''}"
+                                 f" ({', '.join(u['feeds']) or 'feeds nothing'})")
     else:
         lines.append("no EWA nodes")
     convertible = [n for n in info["image_texture_nodes"] if not n["skipped"]]

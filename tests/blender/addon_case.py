@@ -887,6 +887,212 @@ def case_ui(args):
     return {"calls": calls, "in_menu": operators.draw_add_menu in menu._dyn_ui_initialize()}
 
 
+def _principled(tree):
+    node = tree.nodes.new("ShaderNodeBsdfPrincipled")
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    tree.links.new(node.outputs[0], out.inputs["Surface"])
+    return node, out
+
+
+def _through(tree, kind, socket_in, socket_out=0, **props):
+    """A node of ``kind`` set by ``props``; returns (node, its input, its output)."""
+    node = tree.nodes.new(kind)
+    for name, value in props.items():
+        setattr(node, name, value)
+    inp = node.inputs[socket_in] if isinstance(socket_in, int) else next(
+        s for s in node.inputs if s.enabled and (s.name == socket_in or s.identifier == socket_in))
+    out = node.outputs[socket_out] if isinstance(socket_out, int) else next(
+        s for s in node.outputs if s.enabled and socket_out in (s.name, s.identifier))
+    return node, inp, out
+
+
+def _pass_group(name, consumer=None):
+    """A user group passing Color through (Group Input -> Group Output), or feeding it
+    inside to ``consumer`` (a Principled input name) and passing a shader out."""
+    group = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    if bpy.app.version >= (4, 0, 0):
+        group.interface.new_socket("In", in_out="INPUT", socket_type="NodeSocketColor")
+        group.interface.new_socket("Out", in_out="OUTPUT",
+                                   socket_type="NodeSocketShader" if consumer else "NodeSocketColor")
+    g_in, g_out = group.nodes.new("NodeGroupInput"), group.nodes.new("NodeGroupOutput")
+    if consumer:
+        bsdf = group.nodes.new("ShaderNodeBsdfPrincipled")
+        group.links.new(g_in.outputs[0], bsdf.inputs[consumer])
+        group.links.new(bsdf.outputs[0], g_out.inputs[0])
+    else:
+        group.links.new(g_in.outputs[0], g_out.inputs[0])
+    return group
+
+
+def _usage_setups():
+    """name -> (wire(tree, color, alpha), expected class): at least 20 setups."""
+    def to(name):
+        return lambda t, c, a: t.links.new(c, _principled(t)[0].inputs[name])
+
+    def chain(kind, inp, out=0, consumer="Base Color", **props):
+        def wire(t, c, a):
+            node, i, o = _through(t, kind, inp, out, **props)
+            t.links.new(c, i)
+            t.links.new(o, _principled(t)[0].inputs[consumer])
+        return wire
+
+    def aov(t, c, a):
+        t.links.new(c, t.nodes.new("ShaderNodeOutputAOV").inputs["Color"])
+
+    def mix_shader(t, c, a):
+        mix = t.nodes.new("ShaderNodeMixShader")
+        t.links.new(c, mix.inputs["Fac"])
+        t.links.new(mix.outputs[0], t.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+
+    def reroutes(t, c, a):
+        r1, r2 = t.nodes.new("NodeReroute"), t.nodes.new("NodeReroute")
+        t.links.new(c, r1.inputs[0])
+        t.links.new(r1.outputs[0], r2.inputs[0])
+        t.links.new(r2.outputs[0], _principled(t)[0].inputs["Base Color"])
+
+    def separate_combine(t, c, a):
+        sep = t.nodes.new("ShaderNodeSeparateColor")
+        comb = t.nodes.new("ShaderNodeCombineColor")
+        t.links.new(c, sep.inputs[0])
+        for k in range(3):
+            t.links.new(sep.outputs[k], comb.inputs[k])
+        t.links.new(comb.outputs[0], _principled(t)[0].inputs["Base Color"])
+
+    def group_pass(consumer):
+        def wire(t, c, a):
+            node = t.nodes.new("ShaderNodeGroup")
+            node.node_tree = _pass_group(f"pass {consumer}")
+            t.links.new(c, node.inputs[0])
+            t.links.new(node.outputs[0], _principled(t)[0].inputs[consumer])
+        return wire
+
+    def group_inside(consumer):
+        def wire(t, c, a):
+            node = t.nodes.new("ShaderNodeGroup")
+            node.node_tree = _pass_group(f"inside {consumer}", consumer)
+            t.links.new(c, node.inputs[0])
+            t.links.new(node.outputs[0], t.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+        return wire
+
+    def normal_map(t, c, a):
+        nm = t.nodes.new("ShaderNodeNormalMap")
+        t.links.new(c, nm.inputs["Color"])
+        t.links.new(nm.outputs[0], _principled(t)[0].inputs["Normal"])
+
+    def bump(t, c, a):
+        b = t.nodes.new("ShaderNodeBump")
+        t.links.new(c, b.inputs["Height"])
+        t.links.new(b.outputs[0], _principled(t)[0].inputs["Normal"])
+
+    def displacement(t, c, a):
+        d = t.nodes.new("ShaderNodeDisplacement")
+        t.links.new(c, d.inputs["Height"])
+        t.links.new(d.outputs[0], _principled(t)[1].inputs["Displacement"])
+
+    def both(t, c, a):
+        bsdf = _principled(t)[0]
+        t.links.new(c, bsdf.inputs["Base Color"])
+        t.links.new(c, bsdf.inputs["Roughness"])
+
+    def coordinates(t, c, a):
+        other = t.nodes.new("ShaderNodeTexChecker")
+        t.links.new(c, other.inputs["Vector"])
+        t.links.new(other.outputs[0], _principled(t)[0].inputs["Base Color"])
+
+    def muted_ramp(t, c, a):
+        ramp = t.nodes.new("ShaderNodeValToRGB")
+        ramp.mute = True
+        t.links.new(c, ramp.inputs[0])
+        t.links.new(ramp.outputs[0], _principled(t)[0].inputs["Base Color"])
+
+    def mix_by_texture(t, c, a):  # the texture as the factor between two other inputs
+        mix = t.nodes.new("ShaderNodeMix")
+        mix.data_type = "RGBA"
+        checker = t.nodes.new("ShaderNodeTexChecker")
+        t.links.new(c, next(s for s in mix.inputs if s.identifier.startswith("Factor") and s.enabled))
+        t.links.new(checker.outputs[0], next(s for s in mix.inputs if s.enabled and s.name == "A"))
+        t.links.new(next(s for s in mix.outputs if s.enabled), _principled(t)[0].inputs["Base Color"])
+
+    return {
+        "base colour": (to("Base Color"), "colour"),
+        "emission colour": (to("Emission Color"), "colour"),
+        "alpha": (lambda t, c, a: t.links.new(a, _principled(t)[0].inputs["Alpha"]), "colour"),
+        "mix shader factor": (mix_shader, "colour"),
+        "AOV": (aov, "colour"),
+        "reroutes": (reroutes, "colour"),
+        "separate, combine": (separate_combine, "colour"),
+        "mix, constant factor": (chain("ShaderNodeMix", "A_Color", "Result_Color",
+                                       data_type="RGBA"), "colour"),
+        "math x 2 to emission strength": (chain("ShaderNodeMath", 0, 0, "Emission Strength",
+                                                operation="MULTIPLY"), "colour"),
+        "map range, linear": (chain("ShaderNodeMapRange", "Value", 0, "Emission Strength",
+                                    clamp=False), "colour"),
+        "user group passing through": (group_pass("Base Color"), "colour"),
+        "user group to base colour inside": (group_inside("Base Color"), "colour"),
+        "muted colour ramp": (muted_ramp, "colour"),
+        "roughness": (to("Roughness"), "data"),
+        "metallic": (to("Metallic"), "data"),
+        "specular": (to("Specular IOR Level"), "data"),
+        "IOR": (to("IOR"), "data"),
+        "anisotropic": (to("Anisotropic"), "data"),
+        "normal map": (normal_map, "data"),
+        "bump height": (bump, "data"),
+        "displacement": (displacement, "data"),
+        "colour ramp to base colour": (chain("ShaderNodeValToRGB", 0, 0), "data"),
+        "map range, clamped, to roughness": (chain("ShaderNodeMapRange", "Value", 0, "Roughness",
+                                                   clamp=True), "data"),
+        "math power to base colour": (chain("ShaderNodeMath", 0, 0, operation="POWER"), "data"),
+        "user group passing to roughness": (group_pass("Roughness"), "data"),
+        "user group to roughness inside": (group_inside("Roughness"), "data"),
+        "base colour and roughness": (both, "data"),
+        "another texture's coordinates": (coordinates, "data"),
+        "factor of a mix with a texture": (mix_by_texture, "data"),
+        "nothing": (lambda t, c, a: None, "colour"),
+    }
+
+
+def case_usage(args):
+    """Classify an EWA node of every setup of ``_usage_setups``; then an override by
+    hand, the info entry, and a texture inside a user group feeding roughness."""
+    usage = importlib.import_module(".usage", ewa_texture_filter.__name__)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    image = bpy.data.images.new("tex", 8, 8)
+    found = {}
+    for k, (name, (wire, expected)) in enumerate(_usage_setups().items()):
+        material = new_material(f"m{k}")
+        tree = material.node_tree
+        tex = tree.nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        wire(tree, tex.outputs["Color"], tex.outputs["Alpha"])
+        ewa = convert.convert_node(tree, tex)
+        got = usage.classify(ewa.node_tree, [ewa])
+        found[name] = {"expected": expected, "class": got.kind, "uses": list(got.uses)}
+    # an Image Texture inside a user group whose output feeds roughness in the material
+    group = bpy.data.node_groups.new("holds a texture", "ShaderNodeTree")
+    group.interface.new_socket("Out", in_out="OUTPUT", socket_type="NodeSocketColor")
+    inner = group.nodes.new("ShaderNodeTexImage")
+    inner.image = image
+    group.links.new(inner.outputs["Color"], group.nodes.new("NodeGroupOutput").inputs[0])
+    material = new_material("grouped")
+    holder = material.node_tree.nodes.new("ShaderNodeGroup")
+    holder.node_tree = group
+    material.node_tree.links.new(holder.outputs[0],
+                                 _principled(material.node_tree)[0].inputs["Roughness"])
+    quad("grouped", 0.0, material)
+    api.convert_scene(scene, report=None)
+    ewa = next(n for n in group.nodes if nodes.is_ewa_node(n))
+    inside = usage.classify(ewa.node_tree, [ewa])
+    info = api.scene_info(scene)["textures"]
+    ewa.node_tree.ewa_usage_mode = "colour"
+    overridden = usage.classify(ewa.node_tree, [ewa])
+    ewa.node_tree.ewa_usage_mode = "auto"
+    return {"setups": found, "inside": [inside.kind, list(inside.uses)],
+            "info": [t["usage"] for t in info],
+            "overridden": [overridden.kind, overridden.overridden, overridden.describe()],
+            "back": usage.classify(ewa.node_tree, [ewa]).kind}
+
+
 CASES = {name[5:]: fn for name, fn in globals().items() if name.startswith("case_")}
 
 
