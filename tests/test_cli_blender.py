@@ -246,7 +246,12 @@ def test_info_lists_what_a_bake_would_bake_and_what_is_cached(project):
     assert os.path.isfile(after["textures"][0]["atlas"])
     # which path the texture renders on, and why (the default preset: the node path)
     assert after["textures"][0]["path"].startswith(("Node path", "Blender's read: at"))
-    assert "renders: " in succeeded(cli("info", blend, "--convert")).stdout
+    text = succeeded(cli("info", blend, "--convert")).stdout
+    assert "renders: " in text
+    # what shading does with it (issue 16): the scene's texture feeds one input
+    feeds = after["textures"][0]["usage"]
+    assert len(feeds["feeds"]) == 1 and not feeds["set_by_hand"]
+    assert f"    use: {feeds['class']} ({feeds['feeds'][0]})" in text
 
 
 def test_bake_saves_only_when_asked_and_only_what_changed(project):
