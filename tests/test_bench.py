@@ -144,3 +144,20 @@ def test_report_only_without_a_work_folder_is_one_clear_error(tmp_path):
     assert result.stderr.strip() == ("error: --report-only needs --work, the folder of an "
                                      "earlier run")
     assert not (tmp_path / "benchmarks.md").exists()
+
+
+def test_bench_renders_rewrites_its_report_from_the_numbers_alone(tmp_path):
+    """``bench renders --from-json``: the committed run's tables, plots and acceptance
+    checks again, without rendering (5.2's texture cache among the built-ins)."""
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    document = tmp_path / "user.md"
+    done = subprocess.run([sys.executable, "-m", "ewa_texture_filter", "bench", "renders",
+                           "--from-json", os.path.join(root, "docs", "user-renders.json"),
+                           "--markdown", str(document)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "| 5.2 texture cache |" in done.stdout
+    text = document.read_text(encoding="utf-8")
+    assert "## Acceptance" in text and "bench renders" in text
+    assert len(list((tmp_path / "images").glob("user-render-*.png"))) == 7

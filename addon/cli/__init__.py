@@ -30,6 +30,10 @@ def _command_name(argv):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
+        if argv[:2] == ["bench", "renders"]:  # its own options (``bench.user_render``)
+            from .commands import bench_renders
+
+            return bench_renders(argv[2:])
         if _command_name(argv) in BLENDER_COMMANDS:
             from . import blender
 

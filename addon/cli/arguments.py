@@ -281,8 +281,11 @@ def parser():
                     "Blender's Image Texture node and the EWA shader (every preset and weight "
                     "source), rendered by Cycles in Blender subprocesses; writes "
                     "DIR/benchmarks.md and DIR/images/bench-*.png. Exits non-zero when the "
-                    "accuracy ordering the report claims no longer holds. Runs from a source "
-                    "checkout only: the extension zip leaves the benchmark out.")
+                    "accuracy ordering the report claims no longer holds. `bench renders "
+                    "[--help]` measures as a user renders instead (tests 2 and 5 through the "
+                    "public API, every built-in including Blender 5.2's texture cache; "
+                    "docs/user-renders.md). Runs from a source checkout only: the extension "
+                    "zip leaves the benchmark out.")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", dest="mode", action="store_const", const="quick",
                       help="tiny renders, a few minutes (CI; the default)")

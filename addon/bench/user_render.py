@@ -21,11 +21,11 @@ sampling on, denoiser off and on (OpenImageDenoise, CPU). Render time and NMSE p
 the time relative to the OSL Image Texture node, and each built-in's NMSE at the time the
 preset takes (interpolated in log-log, or extrapolated with NMSE proportional to 1/time).
 
-    .venv/bin/python scripts/bench_user_render.py --quick          # well under 3 minutes
-    .venv/bin/python scripts/bench_user_render.py --json out.json  # the whole run
-    .venv/bin/python scripts/bench_user_render.py --res 96 --spp 1,4,16,64 --ref-spp 1024 \\
+    python -m ewa_texture_filter bench renders --quick          # well under 3 minutes
+    python -m ewa_texture_filter bench renders --json out.json  # the whole run
+    python -m ewa_texture_filter bench renders --res 96 --spp 1,4,16,64 --ref-spp 1024 \\
         --scenes grazing --textures brick --repeats 1 --no-lit
-    .venv/bin/python scripts/bench_user_render.py --from-json out.json --markdown doc/user.md
+    python -m ewa_texture_filter bench renders --from-json out.json --markdown doc/user.md
 
 ``--from-json`` re-prints the tables of an earlier ``--json`` without rendering, so the
 document (``--markdown``: the tables, plots of NMSE against time from ``--plots`` and the
@@ -652,8 +652,7 @@ def texture_cache_job(job):
         import ewa_texture_filter  # noqa: F401
     except ImportError:
         packages = tempfile.mkdtemp(prefix="ewa-bench-")
-        os.symlink(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                "addon"), os.path.join(packages, "ewa_texture_filter"))
+        os.symlink(PACKAGE, os.path.join(packages, "ewa_texture_filter"))
         sys.path.insert(0, packages)
     reference = load(job["reference"])
     mask = reference[..., 3] > COVERED_ALPHA
@@ -935,7 +934,7 @@ def measured_text(report):
            else "test 5 not measured")
     return (
         f"Measured in one Blender (bpy {report['bpy']}) process by "
-        f"`scripts/bench_user_render.py`: Cycles on the CPU, {args.res}² pixels, Cycles' "
+        f"`python -m ewa_texture_filter bench renders`: Cycles on the CPU, {args.res}² pixels, Cycles' "
         f"default pixel filter ({PIXEL_FILTER}) and jittered samples; "
         + (f"test 2 at {', '.join(map(str, args.spp))} spp" if "test2" in report
            else "test 2 not measured")
@@ -1119,7 +1118,8 @@ def jsonable(value):
 
 
 def parse_args(argv):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ewa_texture_filter bench renders",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--res", type=int, help="image side in pixels (128)")
     parser.add_argument("--spp", help="test 2 sample counts (1,4,16,64,256)")
     parser.add_argument("--ref-spp", type=int, help="samples of the references (4096)")
@@ -1168,9 +1168,13 @@ def parse_args(argv):
     return args
 
 
+#: The package's folder (``addon/``) and the source checkout holding it.
+PACKAGE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CHECKOUT = os.path.dirname(PACKAGE)
+
+
 def default_bpy52():
-    here = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                        ".venv-bpy52", "bin", "python")
+    here = os.path.join(CHECKOUT, ".venv-bpy52", "bin", "python")
     return os.environ.get("EWA_BPY52_PYTHON") or (here if os.path.exists(here) else "")
 
 
