@@ -267,6 +267,8 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     p0 = g.combine(g.math("MULTIPLY_ADD", uv_parts[0], float(W), waits),
                    g.math("MULTIPLY", g.math("SUBTRACT", 1.0, uv_parts[1]), float(H)))
     # The two levels' rects from the table (Closest reads of texel l and l + 1).
+    in_atlas = wrap in ("repeat", "extend")  # wrapped in atlas coordinates (fewer nodes)
+    texel_uv = (1.0 / atlas_w, -1.0 / atlas_h, 0.0)
     sides = []
     for side in (0, 1):
         index = g.math("ADD", level, side + 0.5)
@@ -280,39 +282,71 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         scale = g.vec("DIVIDE", level_size, (float(W), float(H), 1.0))
         offset = g.combine(g.math("DIVIDE", rect_parts[0], float(atlas_w)),
                            g.math("SUBTRACT", 1.0, g.math("DIVIDE", rect_parts[1], float(atlas_h))))
-        sides.append((scale, level_size, offset))
+        if not in_atlas:
+            sides.append({"scale": scale, "size": level_size, "offset": offset})
+            continue
+        # Level-0 texels to atlas coordinates, and the level's rect there (y runs down the
+        # rows, so its far edge is below its offset): a probe is then one Multiply Add and
+        # one Wrap (or two clamps) away from its read.
+        to_atlas = g.vec("MULTIPLY", scale, texel_uv)
+        far = g.vec("MULTIPLY_ADD", level_size, texel_uv, offset)
+        entry = {"to_atlas": to_atlas, "origin": g.vec("MULTIPLY_ADD", p0, to_atlas, offset),
+                 "near": offset, "far": far}
+        if wrap == "extend":  # the clamp's bounds, each axis's smaller and larger
+            near, far_parts = g.separate(offset), g.separate(far)
+            entry["low"] = g.combine(near[0], far_parts[1])
+            entry["high"] = g.combine(far_parts[0], near[1])
+        if K > 1:
+            entry["major"] = g.vec("MULTIPLY", major, to_atlas)
+        sides.append(entry)
     # One running sum over probes and both levels (each read weighted by its probe's weight
-    # times its level's share of the blend), and every value of probe k (origin, weight)
-    # waits for probe k - 1's sum through a run-time zero: nothing of a probe is computed
-    # ahead or left waiting on the stack, whichever order Cycles schedules in (sweeps up
-    # to 5.1; from 5.2 Sethi-Ullman numbers, which stop at shared values, docs/math.md §8).
+    # times its level's share of the blend), and every value of probe k (position, weight) waits for probe k - 1's sum
+    # through a run-time zero: nothing of a probe is computed ahead or left waiting on the
+    # stack, whichever order Cycles schedules in (sweeps up to 5.1; from 5.2 Sethi-Ullman
+    # numbers, which stop at shared values, docs/math.md section 8).
     shares = (g.math("SUBTRACT", 1.0, blend), blend)
     total = alpha_total = previous = None
     for k in range(K):
         zero = None if previous is None else g.vec("SUBTRACT", previous, previous)
-        origin = p0 if zero is None else g.vec("ADD", p0, zero)
-        position = origin if K == 1 else g.vec("MULTIPLY_ADD", major, (u[k],) * 3, origin)
-        weight = None
+        weight = step_k = None
         if K > 1:
+            step_k = (u[k],) * 3 if zero is None else g.vec("ADD", zero, (u[k],) * 3)
             base = probes.axis_weights[k] if zero is None else \
                 g.math("ADD", zero, probes.axis_weights[k])  # the vector zero read as a float
             weight = g.math("MULTIPLY_ADD", diagonal,
                             probes.diagonal_weights[k] - probes.axis_weights[k], base)
-        for side, (scale, level_size, offset) in enumerate(sides):
-            scaled = g.vec("MULTIPLY", position, scale)
-            wrapped = _wrap(g, scaled, level_size, wrap)
-            coords = g.vec("MULTIPLY_ADD", wrapped, (1.0 / atlas_w, -1.0 / atlas_h, 0.0), offset)
+        reads = []
+        for entry in sides:
+            if in_atlas:
+                if K > 1:
+                    position = g.vec("MULTIPLY_ADD", entry["major"], step_k, entry["origin"])
+                else:
+                    position = entry["origin"] if zero is None else \
+                        g.vec("ADD", entry["origin"], zero)
+                if wrap == "repeat":
+                    coords = g.vec("WRAP", position, entry["far"], entry["near"])
+                else:
+                    coords = g.vec("MINIMUM", g.vec("MAXIMUM", position, entry["low"]),
+                                   entry["high"])
+            else:
+                origin = p0 if zero is None else g.vec("ADD", p0, zero)
+                at = origin if K == 1 else g.vec("MULTIPLY_ADD", major, step_k, origin)
+                scaled = g.vec("MULTIPLY", at, entry["scale"])
+                wrapped = _wrap(g, scaled, entry["size"], wrap)
+                coords = g.vec("MULTIPLY_ADD", wrapped, texel_uv, entry["offset"])
             read = g.node("ShaderNodeTexImage", image=atlas, interpolation="Cubic",
                           extension="EXTEND")
             g.link(coords, read.inputs["Vector"])
             color = read.outputs["Color"]
             if wrap == "clip":
-                color = g.vec("SCALE", color, scale=_inside(g, scaled, level_size))
-            share = shares[side] if weight is None else g.math("MULTIPLY", weight, shares[side])
+                color = g.vec("SCALE", color, scale=_inside(g, scaled, entry["size"]))
+            reads.append((color, read.outputs["Alpha"]))
+        for (color, a_read), share in zip(reads, shares):
+            if weight is not None:
+                share = g.math("MULTIPLY", weight, share)
             total = g.vec("SCALE", color, scale=share) if total is None else \
                 g.vec("MULTIPLY_ADD", color, share, total)
             if alpha:
-                a_read = read.outputs["Alpha"]
                 alpha_total = g.math("MULTIPLY", a_read, share) if alpha_total is None \
                     else g.math("MULTIPLY_ADD", a_read, share, alpha_total)
         previous = g.vec("ADD", total, alpha_total) if alpha else total

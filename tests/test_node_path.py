@@ -281,6 +281,29 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
         assert np.array_equal(read(tmp_path, "noaddon"), render)
 
 
+@pytest.mark.parametrize("extension", ["EXTEND", "CLIP", "MIRROR"])
+def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, extension):
+    """The plane's UVs from -0.5 to 1.5: the texture and what each mode makes outside it
+    (Extend and Repeat wrap in atlas coordinates, Clip and Mirror in the level's texels)."""
+    result = run_job(tmp_path, [brick], res=64, uv_scale=2.0, uv_offset=-0.5,
+                     extension=extension)
+    render = read(tmp_path, "nodes")
+    covered = render[:, :, 3] > 0.999
+    texture = mip.load_texture(str(brick)).pixels
+    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_filter.KIND)
+    table, _ = exr.read(node_filter.table_path(result["groups"][0]["atlas"]))
+    view = synthetic.plane_view((64, 64), (512, 512), tiles=2.0)
+    inside = covered & view.covered
+    t0 = view.t0[inside] + np.array([-0.5 * 512, 0.5 * 512])  # u + offset, (1 - v - offset)
+    wrap = extension.lower()
+    mirror = node_filter.filter_lookups(
+        atlas, table[0], (512, 512), t0, view.J[inside], BH.second_moment_px2(),
+        reconstruction.variance("linear"), node_filter.probes(BH, 24), wrap=wrap,
+        source=node_filter.source_read(texture, wrap, "linear"))
+    assert inside.mean() > 0.3
+    assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
+
+
 def read_aovs(path, count):
     import OpenImageIO as oiio
     channels = {}

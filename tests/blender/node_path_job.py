@@ -71,6 +71,7 @@ def scene(job, texture_paths):
         node = nt.nodes.new("ShaderNodeTexImage")
         node.image = bpy.data.images.load(path)
         node.interpolation = "Linear"
+        node.extension = job.get("extension", "REPEAT")
         images.append(node)
     if len(images) == 1:
         emission = nt.nodes.new("ShaderNodeEmission")
