@@ -251,9 +251,8 @@ def scene_info(scene):
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
+        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None)
         found = usages[group.as_pointer()]
-        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None,
-                                         data=found.kind == usage.DATA)
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}
         textures.append(entry)

@@ -442,15 +442,11 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
-def status(tree, spec, baked=None, data=False):
+def status(tree, spec, baked=None):
     """Which path the group renders on for ``spec``, and why: one line for the sidebar
     and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
-    binds a cached atlas itself); by default, whether the group is bound to one.
-    ``data``: the texture is data (``usage``), read as Blender does beyond 1 spp."""
+    binds a cached atlas itself); by default, whether the group is bound to one."""
     if spec.settings["path"] == "osl":
-        if data and spec.samples > 1:
-            return (f"Blender's read: a data texture at {spec.samples} spp (the samples "
-                    "integrate the shading)")
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
     image = nodes.bound_image(tree)
     source = image.source if image is not None else None
@@ -534,14 +530,7 @@ def apply(tree, spec, scene, fallback):
         sigma = spec.shader_inputs()["kernel_sigma"]  # cached per kernel, not re-integrated
         variance = sigma * sigma * spec.scale * spec.scale
         write_values(tree, dict(camera_values(scene), **{"EWA Kernel Variance": variance}))
-    else:
-        use_blender_read(tree, fallback)
-
-
-def use_blender_read(tree, fallback):
-    """The converted node's own read (``fallback``, the group's Image Texture node) as the
-    group's result, on either path; ``use_osl`` and ``apply`` wire what they need again."""
-    if tree.get(BUILT_PROP) != 0 or any(n.get(MARK) for n in tree.nodes):
+    elif tree.get(BUILT_PROP) != 0 or any(n.get(MARK) for n in tree.nodes):
         clear(tree)
         _wire(tree, fallback.outputs["Color"], fallback.outputs["Alpha"])
         tree[BUILT_PROP] = 0

@@ -61,8 +61,7 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             found = usage.classify(node.node_tree, [node])
             box.label(text=f"Use: {found.describe()}")
             try:
-                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene),
-                                                data=found.kind == usage.DATA))
+                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene)))
             except presets.PresetError:
                 pass  # the settings' error is shown above
 

@@ -12,7 +12,7 @@ sample count) is open.
 
 import bpy
 
-from . import node_path, nodes, properties, scan, usage
+from . import node_path, nodes, properties, scan
 from .core import constants, filter_spec, presets
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
@@ -96,18 +96,11 @@ def sync(scene, viewport=False):
         return
     spec = resolve(scene, viewport)
     inputs = render_inputs(spec)
-    # Beyond one sample the samples integrate the pixel: a data texture (roughness, normals:
-    # shading not linear in it) then takes Blender's read, whose average over the samples is
-    # the average of the shading; filtered per sample it would shade its average instead.
-    usages = usage.scene_usages(scene) if spec.samples > 1 else {}
     for tree in trees:
         nodes.set_inputs(tree, inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
-        found = usages.get(tree.as_pointer())
         if spec.settings["path"] == "nodes" and fallback is not None:
             node_path.apply(tree, spec, scene, fallback)
-        elif found is not None and found.kind == usage.DATA and fallback is not None:
-            node_path.use_blender_read(tree, fallback)
         else:
             node_path.use_osl(tree)
     if spec.settings["path"] == "nodes":

@@ -445,15 +445,3 @@ def test_textures_are_classified_by_what_shading_does_with_them(tmp_path):
     assert result["overridden"][:2] == ["colour", True]
     assert "set by hand" in result["overridden"][2]
     assert result["back"] == "data"
-
-
-def test_osl_path_reads_data_textures_as_blender_does_beyond_one_sample(tmp_path):
-    """Issue 16: the samples then integrate the shading of a roughness map; filtered per
-    sample it would shade its average (a lit ground 2 % darker, measured)."""
-    result = run_case("data_read", {}, str(tmp_path))
-    found, fallback = result["found"], result["fallback"]
-    assert found["Roughness 16"]["from"] == fallback
-    assert found["Roughness 16"]["status"].startswith("Blender's read: a data texture at 16 spp")
-    for key in ("Base Color 16", "Base Color 1", "Roughness 1"):
-        assert found[key]["from"] != fallback, key
-        assert found[key]["status"].startswith("OSL script"), key

@@ -1093,35 +1093,6 @@ def case_usage(args):
             "back": usage.classify(ewa.node_tree, [ewa]).kind}
 
 
-def case_data_read(args):
-    """The OSL path beyond one sample: a data texture (roughness) takes Blender's read, a
-    colour one (base colour) the script; at one sample both the script."""
-    render_settings = importlib.import_module(".render_settings", ewa_texture_filter.__name__)
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    material = new_material("pbr")
-    tree = material.node_tree
-    bsdf, _ = _principled(tree)
-    for name in ("Base Color", "Roughness"):
-        tex = tree.nodes.new("ShaderNodeTexImage")
-        tex.image = bpy.data.images.new(name, 8, 8)
-        tree.links.new(tex.outputs["Color"], bsdf.inputs[name])
-    quad("pbr", 0.0, material)
-    api.convert_scene(scene, preset="Reference", report=None)
-    found = {}
-    for samples in (1, 16):
-        scene.cycles.samples = samples
-        render_settings.sync(scene)
-        info = {t["image"]: t for t in api.scene_info(scene)["textures"]}
-        for group in scan.ewa_trees(scene):
-            out = node_path._group_output(group)
-            name = nodes.bound_image(group).name
-            found[f"{name} {samples}"] = {"from": out.inputs["Color"].links[0].from_node.name,
-                                          "status": info[name]["path"]}
-    return {"found": found, "fallback": nodes.FALLBACK_NODE_NAME}
-
-
 CASES = {name[5:]: fn for name, fn in globals().items() if name.startswith("case_")}
 
 
