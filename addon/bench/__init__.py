@@ -9,7 +9,8 @@ a ``BenchError`` (the command exits non-zero), timings are reported and never ch
 
 Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods``,
 ``measure`` (the tests), ``metrics``, ``render``/``jobs``/``render_job`` (Blender),
-``report``, ``plots``, ``machine``.
+``report``, ``plots``, ``machine``; ``user_render``: ``bench renders``, the same tests
+as a user renders them (through the public API, against every built-in).
 """
 
 import json
@@ -19,6 +20,13 @@ import time
 
 from .config import MODES
 from .errors import BenchError
+
+
+def renders(argv):
+    """``bench renders``: tests 2 and 5 as a user renders (``user_render``, its own
+    command-line options); returns the exit code."""
+    from . import user_render
+    return user_render.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

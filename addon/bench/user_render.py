@@ -378,12 +378,29 @@ def warm_up(scene, path, denoise, same_samples=False):
     scene.cycles.samples, scene.cycles.use_denoising = samples, denoising
 
 
-def timed(scene, path, repeats, reference, mask):
-    """NMSE and timings of `repeats` renders (the same seed renders the same image)."""
+def timed(scene, path, repeats, reference, mask, bands=None):
+    """NMSE and timings of `repeats` renders (the same seed renders the same image), and
+    with ``bands`` ({name: mask}) each band's mean over the reference's, less 1."""
     times = [render(scene, path) for _ in range(repeats)]
     walls = [wall for wall, _ in times]
-    return {"nmse": nmse(reference, load(path), mask), "seconds": statistics.median(walls),
-            "wall": walls, "cpu": [cpu for _, cpu in times]}
+    image = load(path)
+    result = {"nmse": nmse(reference, image, mask), "seconds": statistics.median(walls),
+              "wall": walls, "cpu": [cpu for _, cpu in times]}
+    if bands:
+        result["bias"] = {name: float(image[..., :3][band].mean()
+                                      / reference[..., :3][band].mean() - 1.0)
+                          for name, band in bands.items()}
+    return result
+
+
+def plane_bands(mask, res):
+    """BENCHMARK's bands below the horizon (rows 4-20, 20-60, beyond 60 at 256², scaled to
+    ``res``) of the covered pixels ``mask``: the horizon is each column's first covered row."""
+    rows = np.arange(mask.shape[0])[:, None]
+    first = np.where(mask.any(axis=0), mask.argmax(axis=0), mask.shape[0])[None, :]
+    below = np.where(mask, rows - first, -1) * (256.0 / res)
+    return {"near-horizon": mask & (below >= 4) & (below < 20),
+            "middle": mask & (below >= 20) & (below < 60), "near": mask & (below >= 60)}
 
 
 def nmse(reference, image, mask):
@@ -473,7 +490,7 @@ def table(header, rows):
 # --- running -----------------------------------------------------------------------------
 
 def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_denoise=False,
-             denoise_settings=(False,)):
+             denoise_settings=(False,), bands=None):
     """Every method at every spp: build the scene as a user would (the spp set before
     converting), warm up, time the renders.
     Returns {label: {"spp": {spp: {denoise: result}}, "convert_seconds": {spp: s}}}."""
@@ -490,7 +507,7 @@ def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_
             by_denoise = entry["spp"].setdefault(spp, {})
             for denoise in denoise_settings:
                 scene.cycles.use_denoising = denoise
-                by_denoise[denoise] = timed(scene, path, repeats, reference, mask)
+                by_denoise[denoise] = timed(scene, path, repeats, reference, mask, bands)
     return results
 
 
@@ -698,7 +715,8 @@ def run_lit(args, textures, methods, workdir, out):
         return build_lit(textures, method, args.res, spp, TEST_SEED, adaptive=True)
 
     results = run_case(methods, args.lit_spp, args.repeats, build, reference, mask, workdir,
-                       "test 5 lit", warm_denoise=denoise, denoise_settings=denoise_settings)
+                       "test 5 lit", warm_denoise=denoise, denoise_settings=denoise_settings,
+                       bands=plane_bands(mask, args.res))
     lit = {"denoiser_available": denoise, "plane_pixels": int(mask.sum()), "results": results,
            **summarise_lit(results, methods, args.lit_spp, denoise_settings)}
     print_lit_case(out, args, lit, methods)
@@ -762,6 +780,15 @@ def print_lit(out, title, results, ratios, equal_time, methods, spps, denoise_se
         rows.append(row + [f"{ratios[method.label][DENOISE_KEY[d]]:.2f}×"
                            for d in denoise_settings])
     print(table(header, rows), file=out)
+    names = next((list(r["bias"]) for m in methods
+                  for r in [result_of(results, m.label, spps[0], False)] if "bias" in r), None)
+    if names:  # runs before the bands were measured have none
+        print("\nMean of each band below the horizon over the reference's, less 1 (denoiser "
+              "off; BENCHMARK's bands; issue 16's target within ±0.5 %)\n", file=out)
+        header = ["method"] + [f"{spp} spp {name}" for spp in spps for name in names]
+        rows = [[m.label] + [f"{result_of(results, m.label, spp, False)['bias'][name]:+.2%}"
+                             for spp in spps for name in names] for m in methods]
+        print(table(header, rows), file=out)
     if not equal_time:
         return
     print(f"\nNMSE at equal time: each built-in's NMSE at the time T the preset takes at "

@@ -67,30 +67,32 @@ def gen_osl_header(args):
     print(f"wrote {args.output}")
 
 
-def _bench_package():
-    """The benchmark lives in a source checkout only: the extension zip leaves it out."""
-    try:
-        from .. import bench
-    except ModuleNotFoundError as error:
-        if error.name != f"{__package__.rpartition('.')[0]}.bench":
-            raise  # the benchmark is there but misses one of its own imports
-        raise CliError("bench runs from a source checkout only (`make setup`, or `pip install "
-                       "-e .` in the repository): the extension zip leaves the benchmark "
-                       "out") from None
-    return bench
+def _needs_checkout(error):
+    """The zip leaves the benchmark out: say so in one line (re-raise anything else)."""
+    if error.name != f"{__package__.rpartition('.')[0]}.bench":
+        raise error  # the benchmark is there but misses one of its own imports
+    raise CliError("bench runs from a source checkout only (`make setup`, or `pip install "
+                   "-e .` in the repository): the extension zip leaves the benchmark "
+                   "out") from None
 
 
 def bench(args):
-    _bench_package().run(args.mode, args.output, work=args.work, report_only=args.report_only,
-                         log=lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        from ..bench import run
+    except ModuleNotFoundError as error:
+        _needs_checkout(error)
+    run(args.mode, args.output, work=args.work, report_only=args.report_only,
+        log=lambda line: print(line, file=sys.stderr, flush=True))
 
 
 def bench_renders(argv):
     """``bench renders ARGS``: tests 2 and 5 as a user renders (``bench.user_render``, its
     own options: ``bench renders --help``); returns the exit code."""
-    _bench_package()
-    from ..bench import user_render
-    return user_render.main(argv)
+    try:
+        from ..bench import renders
+    except ModuleNotFoundError as error:
+        _needs_checkout(error)
+    return renders(argv)
 
 
 # -- presets ----------------------------------------------------------------------------
