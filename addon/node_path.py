@@ -290,8 +290,8 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         # one Wrap (or two clamps) away from its read.
         to_atlas = g.vec("MULTIPLY", scale, texel_uv)
         far = g.vec("MULTIPLY_ADD", level_size, texel_uv, offset)
-        entry = {"to_atlas": to_atlas, "origin": g.vec("MULTIPLY_ADD", p0, to_atlas, offset),
-                 "near": offset, "far": far}
+        entry = {"origin": g.vec("MULTIPLY_ADD", p0, to_atlas, offset), "near": offset,
+                 "far": far}
         if wrap == "extend":  # the clamp's bounds, each axis's smaller and larger
             near, far_parts = g.separate(offset), g.separate(far)
             entry["low"] = g.combine(near[0], far_parts[1])
@@ -300,10 +300,10 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
             entry["major"] = g.vec("MULTIPLY", major, to_atlas)
         sides.append(entry)
     # One running sum over probes and both levels (each read weighted by its probe's weight
-    # times its level's share of the blend), and every value of probe k (position, weight) waits for probe k - 1's sum
-    # through a run-time zero: nothing of a probe is computed ahead or left waiting on the
-    # stack, whichever order Cycles schedules in (sweeps up to 5.1; from 5.2 Sethi-Ullman
-    # numbers, which stop at shared values, docs/math.md section 8).
+    # times its level's share of the blend), and every value of probe k (position, weight)
+    # waits for probe k - 1's sum through a run-time zero: nothing of a probe is computed
+    # ahead or left waiting on the stack, whichever order Cycles schedules in (sweeps up
+    # to 5.1; from 5.2 Sethi-Ullman numbers, which stop at shared values, docs/math.md §8).
     shares = (g.math("SUBTRACT", 1.0, blend), blend)
     total = alpha_total = previous = None
     for k in range(K):
@@ -315,8 +315,10 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                 g.math("ADD", zero, probes.axis_weights[k])  # the vector zero read as a float
             weight = g.math("MULTIPLY_ADD", diagonal,
                             probes.diagonal_weights[k] - probes.axis_weights[k], base)
-        reads = []
-        for entry in sides:
+        if not in_atlas:  # the probe's position in level-0 texels, for both levels
+            origin = p0 if zero is None else g.vec("ADD", p0, zero)
+            at = origin if K == 1 else g.vec("MULTIPLY_ADD", major, step_k, origin)
+        for entry, share in zip(sides, shares):
             if in_atlas:
                 if K > 1:
                     position = g.vec("MULTIPLY_ADD", entry["major"], step_k, entry["origin"])
@@ -329,8 +331,6 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                     coords = g.vec("MINIMUM", g.vec("MAXIMUM", position, entry["low"]),
                                    entry["high"])
             else:
-                origin = p0 if zero is None else g.vec("ADD", p0, zero)
-                at = origin if K == 1 else g.vec("MULTIPLY_ADD", major, step_k, origin)
                 scaled = g.vec("MULTIPLY", at, entry["scale"])
                 wrapped = _wrap(g, scaled, entry["size"], wrap)
                 coords = g.vec("MULTIPLY_ADD", wrapped, texel_uv, entry["offset"])
@@ -340,13 +340,12 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
             color = read.outputs["Color"]
             if wrap == "clip":
                 color = g.vec("SCALE", color, scale=_inside(g, scaled, entry["size"]))
-            reads.append((color, read.outputs["Alpha"]))
-        for (color, a_read), share in zip(reads, shares):
             if weight is not None:
                 share = g.math("MULTIPLY", weight, share)
             total = g.vec("SCALE", color, scale=share) if total is None else \
                 g.vec("MULTIPLY_ADD", color, share, total)
             if alpha:
+                a_read = read.outputs["Alpha"]
                 alpha_total = g.math("MULTIPLY", a_read, share) if alpha_total is None \
                     else g.math("MULTIPLY_ADD", a_read, share, alpha_total)
         previous = g.vec("ADD", total, alpha_total) if alpha else total

@@ -211,7 +211,8 @@ def uses_of(ewa_node, tree):
                          for out in node.outputs if out.enabled]
                 continue
             kind = _consumes(node, target)
-            text = f"{node.label or node.name}: {target.name}" + (f" (after {bent})" if bent else "")
+            text = f"{node.label or node.name}: {target.name}"
+            text += f" (after {bent})" if bent else ""
             found.add((text, DATA if bent else kind))
     return found
 

@@ -11,9 +11,10 @@ through the public API (``api.convert_scene`` with a preset, ``api.bake_scene``,
 render). For each sample count: NMSE over the covered pixels against a point-sampled (SVM
 Closest) reference of another seed, and the wall time of ``bpy.ops.render.render`` alone
 (median of the repeats, after a warm-up render that compiles the shaders; a converted
-scene's at the timed sample count, since the add-on builds its material for it). Then the time each method needs to reach
-NMSE 1e-3 and 1e-4 and, for each preset, the ratio to the best built-in, and the plateau
-check: the preset's NMSE over SVM Linear's at 64 and 256 spp (target <= 1.2).
+scene's at the timed sample count, since the add-on builds its material for it). Then the
+time each method needs to reach NMSE 1e-3 and 1e-4 and, for each preset, the ratio to the
+best built-in, and the plateau check: the preset's NMSE over SVM Linear's at 64 and 256
+spp (target <= 1.2).
 
 Test 5: the grazing plane lit by a sun and a grey world, a Principled BSDF with brick base
 colour, gravel roughness and a normal map derived from the brick, 4 bounces, adaptive
@@ -637,7 +638,8 @@ def texture_cache_results(args, scene_name, texture_name, textures, results, tag
     overheads set every time of the table)."""
     import subprocess
     progress(f"{tag}: {TEXTURE_CACHE.label} (bpy 5.2 process)")
-    reference = os.path.join(CACHE, f"ref_{scene_name}_{texture_name}_{args.res}_{args.ref_spp}.exr")
+    reference = os.path.join(
+        CACHE, f"ref_{scene_name}_{texture_name}_{args.res}_{args.ref_spp}.exr")
     job = {"scene": scene_name, "texture": textures[texture_name], "res": args.res,
            "spp": args.spp, "repeats": args.repeats, "reference": reference}
     done = subprocess.run([args.bpy52, os.path.abspath(__file__), "--texture-cache-job",
@@ -961,11 +963,13 @@ def measured_text(report):
            else "test 5 not measured")
     return (
         f"Measured in one Blender (bpy {report['bpy']}) process by "
-        f"`python -m ewa_texture_filter bench renders`: Cycles on the CPU, {args.res}² pixels, Cycles' "
+        f"`python -m ewa_texture_filter bench renders`: Cycles on the CPU, {args.res}² pixels, "
+        "Cycles' "
         f"default pixel filter ({PIXEL_FILTER}) and jittered samples; "
         + (f"test 2 at {', '.join(map(str, args.spp))} spp" if "test2" in report
            else "test 2 not measured")
-        + f", {lit}. " + cache_text(report) + f"The EWA presets ({', '.join(args.presets)}) convert and bake the "
+        + f", {lit}. " + cache_text(report)
+        + f"The EWA presets ({', '.join(args.presets)}) convert and bake the "
         "material through the add-on's public API (`convert_scene`, `bake_scene`), then a plain "
         f"render. NMSE is over the covered pixels against a {args.ref_spp}-spp point-sampled "
         "(SVM Closest) reference of "
