@@ -231,7 +231,9 @@ def _set_interpolation(tree, value):
 
 
 def _get_usage(tree):
-    return [mode for mode, _, _ in USAGE_MODES].index(tree.get(usage.OVERRIDE_PROP, usage.AUTO))
+    modes = [mode for mode, _, _ in USAGE_MODES]
+    value = tree.get(usage.OVERRIDE_PROP, usage.AUTO)
+    return modes.index(value) if value in modes else 0  # a stray value reads as automatic
 
 
 def _set_usage(tree, value):
