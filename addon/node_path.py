@@ -25,6 +25,7 @@ Graph, per shading point:
 
 import math
 import os
+import struct
 
 import bpy
 
@@ -418,10 +419,12 @@ def camera_values(scene):
 
 
 def write_values(tree, values):
-    """Set the path's Value nodes by name, touching only those that change."""
+    """Set the path's Value nodes by name, touching only those that change (as the float32
+    a socket holds: a write of an unchanged value would still update the tree)."""
     for name, value in values.items():
         node = tree.nodes.get(name)
-        if node is not None and node.get(MARK) and abs(node.outputs[0].default_value - value) > 0:
+        stored = struct.unpack("f", struct.pack("f", value))[0]
+        if node is not None and node.get(MARK) and node.outputs[0].default_value != stored:
             node.outputs[0].default_value = value
 
 

@@ -16,6 +16,8 @@ tree carries the binding as plain ID properties (``ewa_image``, ``ewa_extension`
 Cycles needs: the shader is an internal text, the atlas path a ``//`` path.
 """
 
+import struct
+
 import bpy
 
 from .core import constants, shader
@@ -256,7 +258,10 @@ def set_inputs(tree, values):
         if socket is None:
             raise KeyError(f"the EWA shader has no input {name!r}")
         current = socket.default_value
-        if isinstance(value, str) or not hasattr(current, "__len__"):
+        if isinstance(value, float):  # as the float32 the socket holds
+            if current != struct.unpack("f", struct.pack("f", value))[0]:
+                socket.default_value = value
+        elif isinstance(value, str) or not hasattr(current, "__len__"):
             if current != value:
                 socket.default_value = value
         elif tuple(current) != tuple(value):

@@ -7,13 +7,17 @@ and ``weightmap`` themselves read ``constants``: this module sits above all thre
 Written by ``python -m ewa_texture_filter gen-osl-header``, inlined by ``shader``.
 """
 
+import functools
+
 from . import constants
 from .kernels import gaussian
 from .weightmap import bake
 
 
+@functools.lru_cache(maxsize=1)
 def text():
-    """The header's text."""
+    """The header's text (made once: the add-on inlines it before every bake and render,
+    and its kernel moment and table cost milliseconds)."""
     lines = [
         "// SPDX-License-Identifier: GPL-3.0-or-later",
         "// Generated from addon/core/constants.py by",
