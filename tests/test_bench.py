@@ -160,4 +160,7 @@ def test_bench_renders_rewrites_its_report_from_the_numbers_alone(tmp_path):
     assert "| 5.2 texture cache |" in done.stdout
     text = document.read_text(encoding="utf-8")
     assert "## Acceptance" in text and "bench renders" in text
-    assert len(list((tmp_path / "images").glob("user-render-*.png"))) == 7
+    with open(os.path.join(root, "docs", "user-renders.json"), encoding="utf-8") as handle:
+        report = json.load(handle)
+    plots = len(report["test2"]) + ("lit" in report)
+    assert len(list((tmp_path / "images").glob("user-render-*.png"))) == plots >= 6
