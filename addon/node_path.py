@@ -25,7 +25,6 @@ Graph, per shading point:
 
 import math
 import os
-import struct
 
 import bpy
 
@@ -419,12 +418,11 @@ def camera_values(scene):
 
 
 def write_values(tree, values):
-    """Set the path's Value nodes by name, touching only those that change (as the float32
-    a socket holds: a write of an unchanged value would still update the tree)."""
+    """Set the path's Value nodes by name, touching only those that change."""
     for name, value in values.items():
         node = tree.nodes.get(name)
-        stored = struct.unpack("f", struct.pack("f", value))[0]
-        if node is not None and node.get(MARK) and node.outputs[0].default_value != stored:
+        if node is not None and node.get(MARK) and \
+                node.outputs[0].default_value != nodes.as_float32(value):
             node.outputs[0].default_value = value
 
 

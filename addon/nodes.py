@@ -249,6 +249,12 @@ def bound_extension(tree):
     return extension if extension in EXTENSIONS else "REPEAT"
 
 
+def as_float32(value):
+    """``value`` as the float32 a socket holds: compare with this, or a write of an
+    unchanged value still updates the tree (and Cycles re-syncs its shaders)."""
+    return struct.unpack("f", struct.pack("f", value))[0]
+
+
 def set_inputs(tree, values):
     """Set Script-node inputs by name, touching only those that change (no needless
     depsgraph updates); unknown names are a programming error."""
@@ -258,8 +264,8 @@ def set_inputs(tree, values):
         if socket is None:
             raise KeyError(f"the EWA shader has no input {name!r}")
         current = socket.default_value
-        if isinstance(value, float):  # as the float32 the socket holds
-            if current != struct.unpack("f", struct.pack("f", value))[0]:
+        if isinstance(value, float):
+            if current != as_float32(value):
                 socket.default_value = value
         elif isinstance(value, str) or not hasattr(current, "__len__"):
             if current != value:

@@ -974,16 +974,6 @@ def _usage_setups():
             t.links.new(node.outputs[0], t.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
         return wire
 
-    def normal_map(t, c, a):
-        nm = t.nodes.new("ShaderNodeNormalMap")
-        t.links.new(c, nm.inputs["Color"])
-        t.links.new(nm.outputs[0], _principled(t)[0].inputs["Normal"])
-
-    def bump(t, c, a):
-        b = t.nodes.new("ShaderNodeBump")
-        t.links.new(c, b.inputs["Height"])
-        t.links.new(b.outputs[0], _principled(t)[0].inputs["Normal"])
-
     def displacement(t, c, a):
         d = t.nodes.new("ShaderNodeDisplacement")
         t.links.new(c, d.inputs["Height"])
@@ -993,17 +983,6 @@ def _usage_setups():
         bsdf = _principled(t)[0]
         t.links.new(c, bsdf.inputs["Base Color"])
         t.links.new(c, bsdf.inputs["Roughness"])
-
-    def coordinates(t, c, a):
-        other = t.nodes.new("ShaderNodeTexChecker")
-        t.links.new(c, other.inputs["Vector"])
-        t.links.new(other.outputs[0], _principled(t)[0].inputs["Base Color"])
-
-    def muted_ramp(t, c, a):
-        ramp = t.nodes.new("ShaderNodeValToRGB")
-        ramp.mute = True
-        t.links.new(c, ramp.inputs[0])
-        t.links.new(ramp.outputs[0], _principled(t)[0].inputs["Base Color"])
 
     def mix_by_texture(t, c, a):  # the texture as the factor between two other inputs
         mix = t.nodes.new("ShaderNodeMix")
@@ -1029,14 +1008,14 @@ def _usage_setups():
                                     clamp=False), "colour"),
         "user group passing through": (group_pass("Base Color"), "colour"),
         "user group to base colour inside": (group_inside("Base Color"), "colour"),
-        "muted colour ramp": (muted_ramp, "colour"),
+        "muted colour ramp": (chain("ShaderNodeValToRGB", 0, mute=True), "colour"),
         "roughness": (to("Roughness"), "data"),
         "metallic": (to("Metallic"), "data"),
         "specular": (to("Specular IOR Level"), "data"),
         "IOR": (to("IOR"), "data"),
         "anisotropic": (to("Anisotropic"), "data"),
-        "normal map": (normal_map, "data"),
-        "bump height": (bump, "data"),
+        "normal map": (chain("ShaderNodeNormalMap", "Color", consumer="Normal"), "data"),
+        "bump height": (chain("ShaderNodeBump", "Height", consumer="Normal"), "data"),
         "displacement": (displacement, "data"),
         "colour ramp to base colour": (chain("ShaderNodeValToRGB", 0, 0), "data"),
         "map range, clamped, to roughness": (chain("ShaderNodeMapRange", "Value", 0, "Roughness",
@@ -1045,7 +1024,7 @@ def _usage_setups():
         "user group passing to roughness": (group_pass("Roughness"), "data"),
         "user group to roughness inside": (group_inside("Roughness"), "data"),
         "base colour and roughness": (both, "data"),
-        "another texture's coordinates": (coordinates, "data"),
+        "another texture's coordinates": (chain("ShaderNodeTexChecker", "Vector"), "data"),
         "factor of a mix with a texture": (mix_by_texture, "data"),
         "nothing": (lambda t, c, a: None, "colour"),
     }
