@@ -445,3 +445,5 @@ def test_textures_are_classified_by_what_shading_does_with_them(tmp_path):
     assert result["overridden"][:2] == ["colour", True]
     assert "set by hand" in result["overridden"][2]
     assert result["back"] == "data"
+    # the add-on's own Sequence link between two textures is not a use
+    assert result["sequenced"] == [["colour", "data"], 2, 1]

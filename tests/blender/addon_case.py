@@ -1066,7 +1066,21 @@ def case_usage(args):
     ewa.node_tree.ewa_usage_mode = "colour"
     overridden = usage.classify(ewa.node_tree, [ewa])
     ewa.node_tree.ewa_usage_mode = "auto"
+    # base colour and roughness in one material, linked in sequence as a render links them
+    material = new_material("sequenced")
+    tree = material.node_tree
+    pair = []
+    for socket in ("Base Color", "Roughness"):
+        tex = tree.nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        tree.links.new(tex.outputs["Color"], _principled(tree)[0].inputs[socket])
+        pair.append(convert.convert_node(tree, tex))
+        nodes.add_sequence_input(pair[-1].node_tree)
+    chain = node_path.sequence_tree(tree, nodes.is_ewa_node)
+    sequenced = [usage.classify(node.node_tree, [node]).kind for node in pair]
     return {"setups": found, "inside": [inside.kind, list(inside.uses)],
+            "sequenced": [sequenced, len(chain), sum(len(n.inputs[nodes.SEQUENCE_INPUT].links)
+                                                     for n in pair)],
             "info": [t["usage"] for t in info],
             "overridden": [overridden.kind, overridden.overridden, overridden.describe()],
             "back": usage.classify(ewa.node_tree, [ewa]).kind}
