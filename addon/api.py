@@ -218,6 +218,7 @@ def scene_info(scene):
     config = bake.blender_colour_config()
     reach = scan.tile_reach(scene)
     usages = usage.scene_usages(scene)
+    copied = node_path.copied_groups(scan.trees_holding_ewa_nodes(scene))
     for group in scan.ewa_trees(scene):
         image = nodes.bound_image(group)
         entry = {"group": group.name, "image": image.name if image else None,
@@ -251,7 +252,8 @@ def scene_info(scene):
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
-        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None)
+        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None,
+                                         copied=group.as_pointer() in copied)
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

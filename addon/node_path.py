@@ -442,12 +442,16 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
-def status(tree, spec, baked=None):
+def status(tree, spec, baked=None, copied=False):
     """Which path the group renders on for ``spec``, and why: one line for the sidebar
     and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
-    binds a cached atlas itself); by default, whether the group is bound to one."""
+    binds a cached atlas itself); by default, whether the group is bound to one.
+    ``copied``: whether it feeds a Bump height or a displacement (``copied_groups``)."""
     if spec.settings["path"] == "osl":
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
+    if copied:
+        return ("Blender's read: it feeds a Bump height or a displacement, which Cycles "
+                "differentiates from three reads of it")
     image = nodes.bound_image(tree)
     source = image.source if image is not None else None
     if source == "TILED":
@@ -518,11 +522,12 @@ def _engine_select(g, fallback, result, kind):
     return mixed
 
 
-def apply(tree, spec, scene, fallback):
+def apply(tree, spec, scene, fallback, copied=False):
     """Make the tree's node path what a render of ``spec`` needs: rebuilt when its probe
-    count changes, the converted node's own read where it has no probes or no atlas;
-    then the per-render values. ``fallback`` is the group's Image Texture node."""
-    count = probe_count(spec)
+    count changes, the converted node's own read where it has no probes or no atlas, or
+    feeds a copied input (``copied``, ``copied_groups``); then the per-render values.
+    ``fallback`` is the group's Image Texture node."""
+    count = 0 if copied else probe_count(spec)
     if count and files_exist(tree):
         if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
             _build_bound(tree, spec, fallback, count)
@@ -569,14 +574,16 @@ def _build_bound(tree, spec, fallback, count):
 
 # -- one texture after another in a material ------------------------------------------------
 
-#: Inputs whose upstream Cycles copies (a Bump's height is evaluated three times): an EWA
-#: group feeding one stays out of the sequence, or the copies would hold the whole chain.
+#: Inputs whose upstream Cycles copies (a Bump's height is evaluated three times, at the
+#: shading point and a fraction of a pixel beside it, to differentiate it).
 _COPIED_INPUTS = {("ShaderNodeBump", "Height"), ("ShaderNodeDisplacement", "Height"),
                   ("ShaderNodeVectorDisplacement", "Vector"),
                   ("ShaderNodeOutputMaterial", "Displacement")}
 
 
 def _feeds_copied_input(node):
+    """Whether ``node``'s outputs reach an input of ``_COPIED_INPUTS`` in its tree (not
+    through the add-on's own Sequence links)."""
     stack, seen = [node], set()
     while stack:
         current = stack.pop()
@@ -587,8 +594,20 @@ def _feeds_copied_input(node):
             for link in socket.links:
                 if (link.to_node.bl_idname, link.to_socket.identifier) in _COPIED_INPUTS:
                     return True
+                if link.to_socket.name == nodes.SEQUENCE_INPUT and nodes.is_ewa_node(link.to_node):
+                    continue
                 stack.append(link.to_node)
     return False
+
+
+def copied_groups(holders):
+    """Pointers of the EWA group trees that some EWA node in ``holders`` (node trees)
+    feeds into a copied input. Such a group renders Blender's read: inside a Bump's
+    height the footprint's own Bump nodes lose their gradients (measured: the group then
+    rendered exactly Blender's read at ten times its cost), and Cycles merges the
+    identical footprints of the material's other textures with it, which lost theirs too."""
+    return {node.node_tree.as_pointer() for holder in holders for node in holder.nodes
+            if nodes.is_ewa_node(node) and _feeds_copied_input(node)}
 
 
 def _upstream_count(node, memo):

@@ -61,7 +61,9 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             found = usage.classify(node.node_tree, [node])
             box.label(text=f"Use: {found.describe()}")
             try:
-                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene)))
+                copied = node_path.copied_groups(scan.trees_holding_ewa_nodes(scene))
+                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene),
+                                                copied=node.node_tree.as_pointer() in copied))
             except presets.PresetError:
                 pass  # the settings' error is shown above
 

@@ -96,13 +96,15 @@ def sync(scene, viewport=False):
         return
     spec = resolve(scene, viewport)
     inputs = render_inputs(spec)
+    node_mode = spec.settings["path"] == "nodes"
+    holders = scan.trees_holding_ewa_nodes(scene) if node_mode else []
+    copied = node_path.copied_groups(holders)
     for tree in trees:
         nodes.set_inputs(tree, inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
-        if spec.settings["path"] == "nodes" and fallback is not None:
-            node_path.apply(tree, spec, scene, fallback)
+        if node_mode and fallback is not None:
+            node_path.apply(tree, spec, scene, fallback, copied=tree.as_pointer() in copied)
         else:
             node_path.use_osl(tree)
-    if spec.settings["path"] == "nodes":
-        for tree in scan.trees_holding_ewa_nodes(scene):
-            node_path.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)
+    for tree in holders:
+        node_path.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)

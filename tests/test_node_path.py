@@ -342,6 +342,31 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
         assert nmse(aovs[k][covered], alone[covered]) <= 1e-6, k
 
 
+def test_a_texture_feeding_a_bump_height_takes_blenders_read_and_the_others_keep_the_path(
+        tmp_path):
+    """Cycles evaluates a Bump's height three times; inside it the footprint's own Bump
+    nodes lose their gradients, and Cycles merges the material's identical footprints, so
+    every texture rendered Blender's read. The height's group takes Blender's read (the
+    sidebar says why); base colour, roughness and metallic render as they do alone."""
+    textures = []
+    for k, name in enumerate(["brick", "grass", "gravel", "brick"]):
+        pixels = np.rot90(getattr(skimage.data, name)(), k)[: 256 + 32 * k, : 320 - 16 * k]
+        textures.append(tmp_path / f"tex{k}.png")
+        Image.fromarray(np.ascontiguousarray(pixels)).save(textures[-1])
+    result = run_job(tmp_path / "job", textures, res=48, normal="bump")
+    height = result["group_names"][3]
+    probes = {g["name"]: g["probes"] for g in result["groups"]}
+    assert probes[height] == 0
+    assert result["paths"][height].startswith("Blender's read: it feeds a Bump height")
+    aovs = read_aovs(tmp_path / "job" / "aov.exr", 4)
+    for k in range(3):
+        assert probes[result["group_names"][k]] == 24, k
+        alone = read(tmp_path / "job", f"alone_{k}")[:, :, :3]
+        covered = alone.max(axis=2) > 0.0
+        assert covered.mean() > 0.3, k
+        assert nmse(aovs[k][covered], alone[covered]) <= 1e-6, k
+
+
 #: The stress scenes of the OSL path (addon/bench/scenes.py STRESS) as node-path jobs.
 STRESS = {
     "uv scale 1e9": {"uv_scale": 1e9},

@@ -88,7 +88,7 @@ def scene(job, texture_paths):
             total = add.outputs[0]
         nt.links.new(total, emission.inputs["Color"])
     else:
-        principled(nt, out, images)
+        principled(nt, out, images, bump=job.get("normal") == "bump")
     if len(images) > 1:
         for k, node in enumerate(images):
             sc.view_layers[0].aovs.add().name = f"tex{k}"
@@ -104,13 +104,18 @@ PRINCIPLED_INPUTS = ("Base Color", "Roughness", "Metallic", "Normal", "Specular 
                      "Coat Weight", "Sheen Weight", "Emission Color")
 
 
-def principled(nt, out, images):
+def principled(nt, out, images, bump=False):
+    """``bump``: the "Normal" texture feeds a Bump node's height, not a Normal Map."""
     bsdf = nt.nodes.new("ShaderNodeBsdfPrincipled")
     nt.links.new(bsdf.outputs[0], out.inputs["Surface"])
     if "Emission Strength" in bsdf.inputs:
         bsdf.inputs["Emission Strength"].default_value = 1.0
     for node, name in zip(images, PRINCIPLED_INPUTS):
-        if name == "Normal":
+        if name == "Normal" and bump:
+            bump_node = nt.nodes.new("ShaderNodeBump")
+            nt.links.new(node.outputs["Color"], bump_node.inputs["Height"])
+            nt.links.new(bump_node.outputs["Normal"], bsdf.inputs["Normal"])
+        elif name == "Normal":
             normal_map = nt.nodes.new("ShaderNodeNormalMap")
             nt.links.new(node.outputs["Color"], normal_map.inputs["Color"])
             nt.links.new(normal_map.outputs["Normal"], bsdf.inputs["Normal"])
@@ -196,6 +201,7 @@ def main():
     if job.get("probes"):
         sc.ewa_texture_filter.node_probes = job["probes"]
     api.bake_scene(sc, report=quiet)
+    result["paths"] = {t["group"]: t["path"] for t in api.scene_info(sc)["textures"]}
     outputs = [n for n in mat.node_tree.nodes
                if n.bl_idname in ("ShaderNodeOutputMaterial", "ShaderNodeOutputAOV")]
     if len(textures) > 1:
@@ -209,7 +215,7 @@ def main():
     result["types"] = reached_types(mat.node_tree, [(n, mat.node_tree) for n in outputs])
     result["osl"] = bool(sc.cycles.shading_system)
     groups = [n.node_tree for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
-    result["groups"] = [{"atlas": bpy.path.abspath(g[node_path.ATLAS_PROP]),
+    result["groups"] = [{"name": g.name, "atlas": bpy.path.abspath(g[node_path.ATLAS_PROP]),
                          "probes": g.get(node_path.BUILT_PROP), "nodes": len(g.nodes)}
                         for g in groups]
     # texture k's group (the AOV tex<k> it feeds)
