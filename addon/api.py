@@ -253,7 +253,7 @@ def scene_info(scene):
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
         entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None,
-                                         copied=group.as_pointer() in copied)
+                                         own_read=node_path.own_read_reason(group, copied, usages))
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

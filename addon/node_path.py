@@ -28,7 +28,7 @@ import os
 
 import bpy
 
-from . import nodes
+from . import nodes, usage
 from .core import constants, node_filter, reconstruction
 
 MARK = "ewa_node_path"
@@ -442,16 +442,15 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
-def status(tree, spec, baked=None, copied=False):
+def status(tree, spec, baked=None, own_read=None):
     """Which path the group renders on for ``spec``, and why: one line for the sidebar
     and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
     binds a cached atlas itself); by default, whether the group is bound to one.
-    ``copied``: whether it feeds a Bump height or a displacement (``copied_groups``)."""
+    ``own_read``: why it renders Blender's read at every sample count (``own_read_reason``)."""
     if spec.settings["path"] == "osl":
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
-    if copied:
-        return ("Blender's read: it feeds a Bump height or a displacement, which Cycles "
-                "differentiates from three reads of it")
+    if own_read:
+        return f"Blender's read: {own_read}"
     image = nodes.bound_image(tree)
     source = image.source if image is not None else None
     if source == "TILED":
@@ -522,12 +521,12 @@ def _engine_select(g, fallback, result, kind):
     return mixed
 
 
-def apply(tree, spec, scene, fallback, copied=False):
+def apply(tree, spec, scene, fallback, own_read=False):
     """Make the tree's node path what a render of ``spec`` needs: rebuilt when its probe
     count changes, the converted node's own read where it has no probes or no atlas, or
-    feeds a copied input (``copied``, ``copied_groups``); then the per-render values.
-    ``fallback`` is the group's Image Texture node."""
-    count = 0 if copied else probe_count(spec)
+    where ``own_read`` (``own_read_reason``); then the per-render values. ``fallback`` is
+    the group's Image Texture node."""
+    count = 0 if own_read else probe_count(spec)
     if count and files_exist(tree):
         if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
             _build_bound(tree, spec, fallback, count)
@@ -598,6 +597,21 @@ def _feeds_copied_input(node):
                     continue
                 stack.append(link.to_node)
     return False
+
+
+def own_read_reason(group, copied, usages):
+    """Why ``group`` renders Blender's read on the node path at every sample count, or
+    None. ``copied``: ``copied_groups``; ``usages``: ``usage.scene_usages``. Data: shading
+    is not linear in it, so the average of the filtered value would not be the average of
+    the shading; read where each sample lands, the samples average the shading itself
+    (docs/addon.md, "What a texture feeds": the filtered roughness darkened a lit ground)."""
+    if group.as_pointer() in copied:
+        return ("it feeds a Bump height or a displacement, which Cycles differentiates from "
+                "three reads of it")
+    found = usages.get(group.as_pointer())
+    if found is not None and found.kind == usage.DATA:
+        return "data (shading is not linear in it): each sample reads it where it lands"
+    return None
 
 
 def copied_groups(holders):

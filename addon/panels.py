@@ -62,8 +62,10 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             box.label(text=f"Use: {found.describe()}")
             try:
                 copied = node_path.copied_groups(scan.trees_holding_ewa_nodes(scene))
+                own = node_path.own_read_reason(node.node_tree, copied,
+                                                {node.node_tree.as_pointer(): found})
                 box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene),
-                                                copied=node.node_tree.as_pointer() in copied))
+                                                own_read=own))
             except presets.PresetError:
                 pass  # the settings' error is shown above
 

@@ -12,7 +12,7 @@ sample count) is open.
 
 import bpy
 
-from . import node_path, nodes, properties, scan
+from . import node_path, nodes, properties, scan, usage
 from .core import constants, filter_spec, presets
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
@@ -99,11 +99,13 @@ def sync(scene, viewport=False):
     node_mode = spec.settings["path"] == "nodes"
     holders = scan.trees_holding_ewa_nodes(scene) if node_mode else []
     copied = node_path.copied_groups(holders)
+    usages = usage.scene_usages(scene) if node_mode else {}
     for tree in trees:
         nodes.set_inputs(tree, inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
         if node_mode and fallback is not None:
-            node_path.apply(tree, spec, scene, fallback, copied=tree.as_pointer() in copied)
+            node_path.apply(tree, spec, scene, fallback,
+                            own_read=bool(node_path.own_read_reason(tree, copied, usages)))
         else:
             node_path.use_osl(tree)
     for tree in holders:

@@ -319,7 +319,8 @@ def read_aovs(path, count):
 def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, blender):
     """Issue 15: a Principled material with 8 converted textures (base colour, roughness,
     metallic, a Normal Map, ...) compiles in SVM (a graph over the 255-float stack renders
-    empty) and each texture renders as it does alone: the add-on sequences the groups."""
+    empty) and each texture renders as it does alone: the add-on sequences the groups.
+    Every texture is set to *colour* by hand (data takes Blender's read), so all 8 filter."""
     textures = []
     for k, name in enumerate(["brick", "grass", "gravel"] * 3):
         if len(textures) == 8:
@@ -329,7 +330,7 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
         path = tmp_path / f"tex{k}.png"
         Image.fromarray(np.ascontiguousarray(pixels)).save(path)
         textures.append(path)
-    result = run_job(tmp_path / "job", textures, res=48, **blender)
+    result = run_job(tmp_path / "job", textures, res=48, usage="colour", **blender)
     assert not result["osl"] and all(g["probes"] == 24 for g in result["groups"])
     # one group waits for another: all but the first are sequenced
     assert sorted(result["sequence"]) == [False] + [True] * 7
@@ -342,26 +343,33 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
         assert nmse(aovs[k][covered], alone[covered]) <= 1e-6, k
 
 
-def test_a_texture_feeding_a_bump_height_takes_blenders_read_and_the_others_keep_the_path(
-        tmp_path):
-    """Cycles evaluates a Bump's height three times; inside it the footprint's own Bump
-    nodes lose their gradients, and Cycles merges the material's identical footprints, so
-    every texture rendered Blender's read. The height's group takes Blender's read (the
-    sidebar says why); base colour, roughness and metallic render as they do alone."""
+def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(tmp_path):
+    """Base colour, roughness, metallic and a Bump height: only the base colour filters
+    (data is read where each sample lands, so the samples average the shading). The Bump
+    also shows why a height never takes the path: Cycles evaluates it three times, the
+    footprint's own Bump nodes inside lose their gradients, and Cycles merges the
+    material's identical footprints, so even a colour texture set by hand rendered
+    Blender's read. With every texture set to colour by hand, the three others filter and
+    render as they do alone; the height still takes Blender's read."""
     textures = []
     for k, name in enumerate(["brick", "grass", "gravel", "brick"]):
         pixels = np.rot90(getattr(skimage.data, name)(), k)[: 256 + 32 * k, : 320 - 16 * k]
         textures.append(tmp_path / f"tex{k}.png")
         Image.fromarray(np.ascontiguousarray(pixels)).save(textures[-1])
-    result = run_job(tmp_path / "job", textures, res=48, normal="bump")
-    height = result["group_names"][3]
-    probes = {g["name"]: g["probes"] for g in result["groups"]}
-    assert probes[height] == 0
-    assert result["paths"][height].startswith("Blender's read: it feeds a Bump height")
-    aovs = read_aovs(tmp_path / "job" / "aov.exr", 4)
+    auto = run_job(tmp_path / "auto", textures, res=48, normal="bump")
+    names = auto["group_names"]
+    probes = {g["name"]: g["probes"] for g in auto["groups"]}
+    assert [probes[name] for name in names] == [24, 0, 0, 0]
+    assert auto["paths"][names[3]].startswith("Blender's read: it feeds a Bump height")
+    assert all(auto["paths"][name].startswith("Blender's read: data") for name in names[1:3])
+    by_hand = run_job(tmp_path / "colour", textures, res=48, normal="bump", usage="colour")
+    names = by_hand["group_names"]
+    probes = {g["name"]: g["probes"] for g in by_hand["groups"]}
+    assert [probes[name] for name in names] == [24, 24, 24, 0]
+    assert by_hand["paths"][names[3]].startswith("Blender's read: it feeds a Bump height")
+    aovs = read_aovs(tmp_path / "colour" / "aov.exr", 4)
     for k in range(3):
-        assert probes[result["group_names"][k]] == 24, k
-        alone = read(tmp_path / "job", f"alone_{k}")[:, :, :3]
+        alone = read(tmp_path / "colour", f"alone_{k}")[:, :, :3]
         covered = alone.max(axis=2) > 0.0
         assert covered.mean() > 0.3, k
         assert nmse(aovs[k][covered], alone[covered]) <= 1e-6, k

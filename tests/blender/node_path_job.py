@@ -200,6 +200,11 @@ def main():
     result["path"] = sc.ewa_texture_filter.path  # the default preset's
     if job.get("probes"):
         sc.ewa_texture_filter.node_probes = job["probes"]
+    if job.get("usage"):  # the sidebar's Use override on every EWA group
+        nodes_module = importlib.import_module(".nodes", ewa_texture_filter.__name__)
+        for group in bpy.data.node_groups:
+            if nodes_module.is_ewa_tree(group):
+                group.ewa_usage_mode = job["usage"]
     api.bake_scene(sc, report=quiet)
     result["paths"] = {t["group"]: t["path"] for t in api.scene_info(sc)["textures"]}
     outputs = [n for n in mat.node_tree.nodes
