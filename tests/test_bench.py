@@ -162,5 +162,5 @@ def test_bench_renders_rewrites_its_report_from_the_numbers_alone(tmp_path):
     assert "## Acceptance" in text and "bench renders" in text
     with open(os.path.join(root, "docs", "user-renders.json"), encoding="utf-8") as handle:
         report = json.load(handle)
-    plots = len(report["test2"]) + ("lit" in report)
+    plots = len(report["test2"]) + len(report.get("lit", {}))
     assert len(list((tmp_path / "images").glob("user-render-*.png"))) == plots >= 6

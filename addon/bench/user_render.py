@@ -16,11 +16,13 @@ time each method needs to reach NMSE 1e-3 and 1e-4 and, for each preset, the rat
 best built-in, and the plateau check: the preset's NMSE over SVM Linear's at 64 and 256
 spp (target <= 1.2).
 
-Test 5: the grazing plane lit by a sun and a grey world, a Principled BSDF with brick base
-colour, gravel roughness and a normal map derived from the brick, 4 bounces, adaptive
-sampling on, denoiser off and on (OpenImageDenoise, CPU). Render time and NMSE per method,
-the time relative to the OSL Image Texture node, and each built-in's NMSE at the time the
-preset takes (interpolated in log-log, or extrapolated with NMSE proportional to 1/time).
+Test 5: the grazing plane lit by a sun and a grey world, a Principled BSDF reading its
+inputs from textures (``LIT_MATERIALS``: "pbr" with base colour, roughness, metallic and a
+normal map, "bump" with a Bump height), 4 bounces, adaptive sampling on, denoiser off and
+on (OpenImageDenoise, CPU). Render time and NMSE per method, the time relative to SVM
+Linear's, each band's mean over the reference's (issue 16: the bias shading non-linear in
+its inputs leaves), and each built-in's NMSE at the time the preset takes (interpolated in
+log-log, or extrapolated with NMSE proportional to 1/time).
 
     python -m ewa_texture_filter bench renders --quick          # well under 3 minutes
     python -m ewa_texture_filter bench renders --json out.json  # the whole run
@@ -54,8 +56,10 @@ CACHE = os.path.join(tempfile.gettempdir(), "bench_user_render")
 TEST_SEED, REFERENCE_SEED = 0, 12345
 THRESHOLDS = (1e-3, 1e-4)
 PLATEAU_SPP, PLATEAU_TARGET = (64, 256), 1.2
-#: the grazing brick plane at 1 spp; the lit scene's render time over the OSL node's at 64 spp
-ONE_SPP_TARGET, LIT_SPP, LIT_TIME_TARGET = 1e-4, 64, 1.25
+#: the grazing brick plane at 1 spp; the lit scene's render time over SVM Linear's at 64 spp
+ONE_SPP_TARGET, LIT_SPP, LIT_TIME_TARGET = 5e-5, 64, 1.25
+#: issue 16: the lit scene's band means within this of the reference's, at these spp
+BIAS_TARGET, BIAS_SPP = 0.005, (64, 256)
 PIXEL_FILTER = "Blackman-Harris 1.5"
 #: how tables and the JSON name the denoiser setting
 DENOISE_KEY = {False: "off", True: "on"}
@@ -79,11 +83,18 @@ SCENES = {
 }
 TEXTURES = ("brick", "zoneplate")
 
+#: Test 5's materials: name -> what the Principled BSDF reads from textures.
+LIT_MATERIALS = {
+    "pbr": "brick base colour, gravel roughness, a metallic mask and the brick's normal map "
+           "(Normal Map node)",
+    "bump": "brick base colour, gravel roughness and the brick as a Bump height",
+}
+
 DEFAULTS = {"res": 128, "spp": "1,4,16,64,256", "ref_spp": 4096, "repeats": 3,
             "scenes": "grazing,tilted,tunnel", "textures": "brick,zoneplate",
-            "lit_spp": "64,256"}
+            "lit_spp": "1,16,64,256", "lit_materials": ",".join(LIT_MATERIALS)}
 QUICK = {"res": 48, "spp": "1,4,16", "ref_spp": 256, "repeats": 1,
-         "scenes": "grazing", "textures": "brick", "lit_spp": "16"}
+         "scenes": "grazing", "textures": "brick", "lit_spp": "1,16", "lit_materials": "pbr"}
 
 _START = time.perf_counter()
 
@@ -162,13 +173,20 @@ def normal_map(height, strength=4.0):
     return np.round((normal * 0.5 + 0.5) * 255).astype(np.uint8)
 
 
+def metal_mask(image, share=0.3):
+    """A metallic map as asset libraries ship them: 1 where metal, 0 elsewhere (the
+    brightest ``share`` of ``image``), so metallic flips between two lobes per texel."""
+    return np.where(image >= np.quantile(image, 1.0 - share), 255, 0).astype(np.uint8)
+
+
 def make_textures():
     """The texture files, written once into the cache: name -> path."""
     import skimage.data
     os.makedirs(CACHE, exist_ok=True)
     brick = skimage.data.brick()
     sources = {"brick": lambda: brick, "zoneplate": zone_plate,
-               "gravel": skimage.data.gravel, "brick_normal": lambda: normal_map(brick)}
+               "gravel": skimage.data.gravel, "brick_normal": lambda: normal_map(brick),
+               "metal": lambda: metal_mask(skimage.data.grass())}
     paths = {}
     for name, make in sources.items():
         paths[name] = os.path.join(CACHE, f"{name}.png")
@@ -258,20 +276,38 @@ def emission_material(obj, texture, interpolation):
     tree.links.new(emission.outputs["Emission"], output.inputs["Surface"])
 
 
-def lit_material(obj, textures, interpolation):
-    """Principled BSDF with brick base colour (sRGB), gravel roughness and the brick's
-    normal map (both Non-Color), every texture read with the same interpolation."""
+#: The Bump node's distance: the brick's 0..1 heights span this much, in scene units
+#: (a tile is 2.5 units wide).
+BUMP_DISTANCE = 0.02
+
+
+def lit_material(obj, textures, interpolation, material="pbr", height_interpolation=None):
+    """A Principled BSDF reading ``LIT_MATERIALS[material]``: base colour sRGB, the data
+    textures Non-Color, every texture read with ``interpolation`` but a Bump height, read
+    with ``height_interpolation`` when given."""
     tree = new_material(obj)
     bsdf = tree.nodes.new("ShaderNodeBsdfPrincipled")
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     base = image_node(tree, textures["brick"], interpolation)
     roughness = image_node(tree, textures["gravel"], interpolation, non_color=True)
-    normals = image_node(tree, textures["brick_normal"], interpolation, non_color=True)
-    normal_map_node = tree.nodes.new("ShaderNodeNormalMap")
     tree.links.new(base.outputs["Color"], bsdf.inputs["Base Color"])
     tree.links.new(roughness.outputs["Color"], bsdf.inputs["Roughness"])
-    tree.links.new(normals.outputs["Color"], normal_map_node.inputs["Color"])
-    tree.links.new(normal_map_node.outputs["Normal"], bsdf.inputs["Normal"])
+    if material == "pbr":
+        metallic = image_node(tree, textures["metal"], interpolation, non_color=True)
+        tree.links.new(metallic.outputs["Color"], bsdf.inputs["Metallic"])
+        normals = image_node(tree, textures["brick_normal"], interpolation, non_color=True)
+        normal_map_node = tree.nodes.new("ShaderNodeNormalMap")
+        tree.links.new(normals.outputs["Color"], normal_map_node.inputs["Color"])
+        tree.links.new(normal_map_node.outputs["Normal"], bsdf.inputs["Normal"])
+    elif material == "bump":
+        height = image_node(tree, textures["brick"], height_interpolation or interpolation,
+                            non_color=True)
+        bump = tree.nodes.new("ShaderNodeBump")
+        bump.inputs["Distance"].default_value = BUMP_DISTANCE
+        tree.links.new(height.outputs["Color"], bump.inputs["Height"])
+        tree.links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+    else:
+        raise ValueError(f"unknown lit material {material!r}")
     tree.links.new(bsdf.outputs["BSDF"], output.inputs["Surface"])
 
 
@@ -324,15 +360,19 @@ def build_test2(scene_name, texture, method, res, spp, seed):
     return scene, apply_method(scene, method)
 
 
-def build_lit(textures, method, res, spp, seed, adaptive):
-    """Test 5's scene; the denoiser is chosen here and switched on per render."""
+def build_lit(textures, method, res, spp, seed, adaptive, material="pbr", reference=False):
+    """Test 5's scene with ``material``; the denoiser is chosen here and switched on per
+    render. The ``reference`` point-samples every texture (SVM Closest) but a Bump height,
+    which it reads Linear as the tested materials do: the Bump differentiates its height,
+    and a Closest height has no slope between texels."""
     scene = new_scene(res, spp, seed)
     scene.cycles.use_adaptive_sampling = adaptive  # Cycles' default threshold, min samples
     scene.cycles.denoiser = "OPENIMAGEDENOISE"
     scene.cycles.denoising_use_gpu = False
     scene.cycles.max_bounces = 4
     add_lights(scene)
-    lit_material(add_geometry(scene, "grazing"), textures, method.interpolation)
+    lit_material(add_geometry(scene, "grazing"), textures, method.interpolation, material,
+                 height_interpolation="Linear" if reference else None)
     return scene, apply_method(scene, method)
 
 
@@ -346,7 +386,8 @@ def check_conversion(args, textures, methods):
             for texture_name in args.textures:
                 build_test2("grazing", textures[texture_name], method, 8, 1, TEST_SEED)
         if not args.no_lit:
-            build_lit(textures, method, 8, 1, TEST_SEED, adaptive=True)
+            for material in args.lit_materials:
+                build_lit(textures, method, 8, 1, TEST_SEED, adaptive=True, material=material)
 
 
 # --- rendering and measuring -------------------------------------------------------------
@@ -394,14 +435,18 @@ def timed(scene, path, repeats, reference, mask, bands=None):
     return result
 
 
+PLANE_BAND_NAMES = ("near-horizon", "middle", "near")
+
+
 def plane_bands(mask, res):
     """BENCHMARK's bands below the horizon (rows 4-20, 20-60, beyond 60 at 256², scaled to
     ``res``) of the covered pixels ``mask``: the horizon is each column's first covered row."""
     rows = np.arange(mask.shape[0])[:, None]
     first = np.where(mask.any(axis=0), mask.argmax(axis=0), mask.shape[0])[None, :]
     below = np.where(mask, rows - first, -1) * (256.0 / res)
-    return {"near-horizon": mask & (below >= 4) & (below < 20),
-            "middle": mask & (below >= 20) & (below < 60), "near": mask & (below >= 60)}
+    return {PLANE_BAND_NAMES[0]: mask & (below >= 4) & (below < 20),
+            PLANE_BAND_NAMES[1]: mask & (below >= 20) & (below < 60),
+            PLANE_BAND_NAMES[2]: mask & (below >= 60)}
 
 
 def nmse(reference, image, mask):
@@ -698,57 +743,61 @@ def denoiser_available():
     return bool(getattr(_cycles, "with_openimagedenoise", False))
 
 
-def run_lit(args, textures, methods, workdir, out):
-    """Test 5: every method at the lit spp, denoiser off and on, against a reference with
-    adaptive sampling and the denoiser off."""
+def run_lit(args, textures, methods, workdir, out, material):
+    """Test 5 with ``material``: every method at the lit spp, denoiser off and on, against a
+    reference with adaptive sampling and the denoiser off."""
     denoise = denoiser_available()
     if not denoise:
         progress("OpenImageDenoise is not in this build: test 5 runs with the denoiser off only")
     denoise_settings = denoise_settings_of(denoise)
     reference = cached_render(
-        f"ref_lit_{args.res}_{args.ref_spp}",
+        f"ref_lit_{material}_{args.res}_{args.ref_spp}",
         lambda: build_lit(textures, REFERENCE_METHOD, args.res, args.ref_spp, REFERENCE_SEED,
-                          adaptive=False)[0])
+                          adaptive=False, material=material, reference=True)[0])
     # the plane covers the same pixels as in test 2's grazing scene, whose film is transparent
     mask = test2_reference("grazing", "brick", textures, args.res,
                            args.ref_spp)[..., 3] > COVERED_ALPHA
 
     def build(method, spp):
-        return build_lit(textures, method, args.res, spp, TEST_SEED, adaptive=True)
+        return build_lit(textures, method, args.res, spp, TEST_SEED, adaptive=True,
+                         material=material)
 
     results = run_case(methods, args.lit_spp, args.repeats, build, reference, mask, workdir,
-                       "test 5 lit", warm_denoise=denoise, denoise_settings=denoise_settings,
+                       f"test 5 lit {material}", warm_denoise=denoise, denoise_settings=denoise_settings,
                        bands=plane_bands(mask, args.res))
     lit = {"denoiser_available": denoise, "plane_pixels": int(mask.sum()), "results": results,
+           "about": LIT_MATERIALS[material],
            **summarise_lit(results, methods, args.lit_spp, denoise_settings)}
-    print_lit_case(out, args, lit, methods)
+    print_lit_case(out, args, material, lit, methods)
     return jsonable(lit)
 
 
 def summarise_lit(results, methods, spps, denoise_settings):
-    """Each method's time at the first spp over the OSL node's, and each built-in's NMSE at
-    the time each preset takes there."""
-    base_spp = spps[0]
-    ratios = {method.label: {
-        DENOISE_KEY[d]: result_of(results, method.label, base_spp, d)["seconds"]
-        / result_of(results, OSL_NODE.label, base_spp, d)["seconds"] for d in denoise_settings}
-        for method in methods}
+    """Each method's time at each spp over SVM Linear's, and each built-in's NMSE at the
+    time each preset takes at each spp."""
+    ratios = {method.label: {spp: {
+        DENOISE_KEY[d]: result_of(results, method.label, spp, d)["seconds"]
+        / result_of(results, SVM_LINEAR.label, spp, d)["seconds"] for d in denoise_settings}
+        for spp in spps} for method in methods}
     equal_time = {}
     for method in (m for m in methods if m.is_ewa):
-        for d in denoise_settings:
-            mine = result_of(results, method.label, base_spp, d)
-            entry = {"seconds": mine["seconds"], "nmse": mine["nmse"], "built_ins": {}}
-            for built_in in BUILT_INS:
-                value, how = nmse_at(ladder(results, built_in.label, spps, d),
-                                     mine["seconds"], spps)
-                entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
-            equal_time.setdefault(method.label, {})[DENOISE_KEY[d]] = entry
-    return {"time_ratio_to_osl_node": ratios, "nmse_at_equal_time": equal_time}
+        for spp in spps:
+            for d in denoise_settings:
+                mine = result_of(results, method.label, spp, d)
+                entry = {"seconds": mine["seconds"], "nmse": mine["nmse"], "built_ins": {}}
+                for built_in in BUILT_INS:
+                    value, how = nmse_at(ladder(results, built_in.label, spps, d),
+                                         mine["seconds"], spps)
+                    entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
+                equal_time.setdefault(method.label, {}).setdefault(spp, {})[DENOISE_KEY[d]] = entry
+    return {"time_ratio_to_svm_linear": ratios, "nmse_at_equal_time": equal_time}
 
 
-def lit_title(args, plane_pixels):
-    return (f"Test 5, lit grazing plane: {args.res}², 4 bounces, adaptive sampling on, NMSE vs "
-            f"{args.ref_spp}-spp SVM Closest (adaptive and denoiser off), {plane_pixels} plane "
+def lit_title(args, material, plane_pixels):
+    return (f"Test 5, lit grazing plane, {material} material: {args.res}², 4 bounces, "
+            "adaptive sampling on, NMSE vs "
+            f"{args.ref_spp}-spp SVM Closest (a Bump height Linear; adaptive and denoiser "
+            f"off), {plane_pixels} plane "
             f"pixels, render s (median of {args.repeats})")
 
 
@@ -756,54 +805,56 @@ def denoise_settings_of(denoiser_available):
     return (False, True) if denoiser_available else (False,)
 
 
-def print_lit_case(out, args, lit, methods):
-    """Test 5's tables from its part of the report."""
+def print_lit_case(out, args, material, lit, methods):
+    """Test 5's tables for ``material`` from its part of the report."""
     methods = [method for method in methods if method.label in lit["results"]]
-    print_lit(out, lit_title(args, lit["plane_pixels"]), lit["results"],
-              lit["time_ratio_to_osl_node"], lit["nmse_at_equal_time"], methods, args.lit_spp,
-              denoise_settings_of(lit["denoiser_available"]))
+    print_lit(out, lit_title(args, material, lit["plane_pixels"]), lit.get("about"),
+              lit["results"], lit["time_ratio_to_svm_linear"], lit["nmse_at_equal_time"],
+              methods, args.lit_spp, denoise_settings_of(lit["denoiser_available"]))
 
 
-def print_lit(out, title, results, ratios, equal_time, methods, spps, denoise_settings):
+def print_lit(out, title, about, results, ratios, equal_time, methods, spps, denoise_settings):
     print(f"\n### {title}\n", file=out)
+    if about:
+        print(f"The Principled BSDF reads {about}.\n", file=out)
     if denoise_settings == (False,):
         print("OpenImageDenoise is not available in this bpy: no denoised columns.\n", file=out)
     suffix = {False: "", True: " OIDN"}
     header = ["method"] + [f"{spp} spp{suffix[d]} {what}" for spp in spps
-                           for d in denoise_settings for what in ("s", "NMSE")]
-    header += [f"{spps[0]}-spp time{suffix[d]} × OSL node" for d in denoise_settings]
+                           for d in denoise_settings for what in ("s", "NMSE", "× SVM Linear")]
     rows = []
     for method in methods:
         row = [method.label]
         for spp in spps:
             for d in denoise_settings:
                 result = result_of(results, method.label, spp, d)
-                row += [f"{result['seconds']:.3f}", f"{result['nmse']:.2e}"]
-        rows.append(row + [f"{ratios[method.label][DENOISE_KEY[d]]:.2f}×"
-                           for d in denoise_settings])
+                row += [f"{result['seconds']:.3f}", f"{result['nmse']:.2e}",
+                        f"{ratios[method.label][spp][DENOISE_KEY[d]]:.2f}"]
+        rows.append(row)
     print(table(header, rows), file=out)
-    names = next((list(r["bias"]) for m in methods
-                  for r in [result_of(results, m.label, spps[0], False)] if "bias" in r), None)
-    if names:  # runs before the bands were measured have none
-        print("\nMean of each band below the horizon over the reference's, less 1 (denoiser "
-              "off; BENCHMARK's bands; issue 16's target within ±0.5 %)\n", file=out)
-        header = ["method"] + [f"{spp} spp {name}" for spp in spps for name in names]
-        rows = [[m.label] + [f"{result_of(results, m.label, spp, False)['bias'][name]:+.2%}"
-                             for spp in spps for name in names] for m in methods]
-        print(table(header, rows), file=out)
+    names = list(result_of(results, methods[0].label, spps[0], False)["bias"])
+    print("\nMean of each band below the horizon over the reference's, less 1 (denoiser "
+          "off; BENCHMARK's bands; issue 16's target within ±0.5 % at 64 and 256 spp)\n",
+          file=out)
+    header = ["method"] + [f"{spp} spp {name}" for spp in spps for name in names]
+    rows = [[m.label] + [f"{result_of(results, m.label, spp, False)['bias'][name]:+.2%}"
+                         for spp in spps for name in names] for m in methods]
+    print(table(header, rows), file=out)
     if not equal_time:
         return
-    print(f"\nNMSE at equal time: each built-in's NMSE at the time T the preset takes at "
-          f"{spps[0]} spp (log-log between its spp points; outside them NMSE ∝ 1/time from the "
+    print("\nNMSE at equal time: each built-in's NMSE at the time T the preset takes at each "
+          "spp (log-log between its spp points; outside them NMSE ∝ 1/time from the "
           "nearest)\n", file=out)
     rows = []
-    for label, by_denoise in equal_time.items():
-        for d in denoise_settings:
-            entry = by_denoise[DENOISE_KEY[d]]
-            at_t = [entry["built_ins"][m.label] for m in BUILT_INS]
-            rows.append([label, DENOISE_KEY[d], f"{entry['seconds']:.3f}", f"{entry['nmse']:.2e}"]
-                        + [f"{value['nmse']:.2e} ({value['how']})" for value in at_t])
-    print(table(["preset", "denoiser", f"T = its {spps[0]}-spp s", "its NMSE"]
+    for label, by_spp in equal_time.items():
+        for spp, by_denoise in by_spp.items():
+            for d in denoise_settings:
+                entry = by_denoise[DENOISE_KEY[d]]
+                rows.append([label, str(spp), DENOISE_KEY[d], f"{entry['seconds']:.3f}",
+                             f"{entry['nmse']:.2e}"]
+                            + [f"{entry['built_ins'][m.label]['nmse']:.2e} "
+                               f"({entry['built_ins'][m.label]['how']})" for m in BUILT_INS])
+    print(table(["preset", "spp", "denoiser", "T (s)", "its NMSE"]
                 + [f"{m.label} at T" for m in BUILT_INS], rows), file=out)
     out.flush()
 
@@ -820,7 +871,9 @@ def restored(value):
 
 
 def config_of(report):
-    return argparse.Namespace(**report["config"])
+    """The run's settings (runs before test 5 had materials name none: the ones measured)."""
+    return argparse.Namespace(**{"lit_materials": list(report.get("lit", {})),
+                                 **report["config"]})
 
 
 def report_methods(report):
@@ -843,8 +896,8 @@ def print_report(out, report):
     print(header_line(report), file=out)
     for key, case in report.get("test2", {}).items():
         print_test2_case(out, args, key, case, methods)
-    if "lit" in report:
-        print_lit_case(out, args, report["lit"], methods)
+    for material, lit in report.get("lit", {}).items():
+        print_lit_case(out, args, material, lit, methods)
 
 
 def colour_of(method, presets):
@@ -897,7 +950,7 @@ def plot_test2(plt, path, args, key, case, methods):
                 f"{PIXEL_FILTER}, reference {args.ref_spp} spp", args, path)
 
 
-def plot_lit(plt, path, args, lit, methods):
+def plot_lit(plt, path, args, material, lit, methods):
     """Denoiser off solid, on dashed; the legend names the methods once, by their solid line."""
     figure, axis = plt.subplots(figsize=(7, 4.5))
     settings = denoise_settings_of(lit["denoiser_available"])
@@ -910,13 +963,14 @@ def plot_lit(plt, path, args, lit, methods):
     if True in settings:
         axis.plot([], [], color="black", linestyle="-", label="denoiser off")
         axis.plot([], [], color="black", linestyle="--", label="denoiser on (OIDN)")
-    finish_plot(plt, figure, axis, f"Test 5, lit grazing plane: {args.res}², {PIXEL_FILTER}, "
+    finish_plot(plt, figure, axis, f"Test 5, lit grazing plane, {material}: {args.res}², "
+                f"{PIXEL_FILTER}, "
                 f"4 bounces, adaptive sampling, reference {args.ref_spp} spp", args, path)
 
 
 def write_plots(report, directory):
-    """One PNG per test-2 scene and texture, one of the lit scene if it ran: {key: path},
-    "lit" the lit scene's key."""
+    """One PNG per test-2 scene and texture, one per lit material if test 5 ran:
+    {key: path}, "lit/<material>" the lit scenes' keys."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -927,10 +981,11 @@ def write_plots(report, directory):
     for key, case in report.get("test2", {}).items():
         paths[key] = os.path.join(directory, f"user-render-{key.replace('/', '-')}.png")
         plot_test2(plt, paths[key], args, key, case, methods)
-    if "lit" in report:
-        paths["lit"] = os.path.join(directory, "user-render-lit.png")
-        plot_lit(plt, paths["lit"], args, report["lit"],
-                 [method for method in methods if method.label in report["lit"]["results"]])
+    for material, lit in report.get("lit", {}).items():
+        key = f"lit/{material}"
+        paths[key] = os.path.join(directory, f"user-render-lit-{material}.png")
+        plot_lit(plt, paths[key], args, material, lit,
+                 [method for method in methods if method.label in lit["results"]])
     progress(f"{len(paths)} plots in {directory}")
     return paths
 
@@ -959,8 +1014,8 @@ def measured_text(report):
     else:
         machine_text = f"{report['cpus']} CPUs (the JSON records no more of the machine)"
     argv = report.get("argv")
-    lit = (f"test 5 at {', '.join(map(str, args.lit_spp))} spp" if "lit" in report
-           else "test 5 not measured")
+    lit = (f"test 5 ({', '.join(report['lit'])}) at {', '.join(map(str, args.lit_spp))} spp"
+           if report.get("lit") else "test 5 not measured")
     return (
         f"Measured in one Blender (bpy {report['bpy']}) process by "
         f"`python -m ewa_texture_filter bench renders`: Cycles on the CPU, {args.res}² pixels, "
@@ -1054,35 +1109,53 @@ def one_spp_checks(test2, presets, spps):
     return checks(title, ["preset", "1-spp NMSE", "verdict"], rows)
 
 
-def lit_checks(lit, presets, lit_spps):
-    """The lit scene's render time against the OSL node's, and its NMSE at equal time."""
-    title = (f"(d) Lit scene, {LIT_SPP}-spp render time over the OSL Image Texture node's, "
-             f"target ≤ {LIT_TIME_TARGET}")
-    if lit is None or LIT_SPP not in lit_spps:
-        return [f"\n### {title}: not measured", f"\n### (e) Lit scene, NMSE at equal time "
-                "against the best built-in: not measured"]
+def lit_checks(material, lit, presets, lit_spps):
+    """Issue 15's render time and issue 16's bias and NMSE targets for one lit material."""
+    name = f"Lit scene, {material}"
+    if lit is None:
+        return [f"\n### (d)-(g) {name}: not measured"]
     settings = denoise_settings_of(lit["denoiser_available"])
+    results = lit["results"]
+    lines = []
+    rows = []
+    if LIT_SPP in lit_spps:
+        for label in presets:
+            for denoise in settings:
+                mine = result_of(results, label, LIT_SPP, denoise)["seconds"]
+                svm = result_of(results, SVM_LINEAR.label, LIT_SPP, denoise)["seconds"]
+                rows.append([label, DENOISE_KEY[denoise], f"{mine:.3f}", f"{svm:.3f}",
+                             f"{mine / svm:.2f}×", verdict(mine / svm <= LIT_TIME_TARGET)])
+        lines += checks(f"(d) {name}, {LIT_SPP}-spp render time over SVM Linear's, target ≤ "
+                        f"{LIT_TIME_TARGET}", ["preset", "denoiser", "preset s", "SVM Linear s",
+                                               "ratio", "verdict"], rows)
+    else:
+        lines.append(f"\n### (d) {name}, {LIT_SPP}-spp render time: not measured")
     rows = []
     for label in presets:
-        for denoise in settings:
-            mine = result_of(lit["results"], label, LIT_SPP, denoise)["seconds"]
-            osl = result_of(lit["results"], OSL_NODE.label, LIT_SPP, denoise)["seconds"]
-            rows.append([label, DENOISE_KEY[denoise], f"{mine:.3f}", f"{osl:.3f}",
-                         f"{mine / osl:.2f}×", verdict(mine / osl <= LIT_TIME_TARGET)])
-    lines = checks(title, ["preset", "denoiser", "preset s", "OSL node s", "ratio", "verdict"],
-                   rows)
+        for spp in lit_spps:
+            for denoise in settings:
+                mine = result_of(results, label, spp, denoise)["nmse"]
+                svm = result_of(results, SVM_LINEAR.label, spp, denoise)["nmse"]
+                entry = lit["nmse_at_equal_time"][label][spp][DENOISE_KEY[denoise]]
+                at_t = entry["built_ins"][SVM_LINEAR.label]
+                rows.append([label, str(spp), DENOISE_KEY[denoise], f"{mine:.2e}", f"{svm:.2e}",
+                             f"{at_t['nmse']:.2e} ({at_t['how']})",
+                             verdict(mine <= svm and mine <= at_t["nmse"])])
+    lines += checks(f"(e) {name}, NMSE at equal samples and at equal time against SVM "
+                    "Linear's, target ≤ both", ["preset", "spp", "denoiser", "preset NMSE",
+                                                "SVM Linear, same spp", "SVM Linear at its time",
+                                                "verdict"], rows)
     rows = []
     for label in presets:
-        for denoise in settings:
-            entry = lit["nmse_at_equal_time"][label][DENOISE_KEY[denoise]]
-            name, best = min(entry["built_ins"].items(), key=lambda item: item[1]["nmse"])
-            rows.append([label, DENOISE_KEY[denoise], f"{entry['seconds']:.3f}",
-                         f"{entry['nmse']:.2e}", f"{best['nmse']:.2e} ({name}, {best['how']})",
-                         verdict(entry["nmse"] < best["nmse"])])
-    return lines + checks(
-        f"(e) Lit scene, NMSE at the time T of the preset's {lit_spps[0]}-spp render against "
-        "the best built-in's at T, target lower",
-        ["preset", "denoiser", "T", "preset NMSE", "best built-in NMSE at T", "verdict"], rows)
+        for spp in (spp for spp in lit_spps if spp in BIAS_SPP):
+            bias = result_of(results, label, spp, False)["bias"]
+            worst = max(bias.values(), key=abs)
+            rows.append([label, str(spp), " / ".join(f"{value:+.2%}" for value in bias.values()),
+                         verdict(abs(worst) <= BIAS_TARGET)])
+    lines += checks(f"(f) {name}, every band's mean within ±{BIAS_TARGET:.1%} of the "
+                    f"reference's (denoiser off)", ["preset", "spp", "bands (" + " / ".join(
+                        PLANE_BAND_NAMES) + ")", "verdict"], rows)
+    return lines
 
 
 def acceptance(report):
@@ -1100,7 +1173,9 @@ def acceptance(report):
         lines += one_spp_checks(test2, presets, args.spp)
     else:
         lines.append("\n### (a)-(c) Test 2: not measured")
-    return lines + lit_checks(report.get("lit"), presets, args.lit_spp)
+    for material in args.lit_materials:
+        lines += lit_checks(material, report.get("lit", {}).get(material), presets, args.lit_spp)
+    return lines
 
 
 def write_markdown(path, report, plots):
@@ -1123,10 +1198,11 @@ def write_markdown(path, report, plots):
     if "test2" not in report:
         print("\nNot measured in this run.", file=out)
     print("\n## Test 5: lit scene", file=out)
-    if "lit" in report:
-        print_lit_case(out, args, report["lit"], methods)
-        print(image("lit", "NMSE against render time, lit scene"), file=out)
-    else:
+    for material, lit in report.get("lit", {}).items():
+        print_lit_case(out, args, material, lit, methods)
+        print(image(f"lit/{material}", f"NMSE against render time, lit scene, {material}"),
+              file=out)
+    if not report.get("lit"):
         print("\nNot measured in this run" + (" (`--no-lit`)." if args.no_lit else "."),
               file=out)
     print("\n".join(acceptance(report)), file=out)
@@ -1159,7 +1235,9 @@ def parse_args(argv):
     parser.add_argument("--textures", help="comma list of brick,zoneplate (both)")
     parser.add_argument("--presets", default="Production,Fast",
                         help="EWA presets to convert with; 'default' is the add-on's default")
-    parser.add_argument("--lit-spp", help="test 5 sample counts (64,256)")
+    parser.add_argument("--lit-spp", help="test 5 sample counts (1,16,64,256)")
+    parser.add_argument("--lit-materials",
+                        help=f"test 5 materials, comma list of {','.join(LIT_MATERIALS)} (all)")
     lit = parser.add_mutually_exclusive_group()
     lit.add_argument("--no-lit", action="store_true", help="skip test 5")
     lit.add_argument("--lit-only", action="store_true", help="run test 5 alone")
@@ -1175,7 +1253,7 @@ def parse_args(argv):
                              "$EWA_BPY52_PYTHON, else .venv-bpy52/bin/python if there; "
                              "'' to skip)")
     parser.add_argument("--quick", action="store_true",
-                        help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit at 16 spp")
+                        help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit pbr at 1,16 spp")
     if "--quick" in argv:
         parser.set_defaults(**QUICK)
     else:
@@ -1188,6 +1266,10 @@ def parse_args(argv):
     args.spp = sorted(int(spp) for spp in args.spp.split(","))
     args.lit_spp = sorted(int(spp) for spp in args.lit_spp.split(","))
     args.scenes = [name for name in args.scenes.split(",") if name]
+    args.lit_materials = [name for name in args.lit_materials.split(",") if name]
+    for name in args.lit_materials:
+        if name not in LIT_MATERIALS:
+            parser.error(f"unknown lit material {name!r} (choose from {', '.join(LIT_MATERIALS)})")
     args.textures = [name for name in args.textures.split(",") if name]
     args.presets = [name for name in args.presets.split(",") if name]
     for name in args.scenes:
@@ -1242,8 +1324,9 @@ def measure(args, out):
             if not args.lit_only:
                 report["test2"] = run_test2(args, textures, methods, workdir, out)
             if not args.no_lit:
-                report["lit"] = run_lit(args, textures, [m for m in methods if m.other_bpy is None],
-                                        workdir, out)
+                report["lit"] = {material: run_lit(
+                    args, textures, [m for m in methods if m.other_bpy is None], workdir, out,
+                    material) for material in args.lit_materials}
     except ConversionFailed as error:
         print(f"error: {error}", file=sys.stderr)
         return None
