@@ -359,8 +359,8 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
                 srgb_encoded=int(space == SRGB and image is not None and not image.is_float),
                 interpolation=nodes.interpolation_code(group)))
         done += 1
-    if node_mode:
-        render_settings.sync(scene)  # build the node paths the bake bound
+    # the per-texture inputs (a data texture's point read) and the node paths the bake bound
+    render_settings.sync(scene)
     yield done, total, "done"
 
 

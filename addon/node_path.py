@@ -448,6 +448,8 @@ def status(tree, spec, baked=None, own_read=None):
     binds a cached atlas itself); by default, whether the group is bound to one.
     ``own_read``: why it renders Blender's read at every sample count (``own_read_reason``)."""
     if spec.settings["path"] == "osl":
+        if own_read and own_read.startswith("data"):
+            return f"OSL script, {own_read} (OSL on, CPU or OptiX)"
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
     if own_read:
         return f"Blender's read: {own_read}"
@@ -605,12 +607,12 @@ def own_read_reason(group, copied, usages):
     is not linear in it, so the average of the filtered value would not be the average of
     the shading; read where each sample lands, the samples average the shading itself
     (docs/addon.md, "What a texture feeds": the filtered roughness darkened a lit ground)."""
-    if group.as_pointer() in copied:
-        return ("it feeds a Bump height or a displacement, which Cycles differentiates from "
-                "three reads of it")
     found = usages.get(group.as_pointer())
     if found is not None and found.kind == usage.DATA:
         return "data (shading is not linear in it): each sample reads it where it lands"
+    if group.as_pointer() in copied:
+        return ("it feeds a Bump height or a displacement, which Cycles differentiates from "
+                "three reads of it")
     return None
 
 

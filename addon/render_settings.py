@@ -99,9 +99,12 @@ def sync(scene, viewport=False):
     node_mode = spec.settings["path"] == "nodes"
     holders = scan.trees_holding_ewa_nodes(scene) if node_mode else []
     copied = node_path.copied_groups(holders)
-    usages = usage.scene_usages(scene) if node_mode else {}
+    usages = usage.scene_usages(scene)
+    point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
     for tree in trees:
-        nodes.set_inputs(tree, inputs)
+        found = usages.get(tree.as_pointer())
+        nodes.set_inputs(tree, point if found is not None and found.kind == usage.DATA
+                         else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
         if node_mode and fallback is not None:
             node_path.apply(tree, spec, scene, fallback,

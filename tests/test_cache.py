@@ -74,6 +74,25 @@ def test_unchanged_textures_bake_nothing_and_a_changed_one_bakes_alone(tmp_path)
                                      (first[0].path, first[1].path, third[0].path))
 
 
+def test_a_settled_file_is_hashed_once_and_again_when_rewritten(tmp_path, monkeypatch):
+    """Every render looks its assets up: a file's digest is remembered with the file's
+    size, time and inode, and a rewrite (or a file modified in the last two seconds,
+    whose time may not have ticked yet) is read again."""
+    path = tmp_path / "texture.bin"
+    path.write_bytes(b"a" * 64)
+    old = time.time() - 60
+    os.utime(path, (old, old))
+    reads = []
+    digest = hashlib.file_digest
+    monkeypatch.setattr(hashlib, "file_digest", lambda *a: reads.append(1) or digest(*a))
+    first = cache._file_hash(str(path), "texture")
+    assert cache._file_hash(str(path), "texture") == first and len(reads) == 1
+    path.write_bytes(b"b" * 64)  # same size, modified now
+    fresh = hashlib.sha256(b"b" * 64).hexdigest()
+    assert cache._file_hash(str(path), "texture") == fresh
+    assert cache._file_hash(str(path), "texture") == fresh and len(reads) == 3
+
+
 def test_the_stored_key_is_the_texture_key_and_names_the_file(tmp_path):
     source = write_png(tmp_path / "brick wall (v2).png", 4)
     asset = cache.ensure_atlas(source, tmp_path / "cache", "mirror", colorspace="sRGB")

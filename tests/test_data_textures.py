@@ -2,11 +2,14 @@
 """Issue 16: a data texture's samples average the shading, not shade the average.
 
 A pixel converges to its filter's average of the *shading*. Shaded non-linearly (here
-the texture to the 4th power, emitted), the node path's data texture is read where each
-jittered sample lands, so the mean of many renders is that average; the filtered value,
-shaded, is darker (the power is convex). Both against the exact integral in NumPy: the
-texture read as Blender reads it (bilinear, texel centres at half-integers, repeated),
-shaded, and weighted by Cycles' Blackman-Harris 1.5 over each pixel.
+the texture to the 4th power, emitted), a data texture is read where each jittered
+sample lands, so the mean of many renders is that average; the filtered value, shaded,
+is darker (the power is convex). Against the exact expectation in NumPy: the texture
+read as Blender reads it (bilinear, texel centres at half-integers, repeated), shaded,
+and weighted as Cycles' N samples weight it — the first sample of every seed sits on the
+pixel centre (as the only one does at 1 spp), the others follow the Blackman-Harris 1.5
+filter, so the expectation is centre / N + (1 - 1/N) x the filter's average (measured:
+RMS z 1.05 against it, 2.8 against the filter's average alone, at 4 spp).
 """
 
 import json
@@ -15,13 +18,16 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import skimage.data
 from PIL import Image
 
 from ewa_texture_filter.core import kernels
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "shading_mean_job.py")
-RES, UV_TILES, EXPONENT, SEEDS, SPP = 16, 0.125, 4.0, 24, 16
+#: 16 texels per pixel, 4 samples: on the OSL path each sample's kernel (the pixel's scaled
+#: by 4^(-1/3)) then still spans texels, so filtering data there would show
+RES, UV_TILES, EXPONENT, SEEDS, SPP = 16, 0.5, 4.0, 24, 4
 
 
 def bilinear_repeat(texels, x, y):
@@ -35,9 +41,10 @@ def bilinear_repeat(texels, x, y):
             + fy * ((1 - fx) * texels[y1, x0] + fx * texels[y1, x1]))
 
 
-def exact_shading(texels, steps=48):
-    """Each pixel's Blackman-Harris average of texel^EXPONENT, by quadrature over the
-    filter's support (image rows top-down, as the EXR is read)."""
+def expected_shading(texels, samples, steps=48):
+    """Each pixel's expected texel^EXPONENT over Cycles' ``samples`` samples (module
+    docstring): the centre's value / N plus (1 - 1/N) x the Blackman-Harris average, by
+    quadrature over the filter's support (image rows top-down, as the EXR is read)."""
     kernel = kernels.blackman_harris(1.5)
     reach = kernel.reach * kernel.radius_px
     offsets = (np.arange(steps) + 0.5) / steps * 2 * reach - reach
@@ -51,7 +58,9 @@ def exact_shading(texels, steps=48):
     v = (1.0 - y / RES) * UV_TILES
     height, width = texels.shape
     values = bilinear_repeat(texels, u * width, v * height) ** EXPONENT
-    return np.einsum("ijab,ab->ij", values, weights)
+    centre = bilinear_repeat(texels, (cols + 0.5) / RES * UV_TILES * width,
+                             (1.0 - (rows + 0.5) / RES) * UV_TILES * height) ** EXPONENT
+    return centre / samples + (1.0 - 1.0 / samples) * np.einsum("ijab,ab->ij", values, weights)
 
 
 def read(path):
@@ -59,12 +68,15 @@ def read(path):
     return oiio.ImageBuf(str(path)).get_pixels(oiio.FLOAT)[..., 0].astype(np.float64)
 
 
-def test_data_read_where_samples_land_averages_the_shading_the_filter_does_not(tmp_path):
+@pytest.mark.parametrize("preset", [None, "Reference"], ids=["node path", "OSL path"])
+def test_data_read_where_samples_land_averages_the_shading_the_filter_does_not(tmp_path,
+                                                                                 preset):
+    """The default preset's node path and the Reference preset's OSL script alike."""
     gravel = skimage.data.gravel()
     texture = tmp_path / "gravel.png"
     Image.fromarray(gravel).save(texture)
     job = {"out_dir": str(tmp_path), "texture": str(texture), "res": RES, "uv_tiles": UV_TILES,
-           "exponent": EXPONENT, "seeds": SEEDS, "spp": SPP}
+           "exponent": EXPONENT, "seeds": SEEDS, "spp": SPP, "preset": preset}
     (tmp_path / "job.json").write_text(json.dumps(job))
     done = subprocess.run([sys.executable, JOB, str(tmp_path / "job.json")], capture_output=True,
                           text=True, cwd=tmp_path)
@@ -72,10 +84,14 @@ def test_data_read_where_samples_land_averages_the_shading_the_filter_does_not(t
     result = json.loads((tmp_path / "result.json").read_text())
     assert result["usage"]["class"] == "data"
     assert result["usage"]["feeds"] == ["Emission: Color (after Math)"]
-    assert result["path"].startswith("Blender's read: data")
-    assert result["filtered_path"].startswith("Node path")
+    if preset is None:
+        assert result["path"].startswith("Blender's read: data")
+        assert result["filtered_path"].startswith("Node path")
+    else:
+        assert result["path"].startswith("OSL script, data")
+        assert result["filtered_path"].startswith("OSL script (exact")
 
-    exact = exact_shading(np.flipud(gravel).astype(np.float64) / 255.0)
+    exact = expected_shading(np.flipud(gravel).astype(np.float64) / 255.0, SPP)
     inner = (slice(1, -1), slice(1, -1))  # the border pixels' filters reach past the plane
     renders = np.stack([read(tmp_path / f"seed_{k}.exr")[inner] for k in range(SEEDS)])
     exact = exact[inner]
@@ -86,12 +102,10 @@ def test_data_read_where_samples_land_averages_the_shading_the_filter_does_not(t
     frame_error = frame.std(ddof=1) / np.sqrt(SEEDS)
     bias = frame.mean() - exact.mean()
     assert abs(bias) <= 3 * frame_error, (bias, frame_error)
-    # each pixel near its own: measured RMS z 1.9 (Cycles' jitter fits a Blackman-Harris
-    # of width 1.45 a little better, 1.35); shading the filtered value would be ~13
+    # and each pixel within its own noise
     z = (mean - exact) / error
-    assert np.sqrt(np.mean(z ** 2)) < 2.5, "pixels off their exact shading beyond their noise"
-    # the filtered value shaded (set to colour by hand, 1 spp) is darker, far beyond that:
-    # measured 14 % (167 standard errors)
+    assert np.sqrt(np.mean(z ** 2)) < 1.5, "pixels off their exact shading beyond their noise"
+    # the filtered value shaded (set to colour by hand, 1 spp) is darker, far beyond that
     filtered = read(tmp_path / "filtered.exr")[inner]
     assert filtered.mean() - exact.mean() < -20 * frame_error
     assert filtered.mean() < 0.9 * exact.mean()

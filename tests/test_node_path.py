@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -20,6 +21,10 @@ from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, 
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
 BH = kernels.blackman_harris(1.5)
+#: The default preset's probe count, as the renders below get it.
+with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "presets",
+                       "production.toml"), "rb") as _handle:
+    PROBES = tomllib.load(_handle)["filter"]["node_probes"]
 
 #: Blender shader nodes Cycles' Blender sync turns into Cycles nodes, every one compiled
 #: for SVM, which is what CUDA, HIP, Metal and oneAPI run (intern/cycles/blender/shader.cpp,
@@ -135,12 +140,14 @@ def _mirror(texture, t0, J, source):
     atlas, table = node_filter.build_atlas(levels, "repeat", dtype=np.float16)
     return node_filter.filter_lookups(atlas, table, texture.shape[1::-1], t0, J,
                                       BH.second_moment_px2(), reconstruction.variance("linear"),
-                                      node_filter.probes(BH, 24), source=source)
+                                      node_filter.probes(BH, PROBES), source=source)
 
 
-def test_grazing_plane_mirror_is_within_5e_5_of_the_blackman_harris_integral():
+def test_grazing_plane_mirror_is_within_6e_5_of_the_blackman_harris_integral():
     """1 spp as a user renders it is the pixel filter's integral of the node's look: the
-    mirror's probes against a dense quadrature of the Blackman-Harris pixel."""
+    mirror's probes (the default preset's count) against a dense quadrature of the
+    Blackman-Harris pixel. Measured 5.7e-5 with 20 probes, 3.3e-5 with 24 (docs/math.md
+    §8: the horizon band needs the probes; the default trades it for time)."""
     texture = real_textures()["brick"]
     view = synthetic.plane_view((128, 128), (512, 512))
     mask = view.covered.copy()
@@ -149,7 +156,7 @@ def test_grazing_plane_mirror_is_within_5e_5_of_the_blackman_harris_integral():
     source = node_filter.source_read(texture, "repeat", "linear")
     truth = _pixel_integral(source, t0, J)
     got = _mirror(texture, t0, J, source)
-    assert nmse(got, truth) <= 5e-5
+    assert nmse(got, truth) <= 6e-5
     point = source(t0)  # the node at the pixel centre: what SVM renders at 1 spp
     assert nmse(point, truth) > 100 * nmse(got, truth)
 
@@ -257,7 +264,7 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     assert set(result["types"]) <= SVM_NODES | SKIPPED_BY_CYCLES, \
         set(result["types"]) - SVM_NODES - SKIPPED_BY_CYCLES
     assert "ShaderNodeScript" not in result["types"] and "ShaderNodeBump" in result["types"]
-    assert result["groups"][0]["probes"] == 24
+    assert result["groups"][0]["probes"] == PROBES
     render, svm = read(tmp_path, "nodes"), read(tmp_path, "svm")
     covered = render[:, :, 3] > 0.999
     assert np.isfinite(render).all() and render[:, :, :3].min() >= 0.0
@@ -269,7 +276,7 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     inside = covered & view.covered
     mirror = node_filter.filter_lookups(
         atlas, table[0], (512, 512), view.t0[inside], view.J[inside], BH.second_moment_px2(),
-        reconstruction.variance("linear"), node_filter.probes(BH, 24),
+        reconstruction.variance("linear"), node_filter.probes(BH, PROBES),
         source=node_filter.source_read(texture, "repeat", "linear"))
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
     assert nmse(svm[:, :, :1][inside], mirror) > 1e-2  # Blender's node at 1 spp is far off
@@ -298,7 +305,7 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
     wrap = extension.lower()
     mirror = node_filter.filter_lookups(
         atlas, table[0], (512, 512), t0, view.J[inside], BH.second_moment_px2(),
-        reconstruction.variance("linear"), node_filter.probes(BH, 24), wrap=wrap,
+        reconstruction.variance("linear"), node_filter.probes(BH, PROBES), wrap=wrap,
         source=node_filter.source_read(texture, wrap, "linear"))
     assert inside.mean() > 0.3
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
@@ -331,7 +338,7 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
         Image.fromarray(np.ascontiguousarray(pixels)).save(path)
         textures.append(path)
     result = run_job(tmp_path / "job", textures, res=48, usage="colour", **blender)
-    assert not result["osl"] and all(g["probes"] == 24 for g in result["groups"])
+    assert not result["osl"] and all(g["probes"] == PROBES for g in result["groups"])
     # one group waits for another: all but the first are sequenced
     assert sorted(result["sequence"]) == [False] + [True] * 7
     aovs = read_aovs(tmp_path / "job" / "aov.exr", 8)
@@ -359,13 +366,12 @@ def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(
     auto = run_job(tmp_path / "auto", textures, res=48, normal="bump")
     names = auto["group_names"]
     probes = {g["name"]: g["probes"] for g in auto["groups"]}
-    assert [probes[name] for name in names] == [24, 0, 0, 0]
-    assert auto["paths"][names[3]].startswith("Blender's read: it feeds a Bump height")
-    assert all(auto["paths"][name].startswith("Blender's read: data") for name in names[1:3])
+    assert [probes[name] for name in names] == [PROBES, 0, 0, 0]
+    assert all(auto["paths"][name].startswith("Blender's read: data") for name in names[1:])
     by_hand = run_job(tmp_path / "colour", textures, res=48, normal="bump", usage="colour")
     names = by_hand["group_names"]
     probes = {g["name"]: g["probes"] for g in by_hand["groups"]}
-    assert [probes[name] for name in names] == [24, 24, 24, 0]
+    assert [probes[name] for name in names] == [PROBES, PROBES, PROBES, 0]
     assert by_hand["paths"][names[3]].startswith("Blender's read: it feeds a Bump height")
     aovs = read_aovs(tmp_path / "colour" / "aov.exr", 4)
     for k in range(3):

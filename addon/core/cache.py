@@ -73,10 +73,50 @@ def _digest(fields):
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()
 
 
+#: Digests and cached files' metadata by path, each with the file's identity when read
+#: (``_identity``): every render looks its assets up, and re-reading them cost 5 ms a
+#: render on a four-texture material (a file rewritten changes its identity).
+_remembered = {"hash": {}, "meta": {}}
+_REMEMBERED_LIMIT = 4096
+#: A file modified this recently is not remembered: file times tick in milliseconds, so a
+#: rewrite of the same size within one tick would look unchanged (git's "racy" entries).
+_SETTLED_SECONDS = 2.0
+
+
+def _identity(path):
+    """What changes when a file is rewritten or replaced: size, mtime (ns), inode; None
+    when it cannot be read."""
+    try:
+        stat = os.stat(path)
+    except OSError:
+        return None
+    return stat.st_size, stat.st_mtime_ns, stat.st_ino, stat.st_dev
+
+
+def _remember(kind, path, identity, value):
+    if identity is not None and time.time_ns() - identity[1] > _SETTLED_SECONDS * 1e9:
+        memo = _remembered[kind]
+        if len(memo) >= _REMEMBERED_LIMIT:
+            memo.clear()
+        memo[path] = (identity, value)
+    return value
+
+
+def _recalled(kind, path, identity):
+    entry = _remembered[kind].get(path)
+    return entry[1] if entry is not None and identity is not None and entry[0] == identity \
+        else None
+
+
 def _file_hash(path, what):
+    identity = _identity(path)
+    known = _recalled("hash", path, identity)
+    if known is not None:
+        return known
     try:
         with open(path, "rb") as handle:
-            return hashlib.file_digest(handle, "sha256").hexdigest()
+            return _remember("hash", path, identity,
+                             hashlib.file_digest(handle, "sha256").hexdigest())
     except FileNotFoundError:
         raise CacheError(f"{path}: {what} not found") from None
     except IsADirectoryError:
@@ -338,10 +378,13 @@ def _ensure(folder, name, kind, key, bake, progress, started, complete=None):
 
 def _cached_meta(path, kind, key):
     """The metadata of a complete file at ``path`` holding ``kind`` under ``key``, or None."""
-    try:
-        meta = exr.read_meta(path)
-    except exr.ExrError:
-        return None
+    identity = _identity(path)
+    meta = _recalled("meta", path, identity)
+    if meta is None:
+        try:
+            meta = _remember("meta", path, identity, exr.read_meta(path))
+        except exr.ExrError:
+            return None
     if meta.get(KEY_FIELD) != key or meta.get("kind") != kind:
         return None
     return meta

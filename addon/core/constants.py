@@ -61,6 +61,10 @@ BH_A0, BH_A1, BH_A2, BH_A3 = 0.35875, 0.48829, 0.14128, 0.01168
 #: max(SAMPLE_SCALE_MIN, spp ** -SAMPLE_SCALE_EXPONENT) (docs/math.md, "Samples").
 SAMPLE_SCALE_EXPONENT = 1.0 / 3.0
 SAMPLE_SCALE_MIN = 0.0625
+#: A data texture's kernel scale on the OSL path: the script then reads the point each
+#: sample lands on as the node does, so the samples average the shading (docs/addon.md,
+#: "What a texture feeds").
+POINT_KERNEL_SCALE = 0.001
 #: Texels one of many samples may weight: the texel budget times the kernel's area
 #: (the scale squared), and at least this many.
 MIN_SAMPLE_TEXEL_BUDGET = 64

@@ -134,7 +134,7 @@ FIELDS = (
                     "The exact texel walk in an OSL script: Cycles on the CPU (or OptiX) with "
                     "Open Shading Language on")),
           label="Path", description="How the filter runs: Cycles' own nodes, or the exact OSL script"),
-    Field("node_probes", "int", 24, 1, 64, label="Probes",
+    Field("node_probes", "int", 20, 1, 64, label="Probes",
           description="Node path: probes along the footprint's major axis at 1 sample per pixel "
                       "(more: sharper at grazing angles, slower)"),
     Field("kernel_source", "enum", "pixel_filter",

@@ -6,7 +6,7 @@
 A plane seen straight down by an orthographic camera (``res``², Blackman-Harris 1.5),
 its UVs tiled ``uv_tiles`` times over the frame, an Image Texture (Non-Color, Linear)
 shaded non-linearly: Math POWER ``exponent`` into an Emission. Converted and baked
-through the public API with the default preset. Writes ``seed_<k>.exr`` (``spp``
+through the public API with ``preset`` (None: the default). Writes ``seed_<k>.exr`` (``spp``
 samples, seed k, for k < ``seeds``), ``filtered.exr`` (the texture set to *colour* by
 hand, 1 spp: the filtered value, then shaded) and ``result.json`` (the group's path).
 """
@@ -74,7 +74,7 @@ def main():
     addon.register()
     api = importlib.import_module(".api", addon.__name__)
     scene = build(job)
-    api.convert_scene(scene, report=None)
+    api.convert_scene(scene, preset=job.get("preset"), report=None)
     api.bake_scene(scene, report=None)
     info = api.scene_info(scene)["textures"][0]
     scene.cycles.samples = job["spp"]
