@@ -428,10 +428,22 @@ def _accuracy(results, names):
     return "\n".join(out)
 
 
+#: Where time to quality is measured as users render (both paths, every preset, every
+#: built-in including Blender 5.2's texture cache, 128² and 512²): ``bench renders``.
+RENDERS_NOTE = (
+    "The measurement of record for time to quality is `python -m ewa_texture_filter bench "
+    "renders` (`addon/bench/user_render.py`): the scenes converted through the public API "
+    "with each preset on its own path, every built-in including Blender 5.2's texture "
+    "cache, NMSE against 4096-spp references, at 128² and 512², and the lit scenes of test 5 "
+    "([user-renders.md](user-renders.md), [user-renders-512.md](user-renders-512.md), "
+    "[user-renders-lit.md](user-renders-lit.md)). The section below is this run's OSL-shader "
+    "measurement in PSNR, kept for the shader's own sample policy.")
+
+
 def _quality(results):
     config = results["config"]
     threshold = config["quality_threshold_db"]
-    out = [f"## Test 2: time to quality\n\n"
+    out = [f"## Test 2: time to quality\n\n{RENDERS_NOTE}\n\n"
            f"{config['quality_resolution']}² px with Cycles' default pixel filter "
            f"(Blackman–Harris, width 1.5); reference: the Image Texture node, Closest, "
            f"point-sampled, at the spp below (two halves with different seeds: their "
