@@ -582,22 +582,30 @@ _COPIED_INPUTS = {("ShaderNodeBump", "Height"), ("ShaderNodeDisplacement", "Heig
                   ("ShaderNodeOutputMaterial", "Displacement")}
 
 
-def _feeds_copied_input(node):
+def _downstream(tree):
+    """{node name: [(target node, target socket)]} of ``tree``'s links, read once
+    (``socket.links`` scans every link of the tree each time it is asked)."""
+    found = {}
+    for link in tree.links:
+        found.setdefault(link.from_node.name, []).append((link.to_node, link.to_socket))
+    return found
+
+
+def _feeds_copied_input(node, downstream):
     """Whether ``node``'s outputs reach an input of ``_COPIED_INPUTS`` in its tree (not
-    through the add-on's own Sequence links)."""
+    through the add-on's own Sequence links). ``downstream``: the tree's ``_downstream``."""
     stack, seen = [node], set()
     while stack:
         current = stack.pop()
         if current.name in seen:
             continue
         seen.add(current.name)
-        for socket in current.outputs:
-            for link in socket.links:
-                if (link.to_node.bl_idname, link.to_socket.identifier) in _COPIED_INPUTS:
-                    return True
-                if link.to_socket.name == nodes.SEQUENCE_INPUT and nodes.is_ewa_node(link.to_node):
-                    continue
-                stack.append(link.to_node)
+        for target, socket in downstream.get(current.name, ()):
+            if (target.bl_idname, socket.identifier) in _COPIED_INPUTS:
+                return True
+            if socket.name == nodes.SEQUENCE_INPUT and nodes.is_ewa_node(target):
+                continue
+            stack.append(target)
     return False
 
 
@@ -622,8 +630,12 @@ def copied_groups(holders):
     height the footprint's own Bump nodes lose their gradients (measured: the group then
     rendered exactly Blender's read at ten times its cost), and Cycles merges the
     identical footprints of the material's other textures with it, which lost theirs too."""
-    return {node.node_tree.as_pointer() for holder in holders for node in holder.nodes
-            if nodes.is_ewa_node(node) and _feeds_copied_input(node)}
+    found = set()
+    for holder in holders:
+        downstream = _downstream(holder)
+        found |= {node.node_tree.as_pointer() for node in holder.nodes
+                  if nodes.is_ewa_node(node) and _feeds_copied_input(node, downstream)}
+    return found
 
 
 def _upstream_count(node, memo):
@@ -652,7 +664,8 @@ def sequence_tree(tree, is_ewa_node):
     255-float stack (docs/math.md, "The SVM stack"). Only links that differ are made, so
     a second call changes nothing. Returns the groups in sequence."""
     members = [n for n in tree.nodes if is_ewa_node(n) and nodes.SEQUENCE_INPUT in n.inputs]
-    chain = [n for n in members if not _feeds_copied_input(n)]
+    downstream = _downstream(tree)
+    chain = [n for n in members if not _feeds_copied_input(n, downstream)]
     for node in members:
         if node not in chain:
             for link in list(node.inputs[nodes.SEQUENCE_INPUT].links):
