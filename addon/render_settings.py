@@ -89,8 +89,10 @@ def signature(scene):
 
 
 def sync(scene, viewport=False):
-    """Write the render-dependent inputs into every EWA node the scene renders; only
-    inputs that change are touched, so a second call costs no depsgraph update."""
+    """Write the render-dependent inputs into every EWA node the scene renders (a data
+    texture's Script node gets the point read's kernel scale) and give each group the
+    path its use asks for; only inputs that change are touched, so a second call costs
+    no depsgraph update."""
     trees = scan.ewa_trees(scene)
     if not trees:
         return
