@@ -448,7 +448,7 @@ def status(tree, spec, baked=None, own_read=None):
     binds a cached atlas itself); by default, whether the group is bound to one.
     ``own_read``: why it renders Blender's read at every sample count (``own_read_reason``)."""
     if spec.settings["path"] == "osl":
-        if own_read and own_read.startswith("data"):
+        if own_read == DATA_READ:
             return f"OSL script, {own_read} (OSL on, CPU or OptiX)"
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
     if own_read:
@@ -609,6 +609,13 @@ def _feeds_copied_input(node, downstream):
     return False
 
 
+#: ``own_read_reason``'s answers: a data texture (the OSL script reads it the same way),
+#: and a height Cycles copies (the node path only).
+DATA_READ = "data (shading is not linear in it): each sample reads it where it lands"
+COPIED_READ = ("it feeds a Bump height or a displacement, which Cycles differentiates from "
+               "three reads of it")
+
+
 def own_read_reason(group, copied, usages):
     """Why ``group`` renders Blender's read on the node path at every sample count, or
     None. ``copied``: ``copied_groups``; ``usages``: ``usage.scene_usages``. Data: shading
@@ -617,10 +624,9 @@ def own_read_reason(group, copied, usages):
     (docs/addon.md, "What a texture feeds": the filtered roughness darkened a lit ground)."""
     found = usages.get(group.as_pointer())
     if found is not None and found.kind == usage.DATA:
-        return "data (shading is not linear in it): each sample reads it where it lands"
+        return DATA_READ
     if group.as_pointer() in copied:
-        return ("it feeds a Bump height or a displacement, which Cycles differentiates from "
-                "three reads of it")
+        return COPIED_READ
     return None
 
 

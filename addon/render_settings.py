@@ -104,13 +104,11 @@ def sync(scene, viewport=False):
     usages = usage.scene_usages(scene)
     point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
     for tree in trees:
-        found = usages.get(tree.as_pointer())
-        nodes.set_inputs(tree, point if found is not None and found.kind == usage.DATA
-                         else inputs)
+        reason = node_path.own_read_reason(tree, copied, usages)
+        nodes.set_inputs(tree, point if reason == node_path.DATA_READ else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
         if node_mode and fallback is not None:
-            node_path.apply(tree, spec, scene, fallback,
-                            own_read=bool(node_path.own_read_reason(tree, copied, usages)))
+            node_path.apply(tree, spec, scene, fallback, own_read=reason is not None)
         else:
             node_path.use_osl(tree)
     for tree in holders:

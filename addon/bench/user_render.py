@@ -1113,7 +1113,7 @@ def lit_checks(material, lit, presets, lit_spps):
     """Issue 15's render time and issue 16's bias and NMSE targets for one lit material."""
     name = f"Lit scene, {material}"
     if lit is None:
-        return [f"\n### (d)-(g) {name}: not measured"]
+        return [f"\n### (d)-(f) {name}: not measured"]
     settings = denoise_settings_of(lit["denoiser_available"])
     results = lit["results"]
     lines = []
@@ -1123,8 +1123,9 @@ def lit_checks(material, lit, presets, lit_spps):
             for denoise in settings:
                 mine = result_of(results, label, LIT_SPP, denoise)["seconds"]
                 svm = result_of(results, SVM_LINEAR.label, LIT_SPP, denoise)["seconds"]
+                ratio = lit["time_ratio_to_svm_linear"][label][LIT_SPP][DENOISE_KEY[denoise]]
                 rows.append([label, DENOISE_KEY[denoise], f"{mine:.3f}", f"{svm:.3f}",
-                             f"{mine / svm:.2f}×", verdict(mine / svm <= LIT_TIME_TARGET)])
+                             f"{ratio:.2f}×", verdict(ratio <= LIT_TIME_TARGET)])
         lines += checks(f"(d) {name}, {LIT_SPP}-spp render time over SVM Linear's, target ≤ "
                         f"{LIT_TIME_TARGET}", ["preset", "denoiser", "preset s", "SVM Linear s",
                                                "ratio", "verdict"], rows)
