@@ -216,6 +216,7 @@ def test_operators_run_headless_on_a_scene(tmp_path):
     assert result["bake"] == ["FINISHED"]
     assert all(path.endswith(".exr") for path in result["atlases"])
     assert result["clean"] == ["FINISHED"]
+    assert result["kept"] == [True] * 4  # the node path's atlases and level tables stay
     assert result["revert"] == ["FINISHED"] and result["groups_after"] == 0
 
 

@@ -828,6 +828,8 @@ def case_operators(args):
     results["bake"] = list(bpy.ops.ewa_texture_filter.bake())
     results["atlases"] = [atlas_of(g) for g in scan.ewa_trees(scene)]
     results["clean"] = list(bpy.ops.ewa_texture_filter.clean_cache())
+    results["kept"] = [os.path.isfile(path) for g in scan.ewa_trees(scene)
+                       for path in node_path.bound_files(g)]
     results["revert"] = list(bpy.ops.ewa_texture_filter.revert(scope="SCENE"))
     results["groups_after"] = len(scan.ewa_trees(scene))
     return results
