@@ -234,10 +234,11 @@ def scene_info(scene):
                 if bake.is_udim(image):
                     numbers = bake.tile_numbers(image, reach.get(group.as_pointer()))
                     entry["tiles"] = numbers
-                    if image.packed_file is None and not node_mode:
+                    if image.packed_file is None:
                         entry["source"] = bake.udim_template(group)
-                        key = cache.tiles_key(bake.tile_sources(image, folder, numbers), space,
-                                              alpha, wrap, config)
+                        tiles_key = cache.node_tiles_key if node_mode else cache.tiles_key
+                        key = tiles_key(bake.tile_sources(image, folder, numbers), space,
+                                        alpha, wrap, config)
                 elif bake.in_memory(image):  # baked from its pixels: cached if written
                     source, alpha = bake.memory_source(image, folder, write=False)
                     if os.path.isfile(source):

@@ -366,32 +366,47 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
 
 def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, settings,
                     texture_progress):
-    """Bake one texture's node-path atlas and bind its groups to it. UDIM images and
-    image sequences keep the converted node's own read on the node path (noted): a tile
-    table is OSL's, and a .blend opened without the add-on would show one frame's atlas
-    on every frame (Blender's node reads each frame's file)."""
+    """Bake one texture's node-path atlas (a UDIM image's: one per tile, ``tiles``) and
+    bind its groups to it. Image sequences, and UDIM tiles of different sizes, keep the
+    converted node's own read on the node path (noted): a .blend opened without the
+    add-on would show one frame's atlas on every frame (Blender's node reads each
+    frame's file), and the graph reads every tile with one layout."""
     wrap, space, alpha, config = settings
     image = nodes.bound_image(members[0])
-    if tiles or (image is not None and is_sequence(image)):
+    if image is not None and is_sequence(image):
         for group in members:
             node_path.unbind(group)
-        what = "UDIM tiles" if tiles else "image sequences"
-        report.notes.append(f"{name}: {what} are filtered by the OSL path only (the "
+        report.notes.append(f"{name}: image sequences are filtered by the OSL path only (the "
                             "Reference preset); the node path shows Blender's own read")
         return
     try:
-        asset = cache.ensure_node_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
-                                        ocio_config=config, progress=texture_progress)
+        if tiles:
+            asset = cache.ensure_node_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
+                                            ocio_config=config, progress=texture_progress,
+                                            stem=_udim_stem(name))
+        else:
+            asset = cache.ensure_node_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
+                                            ocio_config=config, progress=texture_progress)
+    except node_filter.TileSizeError as error:
+        for group in members:
+            node_path.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
+                                           "filters them)")
+        report.notes.append(f"{name}: {error}; the node path shows Blender's own read (the "
+                            "Reference preset's OSL path filters them)")
+        return
     except Exception as error:  # any failure of one texture is that texture's report
         report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
         for group in members:
             node_path.unbind(group)
         return
     (report.baked if asset.baked else report.cached).append(asset.path)
-    table = node_filter.table_path(asset.path)
+    if tiles:
+        atlas, table = cache.node_tiles_template(asset.path), asset.path
+    else:
+        atlas, table = asset.path, node_filter.table_path(asset.path)
     for group in members:
-        node_path.bind_atlas(group, _shader_path(asset.path, shown_folder, folder),
-                             _shader_path(table, shown_folder, folder), asset.meta)
+        node_path.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
+                             _shader_path(table, shown_folder, folder), asset.meta, tiles or ())
 
 
 def bake_scene(scene, context=None, progress=None, groups=None):
@@ -449,7 +464,7 @@ def missing_assets(scene):
     if render_settings.resolve(scene).settings["path"] == "nodes":
         for group in scan.ewa_trees(scene):
             image = nodes.bound_image(group)
-            if image is not None and (is_udim(image) or is_sequence(image)):
+            if image is not None and is_sequence(image) or group.get(node_path.UNBOUND_PROP):
                 continue  # Blender's own read on the node path
             if not node_path.files_exist(group):
                 missing.append(group)

@@ -122,11 +122,18 @@ def clear(tree):
         tree.nodes.remove(node)
 
 
-def load_image(path, name):
+def load_image(path, name, tiles=()):
     """The atlas or level table as an image datablock that Cycles reads raw: float, data
-    (no colour conversion), channels as stored (no alpha association)."""
+    (no colour conversion), channels as stored (no alpha association). ``tiles``: the
+    tile numbers of a UDIM atlas set (``path`` holds the tile token); loaded from its
+    first tile's file, Blender finds the others, and the Image Texture node reads the
+    tile of each coordinate."""
     image = next((i for i in bpy.data.images if i.filepath == path), None)
-    if image is None:
+    if image is None and tiles:
+        image = bpy.data.images.load(node_filter.tile_atlas_path(path, min(tiles)))
+        image.source = "TILED"
+        image.filepath = path
+    elif image is None:
         image = bpy.data.images.load(path, check_existing=True)
     image.name = name
     image.colorspace_settings.is_data = True
@@ -182,14 +189,16 @@ def footprint(g, uv):
 
 def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap, probes,
           recon_variance, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY, alpha=False,
-          straight=False, sequence=None):
+          straight=False, sequence=None, tiled=False):
     """Build the node path into ``tree``; returns its (Color, Alpha) sockets.
 
     ``uv``: the texture coordinate socket; ``source_color/alpha``: the converted node's own
     read (the magnified blend); ``atlas``/``table``: images (``load_image``); ``size``
     (W, H) of level 0; ``levels`` how many the table holds; ``probes`` a
     ``node_filter.Probes``; ``sequence``: a socket whose value everything after the
-    footprint waits for (the previous texture's result, ``sequence_tree``).
+    footprint waits for (the previous texture's result, ``sequence_tree``). ``tiled``:
+    ``atlas`` is a UDIM atlas set whose tiles are all ``size``; each shading point filters
+    the tile Cycles' node reads at its centre, in that tile's UV, as the OSL path does.
     """
     clear(tree)
     g = _Graph(tree)
@@ -264,6 +273,9 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
                              1e-30))
         diagonal = g.math("MULTIPLY", sin2, sin2)
     uv_parts = g.separate(uv)
+    tile = None
+    if tiled:
+        uv_parts, tile = _tile(g, uv_parts)
     p0 = g.combine(g.math("MULTIPLY_ADD", uv_parts[0], float(W), waits),
                    g.math("MULTIPLY", g.math("SUBTRACT", 1.0, uv_parts[1]), float(H)))
     # The two levels' rects from the table (Closest reads of texel l and l + 1).
@@ -282,6 +294,8 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         scale = g.vec("DIVIDE", level_size, (float(W), float(H), 1.0))
         offset = g.combine(g.math("DIVIDE", rect_parts[0], float(atlas_w)),
                            g.math("SUBTRACT", 1.0, g.math("DIVIDE", rect_parts[1], float(atlas_h))))
+        if tile is not None:  # the tile's column and row pick its file (_tile)
+            offset = g.vec("ADD", offset, tile)
         if not in_atlas:
             sides.append({"scale": scale, "size": level_size, "offset": offset})
             continue
@@ -361,6 +375,20 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     return color, a_out
 
 
+def _tile(g, uv_parts):
+    """The UV within the tile Cycles' Image Texture node reads at ``uv_parts`` (column
+    (int)u, row (int)v, truncated toward zero: ``udim.tile_of``), and the offset that,
+    added to atlas coordinates in [0, 1], makes the node read that tile's atlas file. A
+    negative column or row moves one further down, so that the node's truncation finds no
+    tile there either (magenta, as Blender's node shows at u <= -1)."""
+    local, offset = [], []
+    for part in uv_parts[:2]:
+        index = g.math("TRUNC", part)
+        local.append(g.math("SUBTRACT", part, index))
+        offset.append(g.math("SUBTRACT", index, g.math("LESS_THAN", index, -0.5)))
+    return local + [uv_parts[2]], g.combine(*offset)
+
+
 def _wrap(g, position, size, wrap):
     """Level-texel position moved into the level as ``node_filter.wrap_position``."""
     if wrap == "repeat":
@@ -432,6 +460,8 @@ def write_values(tree, values):
 ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP = ("ewa_node_atlas", "ewa_node_table",
                                                   "ewa_node_size", "ewa_node_levels")
 WRAP_PROP, ALPHA_PROP, BUILT_PROP = "ewa_node_wrap", "ewa_node_alpha", "ewa_node_probes"
+#: A UDIM atlas set's tile numbers; why the bake left the texture to Blender's read.
+TILES_PROP, UNBOUND_PROP = "ewa_node_tiles", "ewa_node_unbound"
 
 
 def probe_count(spec):
@@ -454,11 +484,10 @@ def status(tree, spec, baked=None, own_read=None):
     if own_read:
         return f"Blender's read: {own_read}"
     image = nodes.bound_image(tree)
-    source = image.source if image is not None else None
-    if source == "TILED":
-        return "Blender's read: UDIM tiles are filtered on the OSL path only"
-    if source == "SEQUENCE":
+    if image is not None and image.source == "SEQUENCE":
         return "Blender's read: image sequences are filtered on the OSL path only"
+    if tree.get(UNBOUND_PROP):
+        return f"Blender's read: {tree[UNBOUND_PROP]}"
     if baked is None:
         if not tree.get(ATLAS_PROP):
             return "Blender's read until baked"
@@ -472,22 +501,30 @@ def status(tree, spec, baked=None, own_read=None):
     return f"Node path, {count} probes (1 spp)"
 
 
-def bind_atlas(tree, atlas_path, table_path, meta):
-    """Point the tree's node path at a baked atlas (``//`` paths as Blender stores them)."""
+def bind_atlas(tree, atlas_path, table_path, meta, tiles=()):
+    """Point the tree's node path at a baked atlas (``//`` paths as Blender stores them);
+    ``tiles``: the tile numbers of a UDIM atlas set (``atlas_path`` its template)."""
     values = {ATLAS_PROP: atlas_path, TABLE_PROP: table_path,
               SIZE_PROP: [meta["width"], meta["height"]], LEVELS_PROP: meta["levels"],
               WRAP_PROP: meta["wrap"], ALPHA_PROP: int(meta["channels"] == 4)}
-    current = {key: (list(tree[key]) if key == SIZE_PROP else tree[key])
+    if tiles:
+        values[TILES_PROP] = sorted(int(number) for number in tiles)
+    current = {key: (list(tree[key]) if key in (SIZE_PROP, TILES_PROP) else tree[key])
                for key in values if key in tree.keys()}
-    if current != values:
+    tree.pop(UNBOUND_PROP, None)
+    if current != values or (TILES_PROP in tree.keys()) != bool(tiles):
+        unbind(tree)
         for key, value in values.items():
-            tree[key] = value
-        tree.pop(BUILT_PROP, None)  # rebuilt at the next apply
+            tree[key] = value  # rebuilt at the next apply (BUILT_PROP is gone)
 
 
-def unbind(tree):
-    for key in (ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP, WRAP_PROP, ALPHA_PROP, BUILT_PROP):
+def unbind(tree, reason=""):
+    """Leave the tree to Blender's read; ``reason``, if given, is what the sidebar says."""
+    for key in (ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP, WRAP_PROP, ALPHA_PROP, BUILT_PROP,
+                TILES_PROP, UNBOUND_PROP):
         tree.pop(key, None)
+    if reason:
+        tree[UNBOUND_PROP] = reason
 
 
 def _group_output(tree):
@@ -543,9 +580,13 @@ def apply(tree, spec, scene, fallback, own_read=False):
 
 
 def bound_files(tree):
-    """Absolute paths of the atlas and level table the tree is bound to ("" if unbound)."""
-    return [os.path.normpath(bpy.path.abspath(tree[key])) if tree.get(key) else ""
-            for key in (ATLAS_PROP, TABLE_PROP)]
+    """Absolute paths of the atlas (each tile's, for a UDIM atlas set) and the level table
+    the tree is bound to ("" if unbound)."""
+    atlas, table = (os.path.normpath(bpy.path.abspath(tree[key])) if tree.get(key) else ""
+                    for key in (ATLAS_PROP, TABLE_PROP))
+    tiles = list(tree.get(TILES_PROP, ())) if atlas else ()
+    atlases = [node_filter.tile_atlas_path(atlas, number) for number in tiles] if tiles else [atlas]
+    return atlases + [table]
 
 
 def files_exist(tree):
@@ -556,7 +597,8 @@ def files_exist(tree):
 def _build_bound(tree, spec, fallback, count):
     nodes.add_sequence_input(tree)
     group_in = next(node for node in tree.nodes if node.bl_idname == "NodeGroupInput")
-    atlas = load_image(tree[ATLAS_PROP], f".EWA atlas {tree.name}")
+    tiles = list(tree.get(TILES_PROP, ()))
+    atlas = load_image(tree[ATLAS_PROP], f".EWA atlas {tree.name}", tiles)
     table = load_image(tree[TABLE_PROP], f".EWA levels {tree.name}")
     interpolation = nodes.INTERPOLATIONS[nodes.bound_interpolation(tree)]
     alpha = bool(tree.get(ALPHA_PROP, 0))
@@ -567,7 +609,7 @@ def _build_bound(tree, spec, fallback, count):
                              reconstruction.variance(interpolation),
                              spec.settings["max_anisotropy"], alpha=alpha,
                              straight=alpha and bool(tree.get("ewa_straight_alpha", 0)),
-                             sequence=group_in.outputs[nodes.SEQUENCE_INPUT])
+                             sequence=group_in.outputs[nodes.SEQUENCE_INPUT], tiled=bool(tiles))
     g = _Graph(tree, x0=600, y0=-700)
     _wire(tree, _engine_select(g, fallback.outputs["Color"], color, "RGBA"),
           _engine_select(g, fallback.outputs["Alpha"], alpha_out, "FLOAT"))

@@ -17,7 +17,7 @@ from PIL import Image
 from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures
 from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
-                                     synthetic)
+                                     synthetic, udim)
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
 BH = kernels.blackman_harris(1.5)
@@ -309,6 +309,71 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
         source=node_filter.source_read(texture, wrap, "linear"))
     assert inside.mean() > 0.3
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
+
+
+def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, blender):
+    """Issue 15: a UDIM image on the node path. Tiles 1001, 1002 and 1011 (1012 missing)
+    under the grazing plane (UVs 0 to 2): each pixel filters the tile Cycles' node reads at
+    its centre, in that tile's texels and extension mode, as the mirror fed that tile's
+    atlas; where the image has no tile, magenta as Blender's node. Runs without OSL and
+    renders the same without the add-on (5.2: its texture cache, .tx files auto-made)."""
+    brick = skimage.data.brick()
+    images = {1001: brick, 1002: 255 - brick, 1011: np.ascontiguousarray(brick[::-1, ::-1])}
+    folder = tmp_path / "tex"
+    folder.mkdir()
+    for number, pixels in images.items():
+        Image.fromarray(pixels).save(folder / f"wall.{number}.png")
+    result = run_job(tmp_path / "run", [folder / "wall.1001.png"], res=64, uv_scale=2.0,
+                     udim=True, **blender)
+    assert not result["osl"] and result["status"] == [f"Node path, {PROBES} probes (1 spp)"]
+    group = result["groups"][0]
+    assert group["tiles"] == [1001, 1002, 1011] and "<UDIM>" in group["atlas"]
+    assert set(result["types"]) <= SVM_NODES | SKIPPED_BY_CYCLES
+    render = read(tmp_path / "run", "nodes")
+    table, _ = exr.read(group["table"], kind=node_filter.TABLE_KIND)
+    view = synthetic.plane_view((64, 64), (512, 512), tiles=2.0)
+    covered = (render[:, :, 3] > 0.999) & view.covered
+    uv = np.stack([view.t0[..., 0], 512.0 - view.t0[..., 1]], axis=-1)[covered] / 512.0
+    numbers, local = udim.tile_of(uv)
+    t0 = np.stack([local[:, 0], 1.0 - local[:, 1]], axis=1) * 512.0
+    away = np.abs(uv - np.round(uv)).min(axis=1) > 1e-3  # the centre's tile is certain
+    got = render[:, :, :3][covered]
+    for number in images:
+        sel = (numbers == number) & away
+        atlas, _ = exr.read(node_filter.tile_atlas_path(group["atlas"], number),
+                            kind=node_filter.KIND)
+        texture = mip.load_texture(str(folder / f"wall.{number}.png")).pixels
+        mirror = node_filter.filter_lookups(
+            atlas, table[0], (512, 512), t0[sel], view.J[covered][sel], BH.second_moment_px2(),
+            reconstruction.variance("linear"), node_filter.probes(BH, PROBES),
+            source=node_filter.source_read(texture, "repeat", "linear"))
+        assert sel.sum() > 150, (number, sel.sum())
+        assert nmse(got[sel][:, :1], mirror) <= 1e-6, (number, nmse(got[sel][:, :1], mirror))
+    missing = (numbers == 1012) & away
+    assert missing.sum() > 150
+    assert np.abs(got[missing] - (1.0, 0.0, 1.0)).max() <= 1e-5
+    if blender.get("auto_texture_cache"):
+        assert nmse(read(tmp_path / "run", "noaddon"), render) <= 1e-10
+    else:
+        assert np.array_equal(read(tmp_path / "run", "noaddon"), render)
+
+
+def test_udim_tiles_of_different_sizes_keep_blenders_read_and_say_why(tmp_path):
+    """The graph reads every tile with one layout: a set of tiles of different sizes keeps
+    the converted node's read (the render is Blender's), the sidebar says why, and the
+    bake leaves no atlas behind."""
+    brick = skimage.data.brick()
+    folder = tmp_path / "tex"
+    folder.mkdir()
+    Image.fromarray(brick).save(folder / "uneven.1001.png")
+    Image.fromarray(brick[:256, :256]).save(folder / "uneven.1002.png")
+    result = run_job(tmp_path / "run", [folder / "uneven.1001.png"], res=48, uv_scale=2.0,
+                     udim=True)
+    assert result["groups"] == []
+    assert result["status"] == [
+        "Blender's read: UDIM tiles of different sizes (the OSL path filters them)"]
+    assert np.array_equal(read(tmp_path / "run", "nodes"), read(tmp_path / "run", "svm"))
+    assert not any(name.startswith("uneven-nodes") for name in os.listdir(result["folder"]))
 
 
 def read_aovs(path, count):

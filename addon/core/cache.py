@@ -222,12 +222,15 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
                      colorspace, alpha, wrap, ocio_config)
 
 
+def _node_fields(colorspace, alpha, wrap, ocio_config):
+    return {"spacing": constants.NODE_PROBE_SPACING,
+            "level_variances": [node_filter.SOURCE_VARIANCE, node_filter.GAUSSIAN_VARIANCE],
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config)}
+
+
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
     return _digest({"kind": node_filter.KIND, "source_sha256": source_hash,
-                    "spacing": constants.NODE_PROBE_SPACING,
-                    "level_variances": [node_filter.SOURCE_VARIANCE,
-                                        node_filter.GAUSSIAN_VARIANCE],
-                    **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
 
 
 def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
@@ -260,6 +263,63 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
 
     return _ensure(folder, _asset_name(stem, key), node_filter.KIND, key, bake, progress,
                    started, table_matches)
+
+
+def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+    """SHA-256 (hex) of everything that decides a UDIM image's node-path atlases."""
+    _check_settings(wrap, alpha)
+    hashes = {number: _file_hash(os.path.abspath(os.fspath(path)), f"tile {number}'s file")
+              for number, path in tiles.items()}
+    return _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+
+
+def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+    return _digest({"kind": node_filter.TABLE_KIND,
+                    "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
+                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
+
+
+def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
+                      progress=None, stem=None):
+    """The cached node-path atlases of a UDIM image's tiles ({tile number: image path})
+    and their level table, baked into ``folder`` first if need be
+    (``node_filter.bake_tile_atlases``). The Asset is the table: its meta holds what the
+    graph needs and ``node_tiles_template(asset.path)`` names the tiles' files. Cached
+    when the table and every tile's atlas are complete and hold the key."""
+    started = time.perf_counter()
+    _check_settings(wrap, alpha)
+    if not tiles:
+        raise ValueError("a UDIM atlas needs at least one tile")
+    tiles = {number: os.path.abspath(os.fspath(path)) for number, path in tiles.items()}
+    hashes = {number: _file_hash(path, f"tile {number}'s file") for number, path in tiles.items()}
+    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
+
+    def bake(target):
+        meta = node_filter.bake_tile_atlases(
+            tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
+            alpha=alpha, ocio_config=ocio_config, compression=ATLAS_COMPRESSION,
+            progress=progress, extra_meta={KEY_FIELD: key})
+        changed = [n for n, path in tiles.items() if _file_hash(path, "tile file") != hashes[n]]
+        if changed:
+            _remove(target)
+            raise CacheError(f"{tiles[changed[0]]}: the file changed while it was being baked; "
+                             "bake again")
+        return meta
+
+    def tiles_complete(target, meta):
+        template = node_tiles_template(target)
+        return all(_cached_meta(node_filter.tile_atlas_path(template, number), node_filter.KIND,
+                                key) is not None for number in tiles)
+
+    return _ensure(folder, _asset_name(stem, key)[:-len(".exr")] + "-levels.exr",
+                   node_filter.TABLE_KIND, key, bake, progress, started, tiles_complete)
+
+
+def node_tiles_template(table):
+    """The tiles' atlas files of a cached UDIM level table: ``<stem>.<UDIM>.exr``."""
+    table = os.fspath(table)
+    return table[:-len("-levels.exr")] + "." + node_filter.TILE_TOKEN + ".exr"
 
 
 def table_path(atlas_path):

@@ -295,6 +295,18 @@ def save_pixels(path, pixels):
     return os.fspath(path)
 
 
+def image_size(path):
+    """(width, height) of the image at ``path`` from its header (no pixels read)."""
+    path = os.path.abspath(os.fspath(path))
+    image = oiio.ImageInput.open(path) if os.path.isfile(path) else None
+    if image is None:
+        raise TextureError(f"{path}: cannot read image ({_one_line(oiio.geterror()) or 'no such file'})")
+    try:
+        return image.spec().width, image.spec().height
+    finally:
+        image.close()
+
+
 def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
     """Read any image OpenImageIO reads, as a scene-linear float32 texture.
 

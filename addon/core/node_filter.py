@@ -438,23 +438,30 @@ def table_path(atlas_path):
     return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
 
 
+def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
+    """(atlas float16, level table, (width, height, channels)) of the image at ``path``."""
+    from . import mip
+    texture = mip.load_texture(path, colorspace=colorspace, ocio_config=ocio_config, alpha=alpha)
+    pixels = texture.pixels
+    height, width, channels = pixels.shape
+    levels = bake_levels(pixels, wrap, report=report)
+    del pixels, texture
+    atlas, table = build_atlas(levels, wrap, dtype=np.float16)
+    return atlas, table, (width, height, channels)
+
+
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
                compression="zips", progress=None, extra_meta=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
     table beside it (``table_path``), both written atomically, the table first. Returns
     the atlas metadata. The source is read as ``mip.load_texture`` reads it (scene
     linear, premultiplied alpha)."""
-    from . import exr, mip
+    from . import exr
     check_wrap(wrap)
     report = progress or (lambda fraction: None)
     report(0.0)
-    texture = mip.load_texture(path, colorspace=colorspace, ocio_config=ocio_config, alpha=alpha)
-    pixels = texture.pixels
-    height, width, channels = pixels.shape
-    levels = bake_levels(pixels, wrap, report=lambda done, total: report(0.8 * done / total))
-    del pixels, texture
-    atlas, table = build_atlas(levels, wrap, dtype=np.float16)
-    del levels
+    atlas, table, (width, height, channels) = _atlas_of(
+        path, wrap, colorspace, alpha, ocio_config, lambda done, total: report(0.8 * done / total))
     meta = dict(extra_meta or {}, kind=KIND, width=width, height=height, channels=channels,
                 levels=len(table), gutter=constants.ATLAS_GUTTER, wrap=wrap,
                 atlas_width=atlas.shape[1], atlas_height=atlas.shape[0],
@@ -464,5 +471,68 @@ def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=No
     meta["table_hash"] = table_meta["content_hash"]
     report(0.9)
     written = exr.write(out_path, atlas, meta, compression=compression)
+    report(1.0)
+    return written
+
+
+#: The tile token of a UDIM atlas set's file names, as Blender spells it.
+TILE_TOKEN = "<UDIM>"
+
+
+class TileSizeError(ValueError):
+    """UDIM tiles of different sizes: the node path reads every tile with one layout."""
+
+
+def tile_atlas_path(template, number):
+    """The atlas file of tile ``number`` in a set named by ``template`` (``TILE_TOKEN``)."""
+    return template.replace(TILE_TOKEN, str(int(number)))
+
+
+def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=None,
+                      ocio_config=None, compression="zips", progress=None, extra_meta=None):
+    """Bake the node-path atlas of each UDIM tile ({tile number: image path}) into
+    ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
+    (written last, its metadata naming every tile). Cycles picks a tile's file where the
+    graph adds the tile's column and row to its atlas coordinates, so the tiles must share
+    one layout: one size (``TileSizeError`` otherwise, before anything is written). Returns the table's metadata, which carries what the graph is
+    built from (size, levels, wrap, channels: the largest)."""
+    from . import exr, mip, udim
+    check_wrap(wrap)
+    if not tiles:
+        raise ValueError("a UDIM atlas set needs at least one tile")
+    if TILE_TOKEN not in os.fspath(template):
+        raise ValueError(f"{template}: a tile atlas template needs the {TILE_TOKEN} token")
+    numbers = sorted(tiles)
+    for number in numbers:
+        udim.check_number(number)
+    sizes = {number: mip.image_size(tiles[number]) for number in numbers}
+    for number in numbers:
+        if sizes[number] != sizes[numbers[0]]:
+            raise TileSizeError(
+                f"UDIM tile {number} is {sizes[number][0]} x {sizes[number][1]} and tile "
+                f"{numbers[0]} {sizes[numbers[0]][0]} x {sizes[numbers[0]][1]}: the node path "
+                "needs tiles of one size")
+    report = progress or (lambda fraction: None)
+    report(0.0)
+    first, described = None, []
+    for k, number in enumerate(numbers):
+        atlas, table, size = _atlas_of(
+            tiles[number], wrap, colorspace, alpha, ocio_config,
+            lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
+        first = first or (table, size)
+        exr.write(tile_atlas_path(template, number), atlas,
+                  dict(extra_meta or {}, kind=KIND, width=size[0], height=size[1],
+                       channels=size[2], levels=len(table), gutter=constants.ATLAS_GUTTER,
+                       wrap=wrap, atlas_width=atlas.shape[1], atlas_height=atlas.shape[0],
+                       source=os.fspath(tiles[number]), tile=number),
+                  compression=compression)
+        described.append({"number": number, "channels": size[2], "source": os.fspath(tiles[number])})
+        del atlas
+    table, (width, height, _) = first
+    written = exr.write(out_table, table[None, :, :], dict(
+        extra_meta or {}, kind=TABLE_KIND, width=width, height=height,
+        channels=max(tile["channels"] for tile in described), levels=len(table),
+        wrap=wrap, atlas_width=atlas_layout(width, height).width,
+        atlas_height=atlas_layout(width, height).height, tiles=described), compression="none")
     report(1.0)
     return written

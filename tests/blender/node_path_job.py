@@ -15,7 +15,8 @@ and writes each texture's colour to an AOV ``tex<k>`` (``aov.exr``, multilayer);
 renders each texture alone in a material of its own (``alone_<k>.exr``). ``auto_texture_cache`` (Blender 5.2): the scene's texture cache
 with auto-generated mipmaps on, as a user may tick it. Stress keys: ``uv_scale`` and
 ``uv_offset`` (the plane's UVs, 8 and 0), ``camera`` (location, rotation_deg, type,
-ortho_scale), ``bake`` (an emission bake of that size, ``bake.exr``).
+ortho_scale), ``bake`` (an emission bake of that size, ``bake.exr``); ``udim``: the texture
+is tile 1001 of a UDIM image whose other tiles lie beside it.
 """
 
 import json
@@ -70,6 +71,8 @@ def scene(job, texture_paths):
     for path in texture_paths:
         node = nt.nodes.new("ShaderNodeTexImage")
         node.image = bpy.data.images.load(path)
+        if job.get("udim"):  # the file of tile 1001: Blender finds the others
+            node.image.source = "TILED"
         node.interpolation = "Linear"
         node.extension = job.get("extension", "REPEAT")
         images.append(node)
@@ -221,8 +224,12 @@ def main():
     result["osl"] = bool(sc.cycles.shading_system)
     groups = [n.node_tree for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
     result["groups"] = [{"name": g.name, "atlas": bpy.path.abspath(g[node_path.ATLAS_PROP]),
+                         "table": bpy.path.abspath(g[node_path.TABLE_PROP]),
+                         "tiles": list(g.get(node_path.TILES_PROP, ())),
                          "probes": g.get(node_path.BUILT_PROP), "nodes": len(g.nodes)}
-                        for g in groups]
+                        for g in groups if g.get(node_path.ATLAS_PROP)]
+    info = api.scene_info(sc)
+    result["status"], result["folder"] = [t["path"] for t in info["textures"]], info["folder"]
     # texture k's group (the AOV tex<k> it feeds)
     result["group_names"] = [
         next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeOutputAOV"
