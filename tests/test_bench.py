@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.bench import config, methods, metrics, report, scenes
+from ewa_texture_filter.bench import config, methods, metrics, report, scenes, user_render
 from ewa_texture_filter.core import filter_spec
 
 
@@ -164,3 +164,40 @@ def test_bench_renders_rewrites_its_report_from_the_numbers_alone(tmp_path):
         report = json.load(handle)
     plots = len(report["test2"]) + len(report.get("lit", {}))
     assert len(list((tmp_path / "images").glob("user-render-*.png"))) == plots >= 6
+
+
+def _renders_case(best, ours):
+    """A ``bench renders`` test-2 case: the best built-in's and Production's (seconds,
+    how) at both thresholds, as ``summarise_test2`` stores them."""
+    summary = {"time_to": {"EWA Production": {}}, "best_built_in": {},
+               "ratio_to_best": {"EWA Production": {}}}
+    for key in ("1e-03", "1e-04"):
+        summary["time_to"]["EWA Production"][key] = {"seconds": ours[0], "how": ours[1]}
+        summary["best_built_in"][key] = {"method": "SVM Linear" if best[0] else None,
+                                         "seconds": best[0], "how": best[1]}
+        summary["ratio_to_best"]["EWA Production"][key] = user_render.ratio_to(ours, best)
+    spp = {1: {False: {"nmse": 2e-5}}}
+    return {"summary": summary, "results": {"EWA Production": {"spp": spp},
+                                            "SVM Linear": {"spp": {1: {False: {"nmse": 0.2}}}}}}
+
+
+def test_test2_is_the_renders_bench_summarised_beside_the_report(tmp_path):
+    """benchmarks.md's test 2 comes from the ``bench renders`` JSON beside it: the best
+    built-in's time, Production's and their ratio per case, and a conclusion that counts
+    the cases no built-in reaches; without the JSON it says how to make it."""
+    found = {"config": {"res": 128, "spp": [1, 4], "ref_spp": 4096, "repeats": 3}, "bpy": "5.0.1",
+             "machine": {"load_average_start": 0.5},
+             "test2": {"grazing/brick": _renders_case((0.2, "interpolated"), (0.1, "at most")),
+                       "grazing/zoneplate": _renders_case((None, "not reached"),
+                                                          (0.1, "at most"))}}
+    (tmp_path / "user-renders.json").write_text(json.dumps(user_render.jsonable(found)),
+                                               encoding="utf-8")
+    renders = report.load_renders(str(tmp_path))
+    text = report._test2(renders)
+    assert "| grazing, brick | 0.200 (SVM Linear) | ≤0.100 | ≤0.50× |" in text
+    assert "| grazing, zoneplate | none reaches it | ≤0.100 | no built-in does |" in text
+    assert "[user-renders.md](user-renders.md)" in text
+    (line,) = report._test2_conclusions(renders)
+    assert "0.50–0.50× the best built-in's time where a built-in reaches it (1 of 2 cases), " \
+           "reached by it alone in 1 more" in line
+    assert "bench renders --json" in report._test2(report.load_renders(str(tmp_path / "none")))

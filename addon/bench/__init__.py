@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``python -m ewa_texture_filter bench``: BENCHMARK.md's tests 1-4, temporal stability
-and numerical stress for every method, and docs/benchmarks.md generated from them.
+"""``python -m ewa_texture_filter bench``: BENCHMARK.md's tests 1, 3 and 4, temporal
+stability and numerical stress for every method, and docs/benchmarks.md generated from
+them and from the ``bench renders`` runs (tests 2 and 5, as a user renders) beside it.
 
 ``run`` measures (renders in Blender subprocesses, exact references with the core),
 keeps every number in ``results.json`` of the work folder, writes the report and
@@ -73,7 +74,7 @@ def _measure(config, work, log):
                "machine": machine.describe(), "phases": {}}
     phases = (("stress", measure.stress), ("accuracy", measure.accuracy),
               ("weights", measure.weight_sources), ("cost", measure.cost),
-              ("quality", measure.time_to_quality), ("temporal", measure.temporal))
+              ("temporal", measure.temporal))
     for name, phase in phases:
         start = time.time()
         results[name] = phase(ctx)
@@ -98,13 +99,10 @@ def estimate_minutes(config):
         + 1.33e-3 * config.accuracy_resolution**2 * len(config.accuracy_scenes)
         + 3.5e-4 * config.accuracy_resolution**2 * len(config.weight_scenes)
         + 1.3e-3 * config.cost_resolution**2 * (1 + config.cost_spp) * config.cost_repeats / 3
-        + 2.8e-3 * config.quality_resolution**2 * len(config.quality_scenes)
-        * config.quality_reference_spp / 4096
         + 2.0e-3 * config.dolly_resolution**2 * config.dolly_frames)
     # what every render pays whatever its size (scene build, shader compile and setup)
     methods = 10
     renders = (len(config.accuracy_scenes) * methods * (config.accuracy_repeats + 1)
                + len(config.weight_scenes) * 6 + 16 * (2 * config.cost_repeats + 1)
-               + len(config.quality_scenes) * (2 + methods * 4 * config.accuracy_repeats)
                + 2 * methods * config.dolly_frames)
     return (seconds + 0.15 * renders) / 60.0

@@ -14,16 +14,7 @@ class Config:
     texture_sets: tuple
     #: Test 3: scenes rendered with every weight source.
     weight_scenes: tuple
-    #: Test 2: scenes, resolution, reference samples, sample ladder, threshold.
-    quality_scenes: tuple
-    quality_resolution: int
-    quality_reference_spp: int
-    quality_spp: tuple
-    quality_threshold_db: float
-    #: A second, lower threshold, which Blender's biased methods may reach.
-    quality_low_db: float
-    #: A method's ladder stops when its next render would take more CPU seconds than this.
-    quality_max_seconds: float
+    #: Test 2 is ``bench renders``'s (``user_render``); the report reads its JSON files.
     #: Test 4 on the grazing plane: renders at 1 spp and at these spp (EWA; Blender's
     #: methods, whose lookups cost far less).
     cost_resolution: int
@@ -51,9 +42,6 @@ QUICK = Config(
     accuracy_scenes=("grazing", "tunnel"), accuracy_resolution=64, accuracy_repeats=3,
     texture_sets=("photos", "zoneplate"),
     weight_scenes=("grazing",),
-    quality_scenes=("grazing",), quality_resolution=48, quality_reference_spp=512,
-    quality_spp=(1, 2, 4, 8), quality_threshold_db=40.0, quality_low_db=30.0,
-    quality_max_seconds=8.0,
     cost_resolution=64, cost_spp=4, cost_spp_builtin=32, cost_repeats=3,
     dolly_frames=4, dolly_resolution=40, dolly_spp=4,
     stress_footprints=20000, stress_resolution=32,
@@ -65,9 +53,6 @@ FULL = Config(
     accuracy_scenes=("grazing", "tilted", "tunnel", "closeup"), accuracy_resolution=256,
     accuracy_repeats=3, texture_sets=("photos", "zoneplate"),
     weight_scenes=("grazing", "tunnel"),
-    quality_scenes=("grazing", "tunnel"), quality_resolution=128, quality_reference_spp=4096,
-    quality_spp=(1, 2, 4, 8, 16, 32, 64), quality_threshold_db=40.0, quality_low_db=30.0,
-    quality_max_seconds=60.0,
     cost_resolution=256, cost_spp=4, cost_spp_builtin=32, cost_repeats=3,
     dolly_frames=24, dolly_resolution=80, dolly_spp=4,
     stress_footprints=1_000_000, stress_resolution=48,

@@ -9,7 +9,6 @@ footprints, which equal the rendered ones) or, in test 2, a supersampled Cycles 
 """
 
 import hashlib
-import math
 import os
 import statistics
 from dataclasses import replace
@@ -269,77 +268,6 @@ def cost(ctx):
                        texels_p99=float(np.percentile(texels, 99)))
         rows[m.name] = row
     return {"resolution": res, "pixels": pixels, "repeats": config.cost_repeats, "methods": rows}
-
-
-# -- test 2 -----------------------------------------------------------------------------
-
-def time_to_quality(ctx):
-    """Test 2: Cycles' default pixel filter (Blackman-Harris 1.5); a point-sampled
-    reference of ``quality_reference_spp`` (two halves with different seeds, which also
-    measure its own noise); each method at 1, 2, 4 ... spp until every photo reaches the
-    PSNR threshold, stops improving (a biased method's plateau) or gets too slow."""
-    config = ctx.config
-    res, threshold = config.quality_resolution, config.quality_threshold_db
-    found = {}
-    for scene in config.quality_scenes:
-        ctx.log(f"test 2: {scene} {res}^2")
-        view = scenes.view(scene, res)
-        mask = scenes.bands(view, res)["all"]
-        closest = BUILTIN[0]
-        half = config.quality_reference_spp // 2
-        reference_jobs = {seed: _method_job(ctx, scene, closest, "photos", resolution=res,
-                                            samples=half, filter="BLACKMAN_HARRIS",
-                                            filter_width=1.5, seed=seed)
-                          for seed in (1, 2)}
-        halves = ctx.renderer.render(reference_jobs, f"test 2 {scene} reference")
-        a, b = (halves[seed].image()[:, :, :3].astype(np.float64) for seed in (1, 2))
-        reference = 0.5 * (a + b)
-        # the halves' difference has twice a half's variance: the mean's MSE is a quarter of it
-        noise_mse = float(((a - b)[mask] ** 2).mean() / 4.0)
-        noise_db = 10.0 * math.log10(metrics.PEAK**2 / noise_mse) if noise_mse > 0 else math.inf
-        ladders = {m.name: {"spp": [], "seconds": [], "psnr": {t: [] for t in
-                                                            scenes.TEXTURE_SETS["photos"]},
-                            "stopped": "ladder ends"} for m in all_methods()}
-        active = list(all_methods())
-        for spp in config.quality_spp:
-            if not active:
-                break
-            labelled = {m.name: _method_job(ctx, scene, m, "photos", resolution=res,
-                                            samples=spp, filter="BLACKMAN_HARRIS",
-                                            filter_width=1.5, seed=0,
-                                            repeats=config.accuracy_repeats)
-                        for m in active}
-            rendered = ctx.renderer.render(labelled, f"test 2 {scene} {spp} spp")
-            still = []
-            for m in active:
-                ladder = ladders[m.name]
-                image = rendered[m.name].image()
-                ladder["spp"].append(spp)
-                ladder["seconds"].append(rendered[m.name].seconds())
-                for texture in ladder["psnr"]:
-                    c = channel(texture)[1]
-                    ladder["psnr"][texture].append(metrics.psnr(image[:, :, c], reference[:, :, c],
-                                                                mask))
-                worst = [min(values) for values in zip(*ladder["psnr"].values())]
-                if worst[-1] >= threshold:
-                    ladder["stopped"] = "reached"
-                elif spp >= 8 and worst[-1] - worst[-2] < 0.25:
-                    ladder["stopped"] = "plateau"
-                elif 2 * ladder["seconds"][-1] > config.quality_max_seconds:
-                    ladder["stopped"] = "too slow"
-                else:
-                    still.append(m)
-            active = still
-        for ladder in ladders.values():
-            for key, level in (("reaches", threshold), ("reaches_low", config.quality_low_db)):
-                ladder[key] = {}
-                for texture, values in ladder["psnr"].items():
-                    spp = metrics.first_reaching(ladder["spp"], values, level)
-                    ladder[key][texture] = (None if spp is None else {
-                        "spp": spp, "seconds": ladder["seconds"][ladder["spp"].index(spp)]})
-        found[scene] = {"reference_spp": 2 * half, "reference_noise_db": noise_db,
-                        "covered_pixels": int(view.covered.sum()), "methods": ladders}
-    return found
 
 
 # -- temporal stability -----------------------------------------------------------------

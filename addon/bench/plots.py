@@ -81,13 +81,11 @@ def crops(path, panels, textures, title):
     plt.close(figure)
 
 
-def error_time(path, scene, accuracy_rows, ladders=None, threshold=None):
+def error_time(path, scene, accuracy_rows):
     """Run time against error for one scene: test 1's NMSE (every texture) against the
-    1-spp render time and, where test 2 ran, PSNR against render time per method."""
+    1-spp render time (test 2's ladders are ``bench renders``' figures)."""
     plt = _pyplot()
-    panels = 2 if ladders else 1
-    figure, axes = plt.subplots(1, panels, squeeze=False, figsize=(6.2 * panels, 4.4))
-    left = axes[0][0]
+    figure, left = plt.subplots(figsize=(6.2, 4.4))
     for name, row in accuracy_rows.items():
         colour, _ = _style(name)
         for texture, values in row["textures"].items():
@@ -102,21 +100,6 @@ def error_time(path, scene, accuracy_rows, ladders=None, threshold=None):
                    fontsize=9)
     left.grid(True, which="both", alpha=0.3)
     left.legend(fontsize=7, loc="best")
-    if ladders:
-        right = axes[0][1]
-        for name, ladder in ladders.items():
-            colour, marker = _style(name)
-            worst = [min(values) for values in zip(*ladder["psnr"].values())]
-            right.plot(ladder["seconds"], worst, color=colour, marker=marker, markersize=4,
-                       label=name)
-        right.axhline(threshold, color="black", linestyle="--", linewidth=0.8)
-        right.set_xscale("log")
-        right.set_xlabel("render CPU seconds (median)")
-        right.set_ylabel("PSNR, worst of the photos (dB)")
-        right.set_title(f"{scene}: test 2, 1 to {max(max(l['spp']) for l in ladders.values())} "
-                        f"spp, Blackman-Harris 1.5", fontsize=9)
-        right.grid(True, which="both", alpha=0.3)
-        right.legend(fontsize=7, loc="best")
     _save(figure, path)
     plt.close(figure)
 

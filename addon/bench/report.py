@@ -4,6 +4,7 @@ computed from the numbers (nothing in the text is typed by hand), and the claims
 quick mode checks."""
 
 import datetime
+import json
 import math
 import os
 
@@ -19,9 +20,6 @@ PRODUCTION, FAST, REFERENCE = "EWA Production", "EWA Fast", "EWA Reference"
 BASELINE_TEXT = "the Image Texture node with OSL shading"
 #: Claims: Production at least this many times closer than the baseline.
 CLAIM_FACTOR = 30.0
-#: Why a test-2 ladder stopped, in words.
-STOPPED = {"reached": "reached", "plateau": "converged below it", "too slow": "stopped: too slow",
-           "ladder ends": "the last step"}
 #: Stress counts that must all be zero.
 STRESS_COUNTS = ("non_finite", "out_of_range", "magenta", "over_budget")
 
@@ -94,12 +92,9 @@ def _textures(results, scene):
 def figures(results, images, work):
     """Write every figure; returns {what: file name}."""
     names = {}
-    quality = results["quality"]
-    threshold = results["config"]["quality_threshold_db"]
     for scene, found in results["accuracy"].items():
         name = f"bench-{scene}.png"
-        ladders = quality[scene]["methods"] if scene in quality else None
-        plots.error_time(os.path.join(images, name), scene, found["methods"], ladders, threshold)
+        plots.error_time(os.path.join(images, name), scene, found["methods"])
         names[("error", scene)] = name
         crop = found["crop"]
         arrays = np.load(os.path.join(work, crop["file"]))
@@ -125,7 +120,7 @@ def write(results, output, work):
     images = os.path.join(output, "images")
     os.makedirs(images, exist_ok=True)
     names = figures(results, images, work)
-    text = markdown(results, names)
+    text = markdown(results, names, load_renders(output))
     path = os.path.join(output, "benchmarks.md")
     with open(path + ".tmp", "w", encoding="utf-8") as handle:
         handle.write(text)
@@ -134,7 +129,7 @@ def write(results, output, work):
 
 # -- text -------------------------------------------------------------------------------
 
-def markdown(results, names):
+def markdown(results, names, renders=()):
     config = results["config"]
     command = ("python -m ewa_texture_filter bench --full -o docs/" if config["mode"] == "full"
                else "python -m ewa_texture_filter bench --quick")
@@ -145,7 +140,8 @@ def markdown(results, names):
         f"Every number and figure here comes from one run of `{command}` "
         f"({results['seconds'] / 60:.0f} min, {datetime.date.today().isoformat()}), all methods "
         "side by side on the same scenes in one process tree, following the "
-        "project's measurement protocol (BENCHMARK.md, tests 1–4). The sentences under "
+        "project's measurement protocol (BENCHMARK.md, tests 1, 3 and 4; test 2 is "
+        "summarised from the `bench renders` runs beside this file). The sentences under "
         "*Conclusions* are computed from the tables. Absolute seconds belong to this "
         "machine; the ratios and errors are what carry over.\n",
         _machine(results),
@@ -154,11 +150,11 @@ def markdown(results, names):
          "committed docs/benchmarks.md comes from `--full`.\n" if config["mode"] == "quick"
          else ""),
         "## Conclusions\n",
-        _conclusions(results),
+        _conclusions(results, renders),
         _claims(results),
         _methods_section(results),
         _accuracy(results, names),
-        _quality(results),
+        _test2(renders),
         _weights(results),
         _cost(results),
         _temporal(results, names),
@@ -190,7 +186,7 @@ def _cost_ratio(results, method):
     return None if row is None else row["ratio"]
 
 
-def _conclusions(results):
+def _conclusions(results, renders):
     lines = []
     accuracy = results["accuracy"]
     for scene, found in accuracy.items():
@@ -214,68 +210,11 @@ def _conclusions(results):
             f"{verdict}: Production costs {production_cost:.0f}×, Fast {fast_cost:.0f}× "
             f"(grazing plane, test 4). The cost is the count of OSL `texture()` calls per "
             f"lookup (docs/shader.md, \"Cost\").")
-    lines += _quality_conclusions(results)
+    lines += _test2_conclusions(renders)
     lines += _weight_conclusions(results)
     lines += _temporal_conclusions(results)
     lines.append(_stress_conclusion(results))
     return "\n".join(lines) + "\n"
-
-
-def _per_pixel(results, name, reach):
-    """CPU microseconds per pixel to reach the threshold in a frame large enough for the
-    fixed cost per render not to count: spp x (a camera ray's cost + the method's
-    per-lookup cost), both from test 4. None when not reached or not costed."""
-    cost = results["cost"]
-    row = cost["methods"].get(name)
-    if reach is None or row is None:
-        return None
-    ray = row["cpu"]["ray_ns"]
-    return reach[0] * (ray + max(row["cpu"]["ns_per_lookup"], 0.0)) / 1e3
-
-
-def _reach(ladder, key="reaches"):
-    """(spp, seconds) at which every photo reached the threshold, or None."""
-    reaches = ladder[key].values()
-    if any(r is None for r in reaches):
-        return None
-    spp = max(r["spp"] for r in reaches)
-    return spp, ladder["seconds"][ladder["spp"].index(spp)]
-
-
-def _best(ladder):
-    worst = [min(values) for values in zip(*ladder["psnr"].values())]
-    k = int(np.argmax(worst))
-    return worst[k], ladder["spp"][k]
-
-
-def _quality_conclusions(results):
-    lines = []
-    config = results["config"]
-    threshold, low = config["quality_threshold_db"], config["quality_low_db"]
-
-    def reached(name, found):
-        ladder = found["methods"][name]
-        high, lower = _reach(ladder), _reach(ladder, "reaches_low")
-        best, _ = _best(ladder)
-        if high:
-            per_pixel = _per_pixel(results, name, high)
-            return (f"reaches {threshold:g} dB at {high[0]} spp in {high[1]:.2f} CPU s"
-                    + ("" if per_pixel is None else f" ({per_pixel:.1f} µs per pixel without "
-                                                    f"fixed costs)"))
-        missed = (f"by {max(ladder['spp'])} spp (best {best:.1f} dB, "
-                  f"{STOPPED[ladder['stopped']]})")
-        if lower:
-            return (f"reaches {low:g} dB at {lower[0]} spp in {lower[1]:.2f} CPU s but not "
-                    f"{threshold:g} dB {missed}")
-        return f"reaches neither {low:g} nor {threshold:g} dB {missed}"
-
-    for scene, found in results["quality"].items():
-        parts = [f"EWA Production {reached(PRODUCTION, found)}"]
-        parts += [f"{name} {reached(name, found)}" for name in found["methods"]
-                  if not name.startswith("EWA")]
-        lines.append(f"- **{scene}**, test 2 (PSNR of the worst photograph against a "
-                     f"{found['reference_spp']}-spp reference): " + "; ".join(parts) + ".")
-    return lines
 
 
 def _weight_conclusions(results):
@@ -369,8 +308,9 @@ def _methods_section(results):
          "(periodic wrap only): OpenImageIO's filter on Cycles' differentials"],
     ]
     for name in PRESET_ORDER:
-        rows.append([f"EWA {name}", f"the EWA shader with the shipped preset presets/"
-                                    f"{name.lower()}.toml"])
+        rows.append([f"EWA {name}", f"the OSL script with the shipped preset presets/"
+                                    f"{name.lower()}.toml (its OSL fields; the node path, "
+                                    f"Fast's and Production's default, is test 2's)"])
     rows.append(["EWA weights: …", "Production's settings with each weight source "
                  f"({', '.join(WEIGHT_SOURCES)}), test 3"])
     scene_rows = [[name, info["about"]] for name, info in scenes.SCENES.items()]
@@ -428,66 +368,112 @@ def _accuracy(results, names):
     return "\n".join(out)
 
 
-#: Where time to quality is measured as users render (both paths, every preset, every
-#: built-in including Blender 5.2's texture cache, 128² and 512²): ``bench renders``.
-RENDERS_NOTE = (
-    "The measurement of record for time to quality is `python -m ewa_texture_filter bench "
-    "renders` (`addon/bench/user_render.py`): the scenes converted through the public API "
-    "with each preset on its own path, every built-in including Blender 5.2's texture "
-    "cache, NMSE against 4096-spp references, at 128² and 512², and the lit scenes of test 5 "
-    "([user-renders.md](user-renders.md), [user-renders-512.md](user-renders-512.md), "
-    "[user-renders-lit.md](user-renders-lit.md)). The section below is this run's OSL-shader "
-    "measurement in PSNR, kept for the shader's own sample policy.")
+#: The ``bench renders`` runs whose test 2 this report summarises: their JSON beside the
+#: report (docs/), and the page each wrote.
+RENDERS_RUNS = (("user-renders.json", "user-renders.md"),
+                ("user-renders-512.json", "user-renders-512.md"))
+#: The preset test 2 judges and the thresholds it times.
+TEST2_PRESET, TEST2_THRESHOLDS = "EWA Production", ("1e-03", "1e-04")
 
 
-def _quality(results):
-    config = results["config"]
-    threshold = config["quality_threshold_db"]
-    out = [f"## Test 2: time to quality\n\n{RENDERS_NOTE}\n\n"
-           f"{config['quality_resolution']}² px with Cycles' default pixel filter "
-           f"(Blackman–Harris, width 1.5); reference: the Image Texture node, Closest, "
-           f"point-sampled, at the spp below (two halves with different seeds: their "
-           f"difference measures the reference's own noise). Every method at "
-           f"{', '.join(map(str, config['quality_spp']))} spp until all three photographs "
-           f"reach {threshold:g} dB PSNR over the frame (edges and horizon left out as in "
-           f"test 1; peak 1, linear values; the tables give the worst photograph), stop "
-           f"improving (less than "
-           f"0.25 dB per doubling from 8 spp: converged to a biased image) or the next render "
-           f"would exceed {config['quality_max_seconds']:g} s. Time: the Blender process's CPU "
-           f"seconds, median of {config['accuracy_repeats']} interleaved renders, each with "
-           f"its fixed cost (scene sync, OSL optimisation), which weighs in a frame this "
-           f"small; *µs per pixel without fixed costs* = spp × (a camera ray's cost + the "
-           f"method's per-lookup cost), both from test 4's grazing frame: what the time per "
-           f"pixel becomes in a frame large enough for the fixed cost not to count. "
-           f"**The EWA presets render as the add-on resolves them** (`core.filter_spec`): "
-           f"the kernel is the scene's pixel filter (Blackman–Harris 1.5 px), scaled per "
-           f"sample by max(1/16, spp^(−1/3)) (math.md, \"Samples\"); Blender's methods run "
-           f"unchanged.\n"]
-    for scene, found in results["quality"].items():
-        ladders = found["methods"]
+def load_renders(folder):
+    """[(page, report)] of the ``bench renders`` runs in ``folder`` that measured test 2."""
+    from .user_render import restored
+    runs = []
+    for name, page in RENDERS_RUNS:
+        path = os.path.join(folder, name)
+        if os.path.isfile(path):
+            with open(path, encoding="utf-8") as handle:
+                found = restored(json.load(handle))
+            if found.get("test2"):
+                runs.append((page, found))
+    return runs
+
+
+def _test2_cells(case, threshold):
+    """The best built-in's time (and name), the preset's, its ratio, at a threshold."""
+    from .user_render import ratio_text, seconds_text
+    summary = case["summary"]
+    best = summary["best_built_in"][threshold]
+    reached = summary["time_to"][TEST2_PRESET][threshold]
+    best_text = (f"{best['seconds']:.3f} ({best['method']})" if best["seconds"] is not None
+                 else "none reaches it")
+    return [best_text, seconds_text(reached),
+            ratio_text(summary["ratio_to_best"][TEST2_PRESET][threshold], reached)]
+
+
+def _test2(renders):
+    out = ["## Test 2: time to quality\n\n"
+           "Measured as a user renders by `python -m ewa_texture_filter bench renders` "
+           "(`addon/bench/user_render.py`), the one benchmark of renders: each scene converted "
+           "and baked through the public API with each preset on its own path, Cycles' default "
+           "pixel filter (Blackman–Harris 1.5) and jittered samples, against every built-in "
+           "(SVM Closest, Linear, Cubic, the node with OSL, Blender 5.2's texture cache with "
+           "auto-generated mipmaps), NMSE against a point-sampled (SVM Closest) reference of "
+           "many samples. This "
+           "section is generated from the runs' JSON files beside it; their pages hold every "
+           "ladder, the other presets and the lit scenes of test 5 "
+           "([user-renders-lit.md](user-renders-lit.md)). Seconds: time until the NMSE "
+           "reaches the threshold (interpolated between spp; ≤: reached at 1 spp already, "
+           "whose time bounds it); × is the preset's time over the best built-in's.\n"]
+    if not renders:
+        out.append("Not in this folder: `bench renders --json <folder>/user-renders.json` "
+                   "writes the run this section reads.\n")
+        return "\n".join(out)
+    for page, found in renders:
+        config = found["config"]
         rows = []
-        for name, ladder in ladders.items():
-            cells = [name]
-            for key in ("reaches", "reaches_low"):
-                reach = _reach(ladder, key)
-                base = _reach(ladders[BASELINE], key)
-                cells.append(f"{reach[0]} spp, {reach[1]:.2f} s" if reach else "not reached")
-                if key == "reaches":
-                    per_pixel = _per_pixel(results, name, reach)
-                    cells.append("—" if per_pixel is None else f"{per_pixel:.1f}")
-                cells.append(times(reach[1] / base[1]) if reach and base else "—")
-            best, best_spp = _best(ladder)
-            first = min(values[0] for values in ladder["psnr"].values())
-            rows.append(cells + [f"{first:.1f}", f"{best:.1f} ({best_spp} spp)",
-                                 STOPPED[ladder["stopped"]]])
-        low = config["quality_low_db"]
-        out.append(f"### {scene}\n\nReference: {found['reference_spp']} spp, its own noise "
-                   f"at {found['reference_noise_db']:.1f} dB PSNR; {found['covered_pixels']} "
-                   f"pixels on the geometry.\n\n"
-                   + _table(["method", f"to {threshold:g} dB (CPU s)", "CPU µs per pixel "
-                             "without fixed costs", f"× {BASELINE}", f"to {low:g} dB (CPU s)",
-                             f"× {BASELINE}", "PSNR at 1 spp", "best PSNR", "ladder"], rows))
+        for key, case in found["test2"].items():
+            first = case["results"][TEST2_PRESET]["spp"][1][False]["nmse"]
+            svm = case["results"]["SVM Linear"]["spp"][1][False]["nmse"]
+            rows.append([key.replace("/", ", ")]
+                        + [cell for threshold in TEST2_THRESHOLDS
+                           for cell in _test2_cells(case, threshold)]
+                        + [sci(first), sci(svm)])
+        header = ["scene, texture"]
+        for threshold in TEST2_THRESHOLDS:
+            number = f"{float(threshold):.0e}"
+            header += [f"best built-in to {number} (s)", f"{TEST2_PRESET} to {number} (s)", "×"]
+        header += [f"{TEST2_PRESET} 1 spp NMSE", "SVM Linear 1 spp NMSE"]
+        machine = found.get("machine", {})
+        out.append(f"### {config['res']}², {', '.join(map(str, config['spp']))} spp "
+                   f"([{page}]({page}))\n\n"
+                   f"Reference {config['ref_spp']} spp; median of {config['repeats']} renders "
+                   f"per point; bpy {found.get('bpy', '?')}"
+                   f", load average {machine.get('load_average_start', float('nan')):.1f} at "
+                   f"the start of that run.\n\n" + _table(header, rows))
     return "\n".join(out)
+
+
+def _test2_conclusions(renders):
+    lines = []
+    for _, found in renders:
+        ratios = {threshold: [] for threshold in TEST2_THRESHOLDS}
+        alone = {threshold: 0 for threshold in TEST2_THRESHOLDS}
+        for case in found["test2"].values():
+            summary = case["summary"]
+            for threshold in TEST2_THRESHOLDS:
+                ratio = summary["ratio_to_best"][TEST2_PRESET][threshold]["ratio"]
+                if ratio is not None:
+                    ratios[threshold].append(ratio)
+                elif summary["time_to"][TEST2_PRESET][threshold]["seconds"] is not None:
+                    alone[threshold] += 1
+        cases = len(found["test2"])
+        parts = []
+        for threshold in TEST2_THRESHOLDS:
+            found_ratios = ratios[threshold]
+            if found_ratios:
+                text = (f"NMSE {float(threshold):.0e}: {TEST2_PRESET} at "
+                        f"{min(found_ratios):.2f}–{max(found_ratios):.2f}× the best built-in's "
+                        f"time where a built-in reaches it ({len(found_ratios)} of {cases} "
+                        f"cases), reached by it alone in {alone[threshold]} more")
+            else:
+                text = (f"NMSE {float(threshold):.0e}: no built-in reaches it, {TEST2_PRESET} "
+                        f"does in {alone[threshold]} of {cases} cases")
+            parts.append(text)
+        lines.append(f"- Test 2, {found['config']['res']}² as a user renders "
+                     "(`bench renders`): " + "; ".join(parts) + ".")
+    return lines
 
 
 def _weights(results):
@@ -604,5 +590,9 @@ def _phases(results):
     rows = [[name, f"{seconds:.0f}"] for name, seconds in results["phases"].items()]
     return ("## Reproduce\n\n```sh\npython -m ewa_texture_filter bench --full -o docs/   "
             "# this file and docs/images/bench-*.png\npython -m ewa_texture_filter bench "
-            "--quick -o out/bench  # CI: minutes, checks the claims\n```\n\n"
+            "--quick -o out/bench  # CI: minutes, checks the claims\n"
+            "# test 2 first (the --full report reads its JSON), e.g. the 128² run:\n"
+            "python -m ewa_texture_filter bench renders --res 128 --repeats 3 --no-lit \\\n"
+            "    --json docs/user-renders.json --markdown docs/user-renders.md "
+            "--plots docs/images\n```\n\n"
             "Seconds per phase of this run:\n\n" + _table(["phase", "s"], rows))
