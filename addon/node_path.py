@@ -252,7 +252,8 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         "SUBTRACT", low_gaussian, gauss_var - source_var), gauss_var - source_var)
     blend = g.math("DIVIDE", g.math("SUBTRACT", read_var, low), width, clamp=True)
     if recon_variance < source_var:  # a Cubic source is the texels' B-spline: no blend
-        magnified = g.math("DIVIDE", g.math("SUBTRACT", read_var, recon_variance),
+        mean_var = g.math("SQRT", g.math("MULTIPLY", read_var, major_var))  # the area's
+        magnified = g.math("DIVIDE", g.math("SUBTRACT", mean_var, recon_variance),
                            source_var - recon_variance, clamp=True)
         magnified = g.math("MULTIPLY", magnified, values["EWA Footprint"])
     else:

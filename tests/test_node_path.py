@@ -15,7 +15,7 @@ import skimage.data
 from PIL import Image
 
 from conftest import bpy42_python, bpy52_python
-from footprints import random_footprints, real_textures
+from footprints import random_footprints, real_textures, srgb_to_linear
 from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
                                      synthetic, udim)
 
@@ -105,13 +105,14 @@ def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     finer = ~covered  # finer than the texels: level 0 alone, blended with the node's read
     assert finer.any()
     assert np.all(foot.level[finer] == 0) and np.all(foot.level_blend[finer] == 0)
-    m = foot.magnified_blend
-    assert np.allclose(m[finer], (foot.read_variance[finer] - 1 / 6) / (1 / 3 - 1 / 6))
-    assert np.all(m[covered] == 1.0)
     lam1 = np.linalg.eigvalsh(J @ np.swapaxes(J, 1, 2))[:, 1]
+    major_var = kv * lam1 + 1 / 6
+    # the node's read is blended in by the footprint's area, sqrt(b V1), not b alone
+    m, area = foot.magnified_blend, np.sqrt(foot.read_variance * major_var)
+    assert np.allclose(m, np.clip((area - 1 / 6) / (1 / 3 - 1 / 6), 0.0, 1.0))
+    assert np.all(m[covered] == 1.0) and 0.1 < np.mean(m[finer] == 1.0) < 0.9
     spread = np.dot(probes.axis_weights, np.square(probes.positions))
     probe_var = np.sum(foot.major ** 2, axis=1) * spread
-    major_var = kv * lam1 + 1 / 6
     floor = np.maximum(foot.read_variance, node_filter.SOURCE_VARIANCE)
     spread_out = major_var > floor
     assert spread_out.mean() > 0.5
@@ -176,6 +177,31 @@ def test_footprints_of_a_texel_or_two_are_the_pixels_blur_not_the_nodes_point_re
     foot = node_filter.plan(J, BH.second_moment_px2(), 1 / 6, node_filter.probes(BH, 24), 19)
     assert np.mean(foot.read_variance < 1.0) > 0.5  # the band this test is about
     assert nmse(_mirror(texture, t0, J, source), truth) <= 1e-4
+
+
+def test_footprints_magnified_across_but_long_are_blurred_along_their_length():
+    """Where a footprint is finer than the texels' B-spline across (``b`` < 1/3) but a few
+    texels long, the node's centre read blended in must not cost the blur along its
+    length: the blend follows the footprint's area (sqrt(b V1)). bench renders' zone plate
+    (sRGB-decoded, every frequency up to Nyquist) on the grazing plane at 512^2, those
+    footprints: measured 3.6e-4 against the Blackman-Harris integral of the Linear look
+    (9.7e-3 when the blend followed b alone, docs/math.md section 8)."""
+    size = 512
+    offsets = np.arange(size) - (size - 1) / 2
+    plate = np.round((0.5 + 0.4 * np.cos(np.pi / (np.sqrt(2.0) * size)
+                                         * (offsets[None, :] ** 2 + offsets[:, None] ** 2)))
+                     * 65535) / 65535
+    texture = srgb_to_linear(plate)[:, :, None]
+    view = synthetic.plane_view((512, 512), (size, size))
+    t0, J = view.t0[view.covered], view.J[view.covered]
+    foot = node_filter.plan(J, BH.second_moment_px2(), 1 / 6, node_filter.probes(BH, PROBES), 19)
+    lengths = np.sqrt(np.linalg.eigvalsh(np.einsum("nij,nkj->nik", J, J))[:, 1])
+    chosen = np.flatnonzero((foot.read_variance < 1 / 3) & (lengths > 1.5))
+    chosen = np.random.default_rng(5).choice(chosen, 1500, replace=False)
+    t0, J = t0[chosen], J[chosen]
+    source = node_filter.source_read(texture, "repeat", "linear")
+    truth = _pixel_integral(source, t0, J, n=64)
+    assert nmse(_mirror(texture, t0, J, source), truth) <= 6e-4
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "extend", "clip", "mirror"])

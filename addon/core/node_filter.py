@@ -26,10 +26,14 @@ every Cycles device) filters with a few *probes* rather than a texel walk
   major axis, weighted by that marginal (the separable Blackman-Harris differs along
   an axis and along a diagonal: the weights blend the two by sin^2(2 alpha)),
   spread so that their variance plus ``b`` is the major variance.
-- **Magnified**: where ``b`` is below level 0's variance (1/3) the source node's own
-  read at the centre (the look of the node it converted) is blended in; between 1/3
+- **Magnified**: where the footprint's mean variance (the geometric mean of ``b`` and
+  the major variance: its area) is below level 0's variance (1/3), the source node's
+  own read at the centre (the look of the node it converted) is blended in; between 1/3
   and 1 the probes blend the texels' B-spline with level 1, so a footprint of a texel
   or two is the kernel's blur of the texels along both axes, not the node's point read.
+  Driving the blend by ``b`` alone blended the point read into footprints magnified
+  across but several texels long, which it does not blur along their length
+  (docs/math.md §8, measured there).
 
 ``filter_lookups`` mirrors the graph lookup by lookup; tests compare renders with it.
 """
@@ -312,7 +316,7 @@ def plan(J, kernel_variance, recon_variance, probes_, top_level,
         floor = major_var
     read_var = np.maximum(minor_var, floor)
     level, blend = level_blend(read_var, top_level)
-    magnified = magnified_blend(read_var, recon_variance)
+    magnified = magnified_blend(np.sqrt(read_var * major_var), recon_variance)
     probe_var = np.maximum(major_var - np.maximum(read_var, SOURCE_VARIANCE), 0.0)
     step = np.sqrt(probe_var / spread) if K > 1 else np.zeros_like(probe_var)
     # The pixel direction that maps to the major axis: J^T e1, its angle to the pixel axes.
@@ -337,9 +341,9 @@ def level_blend(read_var, top_level):
 
 
 def magnified_blend(read_var, recon_variance):
-    """The share of the filtered result; the rest is the source node's read at the centre
-    (where the footprint is finer than the texels' B-spline). A Cubic source *is* the
-    texels' B-spline: always 1."""
+    """The share of the filtered result at a footprint of mean variance ``read_var``;
+    the rest is the source node's read at the centre (where the footprint is finer than
+    the texels' B-spline). A Cubic source *is* the texels' B-spline: always 1."""
     read_var = np.asarray(read_var, dtype=np.float64)
     if recon_variance >= SOURCE_VARIANCE:
         return np.ones_like(read_var)
