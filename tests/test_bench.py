@@ -163,7 +163,9 @@ def test_bench_renders_rewrites_its_report_from_the_numbers_alone(tmp_path):
     with open(os.path.join(root, "docs", "user-renders.json"), encoding="utf-8") as handle:
         report = json.load(handle)
     plots = len(report["test2"]) + len(report.get("lit", {}))
-    assert len(list((tmp_path / "images").glob("user-render-*.png"))) == plots >= 6
+    # named after the page: the 128², 512² and lit pages share docs/images
+    assert len(list((tmp_path / "images").glob("user-*.png"))) == plots >= 6
+    assert "(images/user-grazing-brick.png)" in text
 
 
 def _renders_case(best, ours):

@@ -968,9 +968,10 @@ def plot_lit(plt, path, args, material, lit, methods):
                 f"4 bounces, adaptive sampling, reference {args.ref_spp} spp", args, path)
 
 
-def write_plots(report, directory):
+def write_plots(report, directory, prefix="user-render"):
     """One PNG per test-2 scene and texture, one per lit material if test 5 ran:
-    {key: path}, "lit/<material>" the lit scenes' keys."""
+    {key: path}, "lit/<material>" the lit scenes' keys. ``prefix`` starts the file names
+    (the page's name: several pages share one images folder)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -979,11 +980,11 @@ def write_plots(report, directory):
     methods = report_methods(report)
     paths = {}
     for key, case in report.get("test2", {}).items():
-        paths[key] = os.path.join(directory, f"user-render-{key.replace('/', '-')}.png")
+        paths[key] = os.path.join(directory, f"{prefix}-{key.replace('/', '-')}.png")
         plot_test2(plt, paths[key], args, key, case, methods)
     for material, lit in report.get("lit", {}).items():
         key = f"lit/{material}"
-        paths[key] = os.path.join(directory, f"user-render-lit-{material}.png")
+        paths[key] = os.path.join(directory, f"{prefix}-{material}.png")
         plot_lit(plt, paths[key], args, material, lit,
                  [method for method in methods if method.label in lit["results"]])
     progress(f"{len(paths)} plots in {directory}")
@@ -1354,7 +1355,9 @@ def main(argv):
                 json.dump(report, handle, indent=1)
         report = restored(report)
     if args.plots:
-        plots = write_plots(report, args.plots)
+        prefix = (os.path.splitext(os.path.basename(args.markdown))[0] if args.markdown
+                  else "user-render")
+        plots = write_plots(report, args.plots, prefix)
         if args.markdown:
             write_markdown(args.markdown, report, plots)
     return 0
