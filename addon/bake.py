@@ -464,7 +464,7 @@ def missing_assets(scene):
     if render_settings.resolve(scene).settings["path"] == "nodes":
         for group in scan.ewa_trees(scene):
             image = nodes.bound_image(group)
-            if image is not None and is_sequence(image) or group.get(node_path.UNBOUND_PROP):
+            if (image is not None and is_sequence(image)) or group.get(node_path.UNBOUND_PROP):
                 continue  # Blender's own read on the node path
             if not node_path.files_exist(group):
                 missing.append(group)

@@ -208,3 +208,15 @@ def test_node_tiles_of_different_sizes_are_refused_before_anything_is_written(tm
     with pytest.raises(node_filter.TileSizeError, match="tile 1002 is 40 x 32"):
         cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
     assert [name for name in os.listdir(tmp_path / "out") if not name.startswith(".")] == []
+
+
+def test_a_node_tile_that_fails_to_bake_leaves_no_tile_atlas_behind(tmp_path):
+    """Tile 1002's file is cut short: its header reads (the sizes agree), its pixels do
+    not. The bake fails naming it, and tile 1001's atlas, written first, goes too."""
+    tiles = {n: write_png(tmp_path / f"t.{n}.png", n, (48, 40, 3)) for n in (1001, 1002)}
+    data = open(tiles[1002], "rb").read()
+    with open(tiles[1002], "wb") as handle:
+        handle.write(data[:len(data) // 2])
+    with pytest.raises(Exception, match="t.1002.png"):
+        cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
+    assert [name for name in os.listdir(tmp_path / "out") if not name.startswith(".")] == []

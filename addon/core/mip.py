@@ -300,7 +300,8 @@ def image_size(path):
     path = os.path.abspath(os.fspath(path))
     image = oiio.ImageInput.open(path) if os.path.isfile(path) else None
     if image is None:
-        raise TextureError(f"{path}: cannot read image ({_one_line(oiio.geterror()) or 'no such file'})")
+        why = _one_line(oiio.geterror()) or "no such file"
+        raise TextureError(f"{path}: cannot read image ({why})")
     try:
         return image.spec().width, image.spec().height
     finally:

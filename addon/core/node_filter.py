@@ -38,6 +38,7 @@ every Cycles device) filters with a few *probes* rather than a texel walk
 ``filter_lookups`` mirrors the graph lookup by lookup; tests compare renders with it.
 """
 
+import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -498,8 +499,10 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
     (written last, its metadata naming every tile). Cycles picks a tile's file where the
     graph adds the tile's column and row to its atlas coordinates, so the tiles must share
-    one layout: one size (``TileSizeError`` otherwise, before anything is written). Returns the table's metadata, which carries what the graph is
-    built from (size, levels, wrap, channels: the largest)."""
+    one layout: one size (``TileSizeError`` otherwise, before anything is written); a tile
+    that fails to bake takes the tiles written before it away. Returns the table's
+    metadata, which carries what the graph is built from (size, levels, wrap, channels:
+    the largest)."""
     from . import exr, mip, udim
     check_wrap(wrap)
     if not tiles:
@@ -519,19 +522,26 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     report = progress or (lambda fraction: None)
     report(0.0)
     first, described = None, []
-    for k, number in enumerate(numbers):
-        atlas, table, size = _atlas_of(
-            tiles[number], wrap, colorspace, alpha, ocio_config,
-            lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
-        first = first or (table, size)
-        exr.write(tile_atlas_path(template, number), atlas,
-                  dict(extra_meta or {}, kind=KIND, width=size[0], height=size[1],
-                       channels=size[2], levels=len(table), gutter=constants.ATLAS_GUTTER,
-                       wrap=wrap, atlas_width=atlas.shape[1], atlas_height=atlas.shape[0],
-                       source=os.fspath(tiles[number]), tile=number),
-                  compression=compression)
-        described.append({"number": number, "channels": size[2], "source": os.fspath(tiles[number])})
-        del atlas
+    try:
+        for k, number in enumerate(numbers):
+            atlas, table, size = _atlas_of(
+                tiles[number], wrap, colorspace, alpha, ocio_config,
+                lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
+            first = first or (table, size)
+            exr.write(tile_atlas_path(template, number), atlas,
+                      dict(extra_meta or {}, kind=KIND, width=size[0], height=size[1],
+                           channels=size[2], levels=len(table), gutter=constants.ATLAS_GUTTER,
+                           wrap=wrap, atlas_width=atlas.shape[1], atlas_height=atlas.shape[0],
+                           source=os.fspath(tiles[number]), tile=number),
+                      compression=compression)
+            described.append({"number": number, "channels": size[2],
+                              "source": os.fspath(tiles[number])})
+            del atlas
+    except BaseException:
+        for tile in described:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tile_atlas_path(template, tile["number"]))
+        raise
     table, (width, height, _) = first
     written = exr.write(out_table, table[None, :, :], dict(
         extra_meta or {}, kind=TABLE_KIND, width=width, height=height,
