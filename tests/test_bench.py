@@ -200,6 +200,6 @@ def test_test2_is_the_renders_bench_summarised_beside_the_report(tmp_path):
     assert "| grazing, zoneplate | none reaches it | ≤0.100 | no built-in does |" in text
     assert "[user-renders.md](user-renders.md)" in text
     (line,) = report._test2_conclusions(renders)
-    assert "0.50–0.50× the best built-in's time where a built-in reaches it (1 of 2 cases), " \
+    assert "at 0.50× the best built-in's time where a built-in reaches it (1 of 2 cases), " \
            "reached by it alone in 1 more" in line
     assert "bench renders --json" in report._test2(report.load_renders(str(tmp_path / "none")))

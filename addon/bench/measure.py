@@ -1,11 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""BENCHMARK.md's tests 1-4, temporal stability and numerical stress, each returning
-plain data (JSON-serialisable) for the report.
+"""BENCHMARK.md's tests 1, 3 and 4, temporal stability and numerical stress, each
+returning plain data (JSON-serialisable) for the report (test 2 is ``bench renders``').
 
 Every render is Cycles on the CPU with the OSL shading system where the method needs
 it, an emission shader and no bounces; every error is measured against the exact
 Gaussian-pixel integral of the analytic scene (``core.exact`` on ``core.synthetic``
-footprints, which equal the rendered ones) or, in test 2, a supersampled Cycles render.
+footprints, which equal the rendered ones).
 """
 
 import hashlib

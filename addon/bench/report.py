@@ -264,7 +264,8 @@ def _temporal_conclusions(results):
         lines.append(f"- At {results['temporal']['spp']} spp, EWA Production with the whole "
                      f"pixel σ per sample (blurring twice) flickers "
                      + (f"{ratio:.2f}× less" if ratio >= 1 else f"{1 / ratio:.2f}× more")
-                     + f" on the zone plate than with test 2's policy (σ scaled by 1/√spp), "
+                     + " on the zone plate than with the OSL path's sample policy (σ scaled "
+                     "per sample, math.md §4 \"Samples\"), "
                      f"at a mean NMSE of {sci(whole)} against {sci(scaled)}"
                      + (": at few samples the pixel filter's noise weighs more than the extra "
                         "blur." if ratio >= 1 and whole <= scaled else "."))
@@ -463,8 +464,10 @@ def _test2_conclusions(renders):
         for threshold in TEST2_THRESHOLDS:
             found_ratios = ratios[threshold]
             if found_ratios:
+                spread = (f"{min(found_ratios):.2f}" if len(found_ratios) == 1
+                          else f"{min(found_ratios):.2f}–{max(found_ratios):.2f}")
                 text = (f"NMSE {float(threshold):.0e}: {TEST2_PRESET} at "
-                        f"{min(found_ratios):.2f}–{max(found_ratios):.2f}× the best built-in's "
+                        f"{spread}× the best built-in's "
                         f"time where a built-in reaches it ({len(found_ratios)} of {cases} "
                         f"cases), reached by it alone in {alone[threshold]} more")
             else:
@@ -542,7 +545,8 @@ def _temporal(results, names):
             f"{temporal['distance']:g} units forward over {temporal['frames']} frames, "
             f"{temporal['resolution']}² px × {temporal['spp']} spp, Cycles' Gaussian pixel "
             f"filter of width 2 (σ = 0.5 px, the exact reference's), the same seed every frame. "
-            f"The EWA presets scale their pixel σ by test 2's policy; *{UNSCALED}* keeps "
+            f"The EWA presets scale their pixel σ per sample (math.md §4, \"Samples\"); "
+            f"*{UNSCALED}* keeps "
             f"the whole σ = 0.5 px per sample (the pixel filter and the texture filter then "
             f"blur twice). Flicker = RMS, over "
             f"{temporal['pixels']} px and the frame pairs, of the change of the error from "
