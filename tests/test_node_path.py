@@ -337,12 +337,10 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
 
 
-def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, blender):
-    """Issue 15: a UDIM image on the node path. Tiles 1001, 1002 and 1011 (1012 missing)
-    under the grazing plane (UVs 0 to 2): each pixel filters the tile Cycles' node reads at
-    its centre, in that tile's texels and extension mode, as the mirror fed that tile's
-    atlas; where the image has no tile, magenta as Blender's node. Runs without OSL and
-    renders the same without the add-on (5.2: its texture cache, .tx files auto-made)."""
+def _udim_case(tmp_path, extension="REPEAT", **blender):
+    """Tiles 1001, 1002 and 1011 (1012 missing) under the grazing plane (UVs 0 to 2),
+    rendered on the node path: each tile's pixels against the mirror fed that tile's atlas,
+    the missing tile's, the render; returns the render."""
     brick = skimage.data.brick()
     images = {1001: brick, 1002: 255 - brick, 1011: np.ascontiguousarray(brick[::-1, ::-1])}
     folder = tmp_path / "tex"
@@ -350,7 +348,7 @@ def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, 
     for number, pixels in images.items():
         Image.fromarray(pixels).save(folder / f"wall.{number}.png")
     result = run_job(tmp_path / "run", [folder / "wall.1001.png"], res=64, uv_scale=2.0,
-                     udim=True, **blender)
+                     udim=True, extension=extension, **blender)
     assert not result["osl"] and result["status"] == [f"Node path, {PROBES} probes (1 spp)"]
     group = result["groups"][0]
     assert group["tiles"] == [1001, 1002, 1011] and "<UDIM>" in group["atlas"]
@@ -364,6 +362,7 @@ def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, 
     t0 = np.stack([local[:, 0], 1.0 - local[:, 1]], axis=1) * 512.0
     away = np.abs(uv - np.round(uv)).min(axis=1) > 1e-3  # the centre's tile is certain
     got = render[:, :, :3][covered]
+    wrap = extension.lower()
     for number in images:
         sel = (numbers == number) & away
         atlas, _ = exr.read(node_filter.tile_atlas_path(group["atlas"], number),
@@ -371,17 +370,38 @@ def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, 
         texture = mip.load_texture(str(folder / f"wall.{number}.png")).pixels
         mirror = node_filter.filter_lookups(
             atlas, table[0], (512, 512), t0[sel], view.J[covered][sel], BH.second_moment_px2(),
-            reconstruction.variance("linear"), node_filter.probes(BH, PROBES),
-            source=node_filter.source_read(texture, "repeat", "linear"))
+            reconstruction.variance("linear"), node_filter.probes(BH, PROBES), wrap=wrap,
+            source=node_filter.source_read(texture, wrap, "linear"))
         assert sel.sum() > 150, (number, sel.sum())
         assert nmse(got[sel][:, :1], mirror) <= 1e-6, (number, nmse(got[sel][:, :1], mirror))
     missing = (numbers == 1012) & away
     assert missing.sum() > 150
-    assert np.abs(got[missing] - (1.0, 0.0, 1.0)).max() <= 1e-5
+    if extension == "CLIP":  # probes past the tile's edge read nothing, magenta or not
+        assert np.all(got[missing][:, 1] == 0.0) and got[missing][:, 0].min() > 0.5
+        assert np.abs(got[missing][:, 0] - got[missing][:, 2]).max() <= 1e-5
+    else:
+        assert np.abs(got[missing] - (1.0, 0.0, 1.0)).max() <= 1e-5
+    return render
+
+
+def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, blender):
+    """Issue 15: a UDIM image on the node path. Each pixel filters the tile Cycles' node
+    reads at its centre, in that tile's texels and extension mode, as the mirror fed that
+    tile's atlas; where the image has no tile, magenta as Blender's node. Runs without OSL
+    and renders the same without the add-on (5.2: its texture cache, .tx files auto-made)."""
+    render = _udim_case(tmp_path, **blender)
     if blender.get("auto_texture_cache"):
         assert nmse(read(tmp_path / "run", "noaddon"), render) <= 1e-10
     else:
         assert np.array_equal(read(tmp_path / "run", "noaddon"), render)
+
+
+@pytest.mark.parametrize("extension", ["CLIP", "MIRROR"])
+def test_udim_tiles_wrap_within_their_tile_in_the_other_extension_modes(tmp_path, extension):
+    """Clip and Mirror wrap in the level's texels (the graph's other branch), each tile on
+    its own, as Blender's node does. With Clip a missing tile's magenta dims where the
+    footprint reaches past the tile's edge, as a texture's texels would."""
+    _udim_case(tmp_path, extension)
 
 
 def test_udim_tiles_of_different_sizes_keep_blenders_read_and_say_why(tmp_path):
