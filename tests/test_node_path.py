@@ -396,12 +396,12 @@ def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, 
         assert np.array_equal(read(tmp_path / "run", "noaddon"), render)
 
 
-@pytest.mark.parametrize("extension", ["CLIP", "MIRROR"])
-def test_udim_tiles_wrap_within_their_tile_in_the_other_extension_modes(tmp_path, extension):
-    """Clip and Mirror wrap in the level's texels (the graph's other branch), each tile on
-    its own, as Blender's node does. With Clip a missing tile's magenta dims where the
-    footprint reaches past the tile's edge, as a texture's texels would."""
-    _udim_case(tmp_path, extension)
+def test_udim_tiles_clip_within_their_tile(tmp_path):
+    """Clip (and Mirror) wrap in the level's texels, the graph's other branch than Repeat's
+    and Extend's (``test_render_matches_the_mirror_in_every_extension_mode``): each tile on
+    its own, as Blender's node does. A missing tile's magenta dims where the footprint
+    reaches past the tile's edge, as a texture's texels would."""
+    _udim_case(tmp_path, "CLIP")
 
 
 def test_udim_tiles_of_different_sizes_keep_blenders_read_and_say_why(tmp_path):
