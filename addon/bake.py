@@ -329,13 +329,8 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
             done += 1
             continue
         try:
-            if tiles:
-                asset = cache.ensure_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
-                                           ocio_config=config, progress=texture_progress,
-                                           stem=_udim_stem(name))
-            else:
-                asset = cache.ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
-                                           ocio_config=config, progress=texture_progress)
+            asset = _ensure_texture(cache.ensure_tiles, cache.ensure_atlas, name, tiles, source,
+                                    folder, (wrap, space, alpha, config), texture_progress)
         except Exception as error:  # any failure of one texture is that texture's report
             report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
             for group in members:  # a file that is not there renders pink in Cycles
@@ -364,6 +359,19 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     yield done, total, "done"
 
 
+def _ensure_texture(ensure_tiles, ensure_atlas, name, tiles, source, folder, settings,
+                    texture_progress):
+    """The cached asset of one texture job: ``ensure_tiles`` for a UDIM image's
+    ``tiles``, else ``ensure_atlas`` of ``source`` (the cache's functions of one path)."""
+    wrap, space, alpha, config = settings
+    if tiles:
+        return ensure_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
+                            ocio_config=config, progress=texture_progress,
+                            stem=_udim_stem(name))
+    return ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha, ocio_config=config,
+                        progress=texture_progress)
+
+
 def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, settings,
                     texture_progress):
     """Bake one texture's node-path atlas (a UDIM image's: one per tile, ``tiles``) and
@@ -371,7 +379,6 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     converted node's own read on the node path (noted): a .blend opened without the
     add-on would show one frame's atlas on every frame (Blender's node reads each
     frame's file), and the graph reads every tile with one layout."""
-    wrap, space, alpha, config = settings
     image = nodes.bound_image(members[0])
     if image is not None and is_sequence(image):
         for group in members:
@@ -380,13 +387,8 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
                             "Reference preset); the node path shows Blender's own read")
         return
     try:
-        if tiles:
-            asset = cache.ensure_node_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
-                                            ocio_config=config, progress=texture_progress,
-                                            stem=_udim_stem(name))
-        else:
-            asset = cache.ensure_node_atlas(source, folder, wrap, colorspace=space, alpha=alpha,
-                                            ocio_config=config, progress=texture_progress)
+        asset = _ensure_texture(cache.ensure_node_tiles, cache.ensure_node_atlas, name, tiles,
+                                source, folder, settings, texture_progress)
     except node_filter.TileSizeError as error:
         for group in members:
             node_path.unbind(group, reason="UDIM tiles of different sizes (the OSL path "

@@ -198,13 +198,19 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
     return _ensure(folder, _asset_name(stem, key), mip.KIND, key, bake, progress, started)
 
 
+def _tile_files(tiles):
+    """({tile number: absolute path}, {tile number: its file's SHA-256}) of a UDIM image's
+    tiles ({tile number: image path})."""
+    tiles = {number: os.path.abspath(os.fspath(path)) for number, path in tiles.items()}
+    return tiles, {number: _file_hash(path, f"tile {number}'s file")
+                   for number, path in tiles.items()}
+
+
 def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
     """SHA-256 (hex) of everything that decides a UDIM atlas's bytes: each tile's
     number and file content, and the texture settings."""
     _check_settings(wrap, alpha)
-    hashes = {number: _file_hash(os.path.abspath(os.fspath(path)), f"tile {number}'s file")
-              for number, path in tiles.items()}
-    return _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    return _tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
 
 
 def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
@@ -268,9 +274,7 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
 def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
     """SHA-256 (hex) of everything that decides a UDIM image's node-path atlases."""
     _check_settings(wrap, alpha)
-    hashes = {number: _file_hash(os.path.abspath(os.fspath(path)), f"tile {number}'s file")
-              for number, path in tiles.items()}
-    return _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
 
 
 def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
@@ -290,8 +294,7 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     _check_settings(wrap, alpha)
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
-    tiles = {number: os.path.abspath(os.fspath(path)) for number, path in tiles.items()}
-    hashes = {number: _file_hash(path, f"tile {number}'s file") for number, path in tiles.items()}
+    tiles, hashes = _tile_files(tiles)
     key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
     stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
 
@@ -340,8 +343,7 @@ def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=N
     _check_settings(wrap, alpha)
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
-    tiles = {number: os.path.abspath(os.fspath(path)) for number, path in tiles.items()}
-    hashes = {number: _file_hash(path, f"tile {number}'s file") for number, path in tiles.items()}
+    tiles, hashes = _tile_files(tiles)
     key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
     stem = stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]
 

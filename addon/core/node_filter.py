@@ -543,10 +543,11 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
                 os.unlink(tile_atlas_path(template, tile["number"]))
         raise
     table, (width, height, _) = first
+    layout = atlas_layout(width, height)
     written = exr.write(out_table, table[None, :, :], dict(
         extra_meta or {}, kind=TABLE_KIND, width=width, height=height,
         channels=max(tile["channels"] for tile in described), levels=len(table),
-        wrap=wrap, atlas_width=atlas_layout(width, height).width,
-        atlas_height=atlas_layout(width, height).height, tiles=described), compression="none")
+        wrap=wrap, atlas_width=layout.width, atlas_height=layout.height, tiles=described),
+        compression="none")
     report(1.0)
     return written
