@@ -29,7 +29,7 @@ import os
 import bpy
 
 from . import nodes, usage
-from .core import constants, node_filter, reconstruction
+from .core import constants, jitter, node_filter, reconstruction
 
 MARK = "ewa_node_path"
 #: Value nodes the add-on writes before each render (name -> default).
@@ -117,9 +117,13 @@ class _Graph:
 
 
 def clear(tree):
-    """Remove the node path from ``tree`` (links go with the nodes)."""
+    """Remove the node path from ``tree`` (links go with the nodes); the Script node reads
+    the group's Vector again where the jittered read had moved it (``build_jitter``)."""
     for node in [n for n in tree.nodes if n.get(MARK)]:
         tree.nodes.remove(node)
+    script = tree.nodes.get(nodes.SCRIPT_NODE_NAME)
+    if script is not None and "uv" in script.inputs and not script.inputs["uv"].is_linked:
+        tree.links.new(_group_input(tree).outputs["Vector"], script.inputs["uv"])
 
 
 def load_image(path, name, tiles=()):
@@ -376,6 +380,66 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     return color, a_out
 
 
+#: Value nodes of the jittered data read (``build_jitter``), written before each render.
+JITTER_VALUES = {
+    "EWA Seed": 0.0,  # differs per render seed and, with an animated seed, per frame
+    "EWA Sample Radius": 1.5,  # the pixel filter's radius in pixels; 0: no footprint
+}
+
+
+def build_jitter(tree, uv, fallback, ramp, script=None):
+    """The data read at one sample (``core.jitter``): the converted node's own read
+    (a copy of ``fallback``) where a jittered sample of the pixel filter would have
+    landed, the centre moved by the footprint's UV per pixel times two draws through
+    the Color Ramp ``ramp`` (``jitter.offset_ramp``). Returns its (Color, Alpha).
+    With ``script`` (the OSL path) the group's Script node reads there instead, as it
+    reads data (a point: under OSL the Image Texture node filters by the derivatives,
+    and a random offset's are not the pixel's); its outputs are then the group's."""
+    clear(tree)
+    g = _Graph(tree)
+    rows, _ = footprint(g, uv)
+    values = {name: g.value(name, default) for name, default in JITTER_VALUES.items()}
+    noise = g.node("ShaderNodeTexWhiteNoise", noise_dimensions="4D")
+    g.link(g.node("ShaderNodeNewGeometry").outputs["Position"], noise.inputs["Vector"])
+    g.link(values["EWA Seed"], noise.inputs["W"])
+    randoms = g.separate(noise.outputs["Color"])
+    draws = []
+    for random in randoms[:2]:
+        folded = g.math("MULTIPLY_ADD", random, 2.0, -1.0)
+        inverse_cdf = g.node("ShaderNodeValToRGB")
+        _set_ramp(inverse_cdf.color_ramp, ramp)
+        g.link(g.math("ABSOLUTE", folded), inverse_cdf.inputs["Fac"])
+        signed = g.math("MULTIPLY", g.math("SIGN", folded), inverse_cdf.outputs["Alpha"])
+        draws.append(g.math("MULTIPLY", signed, values["EWA Sample Radius"]))
+    offset = g.combine(*draws)
+    moved = g.vec("ADD", uv, g.combine(g.vec("DOT_PRODUCT", rows[0], offset),
+                                       g.vec("DOT_PRODUCT", rows[1], offset)))
+    if script is not None:
+        g.link(moved, script.inputs["uv"])
+        return tuple(nodes._socket(tree.nodes[f"EWA or Fallback {name}"].outputs, f"Result_{kind}")
+                     for name, kind in (("Color", "Color"), ("Alpha", "Float")))
+    read = g.node("ShaderNodeTexImage", image=fallback.image, interpolation=fallback.interpolation,
+                  extension=fallback.extension, projection=fallback.projection)
+    read.image_user.tile = fallback.image_user.tile
+    g.link(moved, read.inputs["Vector"])
+    return read.outputs["Color"], read.outputs["Alpha"]
+
+
+def _set_ramp(color_ramp, ramp):
+    """Make ``color_ramp`` the piecewise-linear ``ramp``, its value in the alpha (a float
+    output, no colour conversion) and the RGB."""
+    positions, offsets = ramp
+    color_ramp.interpolation = "LINEAR"
+    elements = color_ramp.elements
+    while len(elements) > 2:
+        elements.remove(elements[-1])
+    elements[0].position, elements[-1].position = 0.0, 1.0
+    for position in positions[1:-1]:
+        elements.new(float(position))
+    for element, value in zip(elements, offsets):
+        element.color = (float(value),) * 4
+
+
 def _tile(g, uv_parts):
     """The UV within the tile Cycles' Image Texture node reads at ``uv_parts`` (column
     (int)u, row (int)v, truncated toward zero: ``udim.tile_of``), and the offset that,
@@ -478,8 +542,10 @@ def status(tree, spec, baked=None, own_read=None):
     and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
     binds a cached atlas itself); by default, whether the group is bound to one.
     ``own_read``: why it renders Blender's read at every sample count (``own_read_reason``)."""
+    if jittered(spec, own_read):
+        return JITTER_READ
     if spec.settings["path"] == "osl":
-        if own_read == DATA_READ:
+        if own_read in DATA_READS:
             return f"OSL script, {own_read} (OSL on, CPU or OptiX)"
         return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
     if own_read:
@@ -561,11 +627,31 @@ def _engine_select(g, fallback, result, kind):
     return mixed
 
 
-def apply(tree, spec, scene, fallback, own_read=False):
+def apply(tree, spec, scene, fallback, own_read=None):
     """Make the tree's node path what a render of ``spec`` needs: rebuilt when its probe
     count changes, the converted node's own read where it has no probes or no atlas, or
-    where ``own_read`` (``own_read_reason``); then the per-render values. ``fallback`` is
-    the group's Image Texture node."""
+    where ``own_read`` (``own_read_reason``) says so; a data texture at one sample reads
+    where a jittered sample would land (``build_jitter``, on either path: no baked file
+    needed); then the per-render values. ``fallback`` is the group's Image Texture node."""
+    if jittered(spec, own_read):
+        script = tree.nodes.get(nodes.SCRIPT_NODE_NAME) if spec.settings["path"] == "osl" \
+            else None
+        shape = _jitter_key(spec.kernel)
+        key = shape + (" osl" if script is not None else "")
+        if tree.get(BUILT_PROP) != key or not any(n.get(MARK) for n in tree.nodes):
+            if shape not in _RAMPS:
+                _RAMPS[shape] = jitter.offset_ramp(spec.kernel)
+            color, alpha = build_jitter(tree, _group_input(tree).outputs["Vector"], fallback,
+                                        _RAMPS[shape], script)
+            if script is None:  # the Script node's outputs select Blender's node in EEVEE
+                g = _Graph(tree, x0=600, y0=-700)
+                color = _engine_select(g, fallback.outputs["Color"], color, "RGBA")
+                alpha = _engine_select(g, fallback.outputs["Alpha"], alpha, "FLOAT")
+            _wire(tree, color, alpha)
+            tree[BUILT_PROP] = key
+        camera = camera_values(scene)
+        write_values(tree, dict(camera, **jitter_values(scene, spec, camera)))
+        return
     count = 0 if own_read else probe_count(spec)
     if count and files_exist(tree):
         if tree.get(BUILT_PROP) != count or not any(n.get(MARK) for n in tree.nodes):
@@ -578,6 +664,32 @@ def apply(tree, spec, scene, fallback, own_read=False):
         clear(tree)
         _wire(tree, fallback.outputs["Color"], fallback.outputs["Alpha"])
         tree[BUILT_PROP] = 0
+
+
+#: Ramps made this session, by ``_jitter_key`` (a ramp takes a fraction of a second).
+_RAMPS = {}
+
+
+def _jitter_key(kernel):
+    """What the jittered read's ramp is built from, as the tree stores it."""
+    return "jitter " + " ".join([kernel.name] + [f"{k}={v:.6g}" for k, v in
+                                                 sorted(kernel.params.items())])
+
+
+def jitter_values(scene, spec, camera):
+    """The jittered read's Value nodes for a render of ``spec``: the seed (one more
+    per frame when Cycles animates its seed) and the kernel's radius in pixels (0 where
+    the camera gives no footprint: the read at the centre)."""
+    cycles = getattr(scene, "cycles", None)
+    seed = float(cycles.seed % 65536) if cycles is not None else 0.0  # exact in float32
+    if cycles is not None and cycles.use_animated_seed:
+        seed += float(scene.frame_current % 256) * 65536.0
+    radius = spec.kernel.radius_px * spec.scale * camera["EWA Footprint"]
+    return {"EWA Seed": seed, "EWA Sample Radius": radius}
+
+
+def _group_input(tree):
+    return next(node for node in tree.nodes if node.bl_idname == "NodeGroupInput")
 
 
 def bound_files(tree):
@@ -597,7 +709,7 @@ def files_exist(tree):
 
 def _build_bound(tree, spec, fallback, count):
     nodes.add_sequence_input(tree)
-    group_in = next(node for node in tree.nodes if node.bl_idname == "NodeGroupInput")
+    group_in = _group_input(tree)
     tiles = list(tree.get(TILES_PROP, ()))
     atlas = load_image(tree[ATLAS_PROP], f".EWA atlas {tree.name}", tiles)
     table = load_image(tree[TABLE_PROP], f".EWA levels {tree.name}")
@@ -652,11 +764,24 @@ def _feeds_copied_input(node, downstream):
     return False
 
 
-#: ``own_read_reason``'s answers: a data texture (the OSL script reads it the same way),
-#: and a height Cycles copies (the node path only).
+#: ``own_read_reason``'s answers: a data texture (the OSL script reads it the same way;
+#: at one sample both paths read it jittered, ``JITTER_READ``), a data texture in a
+#: height Cycles copies (never jittered: inside the copies the footprint has no
+#: gradients), and a colour texture in such a height (the node path only).
 DATA_READ = "data (shading is not linear in it): each sample reads it where it lands"
+DATA_HEIGHT_READ = ("data in a Bump height or a displacement (shading is not linear in "
+                    "it): each sample reads it where it lands")
+DATA_READS = (DATA_READ, DATA_HEIGHT_READ)
+JITTER_READ = ("Blender's read where a jittered sample lands: data (shading is not linear "
+               "in it), 1 spp")
 COPIED_READ = ("it feeds a Bump height or a displacement, which Cycles differentiates from "
                "three reads of it")
+
+
+def jittered(spec, own_read):
+    """Whether a group whose ``own_read_reason`` is ``own_read`` reads jittered in a
+    render of ``spec`` (``build_jitter``): a data texture at one sample, not in a height."""
+    return own_read == DATA_READ and spec.samples == 1
 
 
 def own_read_reason(group, copied, usages):
@@ -666,9 +791,10 @@ def own_read_reason(group, copied, usages):
     the shading; read where each sample lands, the samples average the shading itself
     (docs/addon.md, "What a texture feeds": the filtered roughness darkened a lit ground)."""
     found = usages.get(group.as_pointer())
+    is_copied = group.as_pointer() in copied
     if found is not None and found.kind == usage.DATA:
-        return DATA_READ
-    if group.as_pointer() in copied:
+        return DATA_HEIGHT_READ if is_copied else DATA_READ
+    if is_copied:
         return COPIED_READ
     return None
 

@@ -99,17 +99,17 @@ def sync(scene, viewport=False):
     spec = resolve(scene, viewport)
     inputs = render_inputs(spec)
     node_mode = spec.settings["path"] == "nodes"
-    holders = scan.trees_holding_ewa_nodes(scene) if node_mode else []
+    holders = scan.trees_holding_ewa_nodes(scene)
     copied = node_path.copied_groups(holders)
     usages = usage.scene_usages(scene)
     point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
     for tree in trees:
         reason = node_path.own_read_reason(tree, copied, usages)
-        nodes.set_inputs(tree, point if reason == node_path.DATA_READ else inputs)
+        nodes.set_inputs(tree, point if reason in node_path.DATA_READS else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
-        if node_mode and fallback is not None:
-            node_path.apply(tree, spec, scene, fallback, own_read=reason is not None)
+        if fallback is not None and (node_mode or node_path.jittered(spec, reason)):
+            node_path.apply(tree, spec, scene, fallback, own_read=reason)
         else:
             node_path.use_osl(tree)
-    for tree in holders:
+    for tree in holders if node_mode else ():
         node_path.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)

@@ -463,7 +463,8 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
 
 def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(tmp_path):
     """Base colour, roughness, metallic and a Bump height: only the base colour filters
-    (data is read where each sample lands, so the samples average the shading). The Bump
+    (data is read where each sample lands, so the samples average the shading; at 1 spp
+    where a jittered sample would land, from nodes every Cycles device compiles). The Bump
     also shows why a height never takes the path: Cycles evaluates it three times, the
     footprint's own Bump nodes inside lose their gradients, and Cycles merges the
     material's identical footprints, so even a colour texture set by hand rendered
@@ -477,8 +478,14 @@ def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(
     auto = run_job(tmp_path / "auto", textures, res=48, normal="bump")
     names = auto["group_names"]
     probes = {g["name"]: g["probes"] for g in auto["groups"]}
-    assert [probes[name] for name in names] == [PROBES, 0, 0, 0]
-    assert all(auto["paths"][name].startswith("Blender's read: data") for name in names[1:])
+    jittered = "jitter blackman_harris width_px=1.5"
+    assert [probes[name] for name in names] == [PROBES, jittered, jittered, 0]
+    assert all(auto["paths"][name].startswith("Blender's read where a jittered sample lands")
+               for name in names[1:3])
+    assert auto["paths"][names[3]].startswith("Blender's read: data in a Bump height")
+    assert not auto["osl"]
+    used = set(auto["types"]) - {"ShaderNodeOutputAOV"}  # the job's own outputs, per texture
+    assert used <= SVM_NODES | SKIPPED_BY_CYCLES, used - SVM_NODES - SKIPPED_BY_CYCLES
     by_hand = run_job(tmp_path / "colour", textures, res=48, normal="bump", usage="colour")
     names = by_hand["group_names"]
     probes = {g["name"]: g["probes"] for g in by_hand["groups"]}

@@ -8,7 +8,9 @@ its UVs tiled ``uv_tiles`` times over the frame, an Image Texture (Non-Color, Li
 shaded non-linearly: Math POWER ``exponent`` into an Emission. Converted and baked
 through the public API with ``preset`` (None: the default). Writes ``seed_<k>.exr`` (``spp``
 samples, seed k, for k < ``seeds``), ``filtered.exr`` (the texture set to *colour* by
-hand, 1 spp: the filtered value, then shaded) and ``result.json`` (the group's path).
+hand, 1 spp: the filtered value, then shaded) and ``result.json`` (the group's path at
+``spp``). With ``frames``, instead of the seeds: ``frame_<f>.exr`` for frames 1 ..
+``frames``, seed 0 animated (Cycles' "Animated Seed", as a user renders an animation).
 """
 
 import importlib
@@ -76,8 +78,15 @@ def main():
     scene = build(job)
     api.convert_scene(scene, preset=job.get("preset"), report=None)
     api.bake_scene(scene, report=None)
-    info = api.scene_info(scene)["textures"][0]
     scene.cycles.samples = job["spp"]
+    info = api.scene_info(scene)["textures"][0]
+    if job.get("frames"):
+        scene.cycles.seed = 0
+        scene.cycles.use_animated_seed = True
+        for frame in range(1, job["frames"] + 1):
+            scene.frame_set(frame)
+            scene.render.filepath = os.path.join(folder, f"frame_{frame}.exr")
+            bpy.ops.render.render(write_still=True)
     for seed in range(job["seeds"]):
         scene.cycles.seed = seed
         scene.render.filepath = os.path.join(folder, f"seed_{seed}.exr")
