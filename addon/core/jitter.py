@@ -65,7 +65,8 @@ def offset_ramp(kernel):
     ramp = positions[keep], offsets[keep]
     mass = 0.5 * (density[1:] * x[1:] ** 2 + density[:-1] * x[:-1] ** 2) * np.diff(x)
     variance = mass.sum() / np.sum(steps)
-    return ramp[0], ramp[1] * np.sqrt(variance / second_moment(ramp))
+    # within the support, and within a ramp's [0, 1] (its alpha is clamped there)
+    return ramp[0], np.minimum(ramp[1] * np.sqrt(variance / second_moment(ramp)), 1.0)
 
 
 def offsets(randoms, ramp):
