@@ -21,6 +21,10 @@ Graph, per shading point:
 4. K probes, each two Cubic reads of the atlas (level l and l + 1; level 0 the texels), weighted.
 5. Blended with the converted node's own read (the group's fallback Image Texture
    node) where the footprint is finer than the texels' B-spline: its look when magnified.
+
+A data texture at one sample per pixel takes ``build_jitter`` instead: the node's own
+read moved to where a jittered sample of the pixel filter would have landed
+(``core.jitter``; docs/math.md, "Data at one sample").
 """
 
 import math
@@ -420,7 +424,9 @@ def build_jitter(tree, uv, fallback, ramp, script=None):
                      for name, kind in (("Color", "Color"), ("Alpha", "Float")))
     read = g.node("ShaderNodeTexImage", image=fallback.image, interpolation=fallback.interpolation,
                   extension=fallback.extension, projection=fallback.projection)
-    read.image_user.tile = fallback.image_user.tile
+    for key in ("frame_duration", "frame_start", "frame_offset", "use_cyclic",
+                "use_auto_refresh", "tile"):  # an image sequence's frame, a UDIM's tile
+        setattr(read.image_user, key, getattr(fallback.image_user, key))
     g.link(moved, read.inputs["Vector"])
     return read.outputs["Color"], read.outputs["Alpha"]
 
