@@ -27,11 +27,15 @@ COLOUR, DATA = "colour", "data"
 AUTO = "auto"
 OVERRIDE_PROP = "ewa_usage"
 
-#: Shader inputs the closure is linear in (by socket name, on any shader node).
+#: Shader inputs the closure is linear in (by socket name, on any shader node). Cycles'
+#: Principled BSDF mixes its metal lobe by *Metallic* as it mixes transmission and coat
+#: by their weights; filtered at 1 spp, a metallic mask's pixels are the filter's average
+#: of the shading (lit pbr scene, 16 seeds: NMSE 9.0e-2 read per sample, 4.1e-2
+#: filtered, band means alike: docs/addon.md, "What a texture feeds").
 _LINEAR_SHADER_INPUTS = {
     "Base Color", "Color", "Emission Color", "Emission Strength", "Strength", "Alpha",
     "Subsurface Weight", "Transmission Weight", "Coat Weight", "Coat Tint", "Sheen Weight",
-    "Sheen Tint", "Specular Tint", "Fac", "Weight",
+    "Sheen Tint", "Specular Tint", "Metallic", "Fac", "Weight",
 }
 #: Nodes whose inputs are all non-linear uses, whatever the socket.
 _DATA_CONSUMERS = {

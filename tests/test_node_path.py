@@ -462,8 +462,9 @@ def test_eight_textures_in_one_principled_material_fit_the_svm_stack(tmp_path, b
 
 
 def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(tmp_path):
-    """Base colour, roughness, metallic and a Bump height: only the base colour filters
-    (data is read where each sample lands, so the samples average the shading; at 1 spp
+    """Base colour, roughness, metallic and a Bump height: the base colour and the
+    metallic (the Principled BSDF mixes its metal lobe by it) filter, the roughness is
+    data (read where each sample lands, so the samples average the shading; at 1 spp
     where a jittered sample would land, from nodes every Cycles device compiles). The Bump
     also shows why a height never takes the path: Cycles evaluates it three times, the
     footprint's own Bump nodes inside lose their gradients, and Cycles merges the
@@ -479,9 +480,9 @@ def test_data_and_bump_heights_take_blenders_read_and_the_colour_keeps_the_path(
     names = auto["group_names"]
     probes = {g["name"]: g["probes"] for g in auto["groups"]}
     jittered = "jitter blackman_harris width_px=1.5"
-    assert [probes[name] for name in names] == [PROBES, jittered, jittered, 0]
-    assert all(auto["paths"][name].startswith("Blender's read where a jittered sample lands")
-               for name in names[1:3])
+    assert [probes[name] for name in names] == [PROBES, jittered, PROBES, 0]
+    assert auto["paths"][names[1]].startswith("Blender's read where a jittered sample lands")
+    assert auto["paths"][names[2]].startswith("Node path")
     assert auto["paths"][names[3]].startswith("Blender's read: data in a Bump height")
     assert not auto["osl"]
     used = set(auto["types"]) - {"ShaderNodeOutputAOV"}  # the job's own outputs, per texture

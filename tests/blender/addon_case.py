@@ -1012,7 +1012,7 @@ def _usage_setups():
         "user group to base colour inside": (group_inside("Base Color"), "colour"),
         "muted colour ramp": (chain("ShaderNodeValToRGB", 0, mute=True), "colour"),
         "roughness": (to("Roughness"), "data"),
-        "metallic": (to("Metallic"), "data"),
+        "metallic (the Principled BSDF mixes its metal lobe by it)": (to("Metallic"), "colour"),
         "specular": (to("Specular IOR Level"), "data"),
         "IOR": (to("IOR"), "data"),
         "anisotropic": (to("Anisotropic"), "data"),
