@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """A data texture's read at one sample per pixel: one jittered sample of the pixel filter.
 
-Shading is not linear in a data texture (roughness, metallic, a normal map), so the
+Shading is not linear in a data texture (roughness, a normal map), so the
 pixel must average the *shading*, not shade the filtered value. At N samples Cycles
 jitters each sample over the pixel filter and the converted node's own read where it
 lands averages the shading. At one sample Cycles puts the sample on the pixel centre
