@@ -281,6 +281,16 @@ def test_texture_seen_in_a_flat_mirror_matches_the_direct_view(tmp_path):
     assert ((x - y) ** 2).sum() / (x**2).sum() <= 1e-3
 
 
+def assert_alike(other, current):
+    """Two Blenders' renders of one scene agree: nearly every value within 1e-5 and none
+    beyond 5e-4. Each Blender's OSL compiles the script with its own LLVM for this CPU:
+    5.0 and 5.2 on an Intel Xeon host differed by at most 1.3e-4, in 18 of 16384 values
+    above 1e-5, the median 0 (on AMD EPYC hosts within 1e-4)."""
+    difference = np.abs(other - current)
+    assert difference.max() <= 5e-4, difference.max()
+    assert np.mean(difference > 1e-5) <= 0.005, np.mean(difference > 1e-5)
+
+
 @pytest.mark.parametrize("version", ["4.2", "5.2"])
 def test_other_blenders_render_what_5_0_renders(tmp_path, version):
     """The same scene built in code renders the same on 4.2 LTS (Script node compiled in
@@ -297,7 +307,7 @@ def test_other_blenders_render_what_5_0_renders(tmp_path, version):
     current = render(job, tmp_path / "v50")
     other = {name: jobs.image(tmp_path / "other", name) for name in job["outputs"]}
     assert other["level"][:, :, 0].max() >= 2
-    assert np.abs(other["Color"] - current["Color"]).max() <= 1e-4
+    assert_alike(other["Color"], current["Color"])
 
 
 @pytest.mark.parametrize("scene", ["grazing", "tunnel"])
@@ -521,4 +531,4 @@ def test_udim_tiles_render_the_same_on_other_blenders(tmp_path, version):
     current = render(job, tmp_path / "v50")["Color"]
     other = jobs.image(tmp_path / "other", "Color")
     assert magenta(current.reshape(-1, 4)).sum() > 100
-    assert np.abs(other - current).max() <= 1e-4
+    assert_alike(other, current)
