@@ -420,8 +420,7 @@ def build_jitter(tree, uv, fallback, ramp, script=None):
                                        g.vec("DOT_PRODUCT", rows[1], offset)))
     if script is not None:
         g.link(moved, script.inputs["uv"])
-        return tuple(nodes._socket(tree.nodes[f"EWA or Fallback {name}"].outputs, f"Result_{kind}")
-                     for name, kind in (("Color", "Color"), ("Alpha", "Float")))
+        return _osl_outputs(tree)
     read = g.node("ShaderNodeTexImage", image=fallback.image, interpolation=fallback.interpolation,
                   extension=fallback.extension, projection=fallback.projection)
     for key in ("frame_duration", "frame_start", "frame_offset", "use_cyclic",
@@ -616,8 +615,22 @@ def use_osl(tree):
         return
     clear(tree)
     tree.pop(BUILT_PROP, None)
-    _wire(tree, nodes._socket(tree.nodes["EWA or Fallback Color"].outputs, "Result_Color"),
-          nodes._socket(tree.nodes["EWA or Fallback Alpha"].outputs, "Result_Float"))
+    _wire(tree, *_osl_outputs(tree))
+
+
+def _osl_outputs(tree):
+    """The (Color, Alpha) of the group's Script node, or of Blender's node where OSL is off
+    (the mixes ``nodes.new_group`` makes)."""
+    return (nodes._socket(tree.nodes["EWA or Fallback Color"].outputs, "Result_Color"),
+            nodes._socket(tree.nodes["EWA or Fallback Alpha"].outputs, "Result_Float"))
+
+
+def _wire_cycles_or_eevee(tree, fallback, color, alpha):
+    """Wire ``color``/``alpha`` to the group's outputs in Cycles, ``fallback``'s (the
+    converted node's) in EEVEE (``_engine_select``)."""
+    g = _Graph(tree, x0=600, y0=-700)
+    _wire(tree, _engine_select(g, fallback.outputs["Color"], color, "RGBA"),
+          _engine_select(g, fallback.outputs["Alpha"], alpha, "FLOAT"))
 
 
 def _engine_select(g, fallback, result, kind):
@@ -649,11 +662,10 @@ def apply(tree, spec, scene, fallback, own_read=None):
                 _RAMPS[shape] = jitter.offset_ramp(spec.kernel)
             color, alpha = build_jitter(tree, _group_input(tree).outputs["Vector"], fallback,
                                         _RAMPS[shape], script)
-            if script is None:  # the Script node's outputs select Blender's node in EEVEE
-                g = _Graph(tree, x0=600, y0=-700)
-                color = _engine_select(g, fallback.outputs["Color"], color, "RGBA")
-                alpha = _engine_select(g, fallback.outputs["Alpha"], alpha, "FLOAT")
-            _wire(tree, color, alpha)
+            if script is None:
+                _wire_cycles_or_eevee(tree, fallback, color, alpha)
+            else:  # the Script node's outputs select Blender's node in EEVEE already
+                _wire(tree, color, alpha)
             tree[BUILT_PROP] = key
         camera = camera_values(scene)
         write_values(tree, dict(camera, **jitter_values(scene, spec, camera)))
@@ -729,9 +741,7 @@ def _build_bound(tree, spec, fallback, count):
                              spec.settings["max_anisotropy"], alpha=alpha,
                              straight=alpha and bool(tree.get("ewa_straight_alpha", 0)),
                              sequence=group_in.outputs[nodes.SEQUENCE_INPUT], tiled=bool(tiles))
-    g = _Graph(tree, x0=600, y0=-700)
-    _wire(tree, _engine_select(g, fallback.outputs["Color"], color, "RGBA"),
-          _engine_select(g, fallback.outputs["Alpha"], alpha_out, "FLOAT"))
+    _wire_cycles_or_eevee(tree, fallback, color, alpha_out)
 
 
 # -- one texture after another in a material ------------------------------------------------

@@ -53,9 +53,7 @@ def offset_ramp(kernel):
         raise ValueError(f"kernel {kernel.name!r} has no mass on its axis")
     cdf /= cdf[-1]
     support = x[np.nonzero(density > 0.0)[0][-1]] if density[-1] == 0.0 else 1.0
-    cdf = np.minimum(cdf, 1.0)
-    blend = 0.5 * (cdf + x / support)
-    blend = np.maximum.accumulate(np.minimum(blend, 1.0))
+    blend = np.minimum(0.5 * (cdf + x / support), 1.0)  # rising: cdf and x both rise
     targets = np.linspace(0.0, 1.0, RAMP_STOPS)
     offsets = np.interp(targets, blend, x)
     positions = np.interp(offsets, x, cdf)
