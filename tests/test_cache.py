@@ -159,6 +159,25 @@ def test_the_key_changes_with_every_setting_that_changes_the_bytes(tmp_path, mon
     assert key() != keys["base"]
 
 
+def test_node_atlases_are_stored_uncompressed_and_keyed_by_it(tmp_path, monkeypatch):
+    """Cycles decodes a node atlas at every render: it is written without compression
+    (the mip atlas, read by OIIO's texture system in blocks, stays zips), and a change of
+    that choice bakes it again."""
+    source = write_png(tmp_path / "t.png", 9)
+    node = cache.ensure_node_atlas(source, tmp_path / "cache", "repeat")
+    osl = cache.ensure_atlas(source, tmp_path / "cache", "repeat")
+    compression = {path: OpenEXR.File(path, header_only=True).header()["compression"]
+                   for path in (node.path, osl.path)}
+    assert compression == {node.path: OpenEXR.NO_COMPRESSION, osl.path: OpenEXR.ZIPS_COMPRESSION}
+    key = cache.node_atlas_key(source, None, None, "repeat")
+    assert node.meta[cache.KEY_FIELD] == key
+    monkeypatch.setattr(cache, "NODE_ATLAS_COMPRESSION", "zips")
+    assert cache.node_atlas_key(source, None, None, "repeat") != key
+    monkeypatch.setattr(cache, "ATLAS_COMPRESSION", "zip")  # the mip atlas's own choice
+    monkeypatch.setattr(cache, "NODE_ATLAS_COMPRESSION", "none")
+    assert cache.node_atlas_key(source, None, None, "repeat") == key
+
+
 def test_bad_key_arguments_are_refused(tmp_path):
     source = write_png(tmp_path / "t.png", 8)
     with pytest.raises(ValueError, match="wrap"):

@@ -39,6 +39,8 @@ except ImportError:  # Windows
 #: Pixel type and compression of cached atlases (both are part of the key).
 ATLAS_DTYPE = "half"
 ATLAS_COMPRESSION = mip.DEFAULT_COMPRESSION
+#: The node path's (``node_filter.ATLAS_COMPRESSION``: Cycles decodes it at every render).
+NODE_ATLAS_COMPRESSION = node_filter.ATLAS_COMPRESSION
 #: Compression ``weightmap.save`` uses (part of a weight map's key).
 WEIGHT_MAP_COMPRESSION = "zip"
 #: Longest wait for another process's bake of the same asset.
@@ -231,7 +233,8 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
 def _node_fields(colorspace, alpha, wrap, ocio_config):
     return {"spacing": constants.NODE_PROBE_SPACING,
             "level_variances": [node_filter.SOURCE_VARIANCE, node_filter.GAUSSIAN_VARIANCE],
-            **_atlas_fields(colorspace, alpha, wrap, ocio_config)}
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config),
+            "compression": NODE_ATLAS_COMPRESSION}
 
 
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
@@ -254,7 +257,7 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
     def bake(target):
         meta = node_filter.bake_atlas(source_path, target, wrap, colorspace=colorspace,
                                       alpha=alpha, ocio_config=ocio_config,
-                                      compression=ATLAS_COMPRESSION, progress=progress,
+                                      compression=NODE_ATLAS_COMPRESSION, progress=progress,
                                       extra_meta={KEY_FIELD: key})
         if _file_hash(source_path, "texture file") != source_hash:
             _remove(target)
@@ -301,7 +304,7 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     def bake(target):
         meta = node_filter.bake_tile_atlases(
             tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
-            alpha=alpha, ocio_config=ocio_config, compression=ATLAS_COMPRESSION,
+            alpha=alpha, ocio_config=ocio_config, compression=NODE_ATLAS_COMPRESSION,
             progress=progress, extra_meta={KEY_FIELD: key})
         changed = [n for n, path in tiles.items() if _file_hash(path, "tile file") != hashes[n]]
         if changed:

@@ -436,6 +436,12 @@ def source_read(texture, wrap, interpolation):
 #: EXR ``kind`` of the node path's atlas and of its level table.
 KIND = "node-atlas"
 TABLE_KIND = "node-table"
+#: The node atlases' compression: none. Cycles reads an Image Texture node's whole file at
+#: every render session (no texture cache), so a compressed atlas is decoded again for
+#: each F12 render and each frame of an animation: a 2048² photo's atlas reads in 95 ms
+#: uncompressed against 324 ms as zips, for 2.2x the bytes (docs/mip-layout.md). The OSL
+#: path's atlas stays zips: OIIO's texture system reads it in blocks, once.
+ATLAS_COMPRESSION = "none"
 
 
 def table_path(atlas_path):
@@ -456,7 +462,7 @@ def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
 
 
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
-               compression="zips", progress=None, extra_meta=None):
+               compression=ATLAS_COMPRESSION, progress=None, extra_meta=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
     table beside it (``table_path``), both written atomically, the table first. Returns
     the atlas metadata. The source is read as ``mip.load_texture`` reads it (scene
@@ -494,7 +500,8 @@ def tile_atlas_path(template, number):
 
 
 def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=None,
-                      ocio_config=None, compression="zips", progress=None, extra_meta=None):
+                      ocio_config=None, compression=ATLAS_COMPRESSION, progress=None,
+                      extra_meta=None):
     """Bake the node-path atlas of each UDIM tile ({tile number: image path}) into
     ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
     (written last, its metadata naming every tile). Cycles picks a tile's file where the
