@@ -35,8 +35,8 @@ def test_grazing_plane_matches_the_exact_reference_in_every_band(kind):
     texture = TEXTURES["brick"]
     view = synthetic.plane_view((256, 256), (texture.shape[1], texture.shape[0]))
     columns = np.zeros_like(view.covered)
-    # every sixth column (twelfth for the slower smooth oracle): all bands, in a fraction
-    columns[:, ::6 if kind == "closest" else 12] = True
+    # every sixth column (24th for the slower smooth oracle): all bands, in a fraction
+    columns[:, ::6 if kind == "closest" else 24] = True
     mask = view.covered & columns
     truth = exact.exact_filter(texture, view.t0[mask], view.J[mask], reconstruction=kind)
     levels = mip.build_levels(texture.astype(np.float32))

@@ -39,10 +39,10 @@ class Config:
 
 QUICK = Config(
     mode="quick",
-    accuracy_scenes=("grazing", "tunnel"), accuracy_resolution=64, accuracy_repeats=3,
+    accuracy_scenes=("grazing", "tunnel"), accuracy_resolution=64, accuracy_repeats=1,
     texture_sets=("photos", "zoneplate"),
     weight_scenes=("grazing",),
-    cost_resolution=64, cost_spp=4, cost_spp_builtin=32, cost_repeats=3,
+    cost_resolution=64, cost_spp=4, cost_spp_builtin=32, cost_repeats=1,
     dolly_frames=4, dolly_resolution=40, dolly_spp=4,
     stress_footprints=20000, stress_resolution=32,
     crop_size=16,
