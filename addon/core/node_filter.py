@@ -440,7 +440,7 @@ TABLE_KIND = "node-table"
 #: every render session (no texture cache), so a compressed atlas is decoded again for
 #: each F12 render and each frame of an animation: a 2048² photo's atlas reads in 95 ms
 #: uncompressed against 324 ms as zips, for 2.2x the bytes (docs/mip-layout.md). The OSL
-#: path's atlas stays zips: OIIO's texture system reads it in blocks, once.
+#: path's atlas stays zips: OIIO's texture system reads only the blocks its lookups need.
 ATLAS_COMPRESSION = "none"
 
 
