@@ -129,6 +129,16 @@ def principled(nt, out, images, bump=False):
 def reached_types(tree, socket_nodes):
     """bl_idnames of every node the material output reaches, looking inside groups."""
     seen, kinds, stack = set(), set(), list(socket_nodes)
+    sources = {}  # per tree: {node name: the nodes linked into its inputs}, read once
+
+    def linked_into(node, owner):
+        key = owner.as_pointer()
+        if key not in sources:  # ``socket.links`` scans every link of the tree per call
+            sources[key] = {}
+            for link in owner.links:
+                sources[key].setdefault(link.to_node.name, []).append(link.from_node)
+        return sources[key].get(node.name, ())
+
     while stack:
         node, owner = stack.pop()
         if (owner.name, node.name) in seen:
@@ -140,9 +150,7 @@ def reached_types(tree, socket_nodes):
             stack.extend((n, inner) for n in inner.nodes if n.bl_idname == "NodeGroupOutput")
         if node.bl_idname == "NodeGroupInput":
             continue  # its sources are the group node's inputs, already followed
-        for socket in node.inputs:
-            for link in socket.links:
-                stack.append((link.from_node, owner))
+        stack.extend((source, owner) for source in linked_into(node, owner))
     return sorted(kinds)
 
 
