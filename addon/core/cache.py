@@ -153,17 +153,16 @@ def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
                         ocio_config)
 
 
-def _atlas_fields(colorspace, alpha, wrap, ocio_config):
+def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression):
     """What every atlas's content depends on besides its source pixels."""
     return {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
             "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
-            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE,
-            "compression": ATLAS_COMPRESSION}
+            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression}
 
 
 def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
     return _digest({"kind": mip.KIND, "source_sha256": source_hash,
-                    **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
 
 
 def _asset_name(stem, key):
@@ -220,7 +219,7 @@ def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
         "kind": mip.TILES_KIND,
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
-        **_atlas_fields(colorspace, alpha, wrap, ocio_config)})
+        **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
 
 
 def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
@@ -233,8 +232,7 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
 def _node_fields(colorspace, alpha, wrap, ocio_config):
     return {"spacing": constants.NODE_PROBE_SPACING,
             "level_variances": [node_filter.SOURCE_VARIANCE, node_filter.GAUSSIAN_VARIANCE],
-            **_atlas_fields(colorspace, alpha, wrap, ocio_config),
-            "compression": NODE_ATLAS_COMPRESSION}
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
 
 
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
