@@ -17,9 +17,10 @@ import os
 
 import bpy
 
-from . import (bake, convert, node_path, nodes, preferences, preset_ui, properties,
+from . import (bake, convert, nodes, preferences, preset_ui, properties,
                render_settings, scan, usage)
 from .core import cache, mip, node_filter, preset_library, presets
+from .node_path import policy, schedule
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -218,7 +219,7 @@ def scene_info(scene):
     config = bake.blender_colour_config()
     reach = scan.tile_reach(scene)
     usages = usage.scene_usages(scene)
-    copied = node_path.copied_groups(scan.trees_holding_ewa_nodes(scene))
+    copied = schedule.copied_groups(scan.trees_holding_ewa_nodes(scene))
     for group in scan.ewa_trees(scene):
         image = nodes.bound_image(group)
         entry = {"group": group.name, "image": image.name if image else None,
@@ -253,8 +254,8 @@ def scene_info(scene):
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
-        entry["path"] = node_path.status(group, spec, baked=entry["cached"] if node_mode else None,
-                                         own_read=node_path.own_read_reason(group, copied, usages))
+        entry["path"] = policy.status(group, spec, baked=entry["cached"] if node_mode else None,
+                                         own_read=schedule.own_read_reason(group, copied, usages))
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

@@ -15,7 +15,8 @@ import tempfile
 import bpy
 import numpy as np
 
-from . import node_path, nodes, preferences, render_settings, scan
+from . import nodes, preferences, render_settings, scan
+from .node_path import binding
 from .core import cache, constants, exr, frames, mip, node_filter, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
@@ -382,7 +383,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     image = nodes.bound_image(members[0])
     if image is not None and is_sequence(image):
         for group in members:
-            node_path.unbind(group)
+            binding.unbind(group)
         report.notes.append(f"{name}: image sequences are filtered by the OSL path only (the "
                             "Reference preset); the node path shows Blender's own read")
         return
@@ -391,7 +392,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
                                 source, folder, settings, texture_progress)
     except node_filter.TileSizeError as error:
         for group in members:
-            node_path.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
+            binding.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
                                            "filters them)")
         report.notes.append(f"{name}: {error}; the node path shows Blender's own read (the "
                             "Reference preset's OSL path filters them)")
@@ -399,7 +400,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     except Exception as error:  # any failure of one texture is that texture's report
         report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
         for group in members:
-            node_path.unbind(group)
+            binding.unbind(group)
         return
     (report.baked if asset.baked else report.cached).append(asset.path)
     if tiles:
@@ -407,7 +408,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     else:
         atlas, table = asset.path, node_filter.table_path(asset.path)
     for group in members:
-        node_path.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
+        binding.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
                              _shader_path(table, shown_folder, folder), asset.meta, tiles or ())
 
 
@@ -444,7 +445,7 @@ def _baked_atlas(group, node_mode=False):
     """The absolute path of the complete atlas the group reads (with its complete tile
     table, for a UDIM image, or its level table on the node path), or None."""
     if node_mode:
-        paths = node_path.bound_files(group)
+        paths = binding.bound_files(group)
     else:
         values = nodes.input_values(group, ("atlas", "tiles"))
         paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
@@ -466,9 +467,9 @@ def missing_assets(scene):
     if render_settings.resolve(scene).settings["path"] == "nodes":
         for group in scan.ewa_trees(scene):
             image = nodes.bound_image(group)
-            if (image is not None and is_sequence(image)) or group.get(node_path.UNBOUND_PROP):
+            if (image is not None and is_sequence(image)) or group.get(binding.UNBOUND_PROP):
                 continue  # Blender's own read on the node path
-            if not node_path.files_exist(group):
+            if not binding.files_exist(group):
                 missing.append(group)
         return missing
     for group in scan.ewa_trees(scene):

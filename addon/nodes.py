@@ -99,7 +99,7 @@ def _new_socket(tree, name, in_out, socket_type, description):
 
 
 #: The group input through which the node path filters one texture of a material after
-#: another (``node_path.sequence_tree``).
+#: another (``node_path.schedule.sequence_tree``).
 SEQUENCE_INPUT = "Sequence"
 
 

@@ -6,7 +6,8 @@ import os
 
 import bpy
 
-from . import api, bake, convert, node_path, nodes, scan, usage
+from . import api, bake, convert, nodes, scan, usage
+from .node_path import binding
 from .core import cache
 
 SCOPES = (
@@ -198,7 +199,7 @@ class EWA_OT_clean_cache(bpy.types.Operator):
                     path = nodes.input_values(tree, (name,))[name]
                     if path:
                         keep.add(os.path.normpath(bpy.path.abspath(path)))
-                keep.update(path for path in node_path.bound_files(tree) if path)
+                keep.update(path for path in binding.bound_files(tree) if path)
         removed = cache.clean(folder, keep=keep)
         self.report({"INFO"}, f"removed {len(removed)} unused file(s) from {folder}")
         return {"FINISHED"}

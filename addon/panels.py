@@ -4,7 +4,8 @@ image, the operators, and what stands between the scene and a correct render."""
 
 import bpy
 
-from . import api, bake, node_path, nodes, preset_ui, render_settings, scan, usage
+from . import api, bake, nodes, preset_ui, render_settings, scan, usage
+from .node_path import policy, schedule
 from .core import presets
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
@@ -61,10 +62,10 @@ class EWA_PT_texture_filter(bpy.types.Panel):
             found = usage.classify(node.node_tree, [node])
             box.label(text=f"Use: {found.describe()}")
             try:
-                copied = node_path.copied_groups(scan.trees_holding_ewa_nodes(scene))
-                own = node_path.own_read_reason(node.node_tree, copied,
+                copied = schedule.copied_groups(scan.trees_holding_ewa_nodes(scene))
+                own = schedule.own_read_reason(node.node_tree, copied,
                                                 {node.node_tree.as_pointer(): found})
-                box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene),
+                box.label(text=policy.status(node.node_tree, render_settings.resolve(scene),
                                                 own_read=own))
             except presets.PresetError:
                 pass  # the settings' error is shown above

@@ -12,7 +12,8 @@ sample count) is open.
 
 import bpy
 
-from . import node_path, nodes, properties, scan, usage
+from . import nodes, properties, scan, usage
+from .node_path import policy, schedule
 from .core import constants, filter_spec, presets
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
@@ -100,16 +101,16 @@ def sync(scene, viewport=False):
     inputs = render_inputs(spec)
     node_mode = spec.settings["path"] == "nodes"
     holders = scan.trees_holding_ewa_nodes(scene)
-    copied = node_path.copied_groups(holders)
+    copied = schedule.copied_groups(holders)
     usages = usage.scene_usages(scene)
     point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
     for tree in trees:
-        reason = node_path.own_read_reason(tree, copied, usages)
-        nodes.set_inputs(tree, point if reason in node_path.DATA_READS else inputs)
+        reason = schedule.own_read_reason(tree, copied, usages)
+        nodes.set_inputs(tree, point if reason in schedule.DATA_READS else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
-        if fallback is not None and (node_mode or node_path.jittered(spec, reason)):
-            node_path.apply(tree, spec, scene, fallback, own_read=reason)
+        if fallback is not None and (node_mode or policy.jittered(spec, reason)):
+            policy.apply(tree, spec, scene, own_read=reason)
         else:
-            node_path.use_osl(tree)
+            policy.use_osl(tree)
     for tree in holders if node_mode else ():
-        node_path.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)
+        schedule.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)

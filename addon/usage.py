@@ -188,7 +188,7 @@ def uses_of(ewa_node, tree):
                 continue
             node, target = link.to_node, link.to_socket
             if nodes.is_ewa_node(node) and target.name == nodes.SEQUENCE_INPUT:
-                continue  # the add-on's own scheduling link (node_path.sequence_tree)
+                continue  # the add-on's own scheduling link (node_path.schedule.sequence_tree)
             if node.mute:  # a muted node passes its input on to the outputs it links it to
                 work += [(il.to_socket, where, entered, bent) for il in node.internal_links
                          if il.from_socket == target]

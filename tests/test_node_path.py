@@ -80,7 +80,9 @@ def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
         rect = np.repeat(s_table[level:level + 1].astype(np.float64), 4096, axis=0)
         x = np.linspace(0, 64, 4096, endpoint=False)
         pos = np.stack([x * rect[0, 2] / 64, np.full_like(x, (32.5) * rect[0, 3] / 64)], axis=-1)
-        profile = node_filter.cubic_read(s_atlas, rect, pos)[:, 0]
+        atlas_h, atlas_w = s_atlas.shape[:2]  # the level's texels in the atlas, as UV
+        uv = np.stack([(rect[:, 0] + pos[:, 0]) / atlas_w, 1 - (rect[:, 1] + pos[:, 1]) / atlas_h], 1)
+        profile = reconstruction.read_image(s_atlas, uv, "cubic", "extend")[0][:, 0]
         mean = np.sum(profile * x) / profile.sum()
         variance = np.sum(profile * (x - mean) ** 2) / profile.sum()
         assert variance == pytest.approx(node_filter.level_variance(level), rel=0.04)

@@ -27,6 +27,9 @@ moment is what a smooth texture's mean depends on first).
 
 import numpy as np
 
+from . import expr as E
+from . import node_filter
+
 #: A Color Ramp holds at most this many elements (Blender's MAXCOLORBAND).
 RAMP_STOPS = 32
 _GRID = 2049
@@ -82,3 +85,36 @@ def second_moment(ramp):
     mass = np.diff(positions)
     low, high = values[:-1], values[1:]
     return float(np.sum(mass * (low * low + low * high + high * high) / 3.0))
+
+
+#: The jitter graph's group input (the texture coordinate) and its Value nodes, written
+#: before each render.
+INPUTS = (("Vector", E.VECTOR),)
+VALUES = {
+    "EWA Seed": 0.0,  # differs per render seed and, with an animated seed, per frame
+    "EWA Sample Radius": 1.5,  # the pixel filter's radius in pixels; 0: no footprint
+}
+
+
+def graph(ramp):
+    """The coordinate a jittered sample of the pixel filter would have read: the centre
+    moved by the footprint's UV per pixel times two draws through the Color Ramp
+    ``ramp`` ((positions, offsets) tuples, ``offset_ramp``), the randoms White Noise of
+    the position and the render's seed. {group output: expression} over ``INPUTS``."""
+    uv = E.inp("Vector", E.VECTOR)
+    row_u, row_v = node_filter.footprint_rows(uv)
+    seed = E.value("EWA Seed", VALUES["EWA Seed"])
+    radius = E.value("EWA Sample Radius", VALUES["EWA Sample Radius"])
+    position = E.out(E.node("ShaderNodeNewGeometry"), "Position", E.VECTOR)
+    noise = E.node("ShaderNodeTexWhiteNoise", {"Vector": position, "W": seed},
+                   noise_dimensions="4D")
+    randoms = E.out(noise, "Color", E.VECTOR)
+    draws = []
+    for k in (0, 1):
+        folded = E.madd(E.component(randoms, k), 2.0, -1.0)
+        inverse_cdf = E.node("ShaderNodeValToRGB", {"Fac": E.math("ABSOLUTE", folded)},
+                             ramp=ramp)
+        signed = E.math("SIGN", folded) * E.out(inverse_cdf, "Alpha", E.FLOAT)
+        draws.append(signed * radius)
+    offset = E.combine(draws[0], draws[1])
+    return {"Vector": uv + E.combine(E.dot(row_u, offset), E.dot(row_v, offset))}

@@ -60,3 +60,30 @@ def srgb_decode(encoded):
     """Inverse of ``srgb_encode`` (Cycles' color_srgb_to_linear)."""
     encoded = np.maximum(encoded, 0.0)
     return np.where(encoded < 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
+
+
+def read_image(pixels, coords, interpolation, extension="repeat"):
+    """Blender's Image Texture node reading ``pixels`` (H, W, C; the file's top row
+    first) at UV ``coords`` (N, 2 or 3; v up): (color (N, 3), alpha (N,)), as Cycles
+    reads it. ``interpolation`` closest, linear or cubic; ``extension`` a wrap mode
+    (``wrap.WRAPS``; Clip reads texels outside as transparent black). One channel reads as
+    grey, three with alpha 1 (what Cycles does with a data image)."""
+    from .wrap import wrap_index
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    height, width, channels = pixels.shape
+    coords = np.asarray(coords, dtype=np.float64)
+    position = np.stack([coords[:, 0] * width, (1.0 - coords[:, 1]) * height], axis=-1)
+    (fx, wx), (fy, wy) = (weights(position[:, k], interpolation) for k in (0, 1))
+    out = np.zeros((coords.shape[0], channels))
+    for b in range(wy.shape[-1]):
+        j = wrap_index(fy + b, height, extension)
+        for a in range(wx.shape[-1]):
+            i = wrap_index(fx + a, width, extension)
+            texels = pixels[np.maximum(j, 0), np.maximum(i, 0)].astype(np.float64)
+            out += (wx[:, a] * wy[:, b] * ((i >= 0) & (j >= 0)))[:, None] * texels
+    if channels < 3:
+        return np.repeat(out[:, :1], 3, axis=1), np.ones(coords.shape[0])
+    alpha = out[:, 3] if channels > 3 else np.ones(coords.shape[0])
+    return out[:, :3], alpha

@@ -31,7 +31,8 @@ api = importlib.import_module(".api", ewa_texture_filter.__name__)
 convert = importlib.import_module(".convert", ewa_texture_filter.__name__)
 nodes = importlib.import_module(".nodes", ewa_texture_filter.__name__)
 scan = importlib.import_module(".scan", ewa_texture_filter.__name__)
-node_path = importlib.import_module(".node_path", ewa_texture_filter.__name__)
+binding = importlib.import_module(".node_path.binding", ewa_texture_filter.__name__)
+schedule = importlib.import_module(".node_path.schedule", ewa_texture_filter.__name__)
 
 
 def choose_path(scene, args):
@@ -44,7 +45,7 @@ def choose_path(scene, args):
 def atlas_of(group):
     """The atlas the group renders from on the scene's path ("" before a bake)."""
     if bpy.context.scene.ewa_texture_filter.path == "nodes":
-        return group.get(node_path.ATLAS_PROP, "")
+        return group.get(binding.ATLAS_PROP, "")
     return nodes.input_values(group, ("atlas",))["atlas"]
 
 
@@ -829,7 +830,7 @@ def case_operators(args):
     results["atlases"] = [atlas_of(g) for g in scan.ewa_trees(scene)]
     results["clean"] = list(bpy.ops.ewa_texture_filter.clean_cache())
     results["kept"] = [os.path.isfile(path) for g in scan.ewa_trees(scene)
-                       for path in node_path.bound_files(g)]
+                       for path in binding.bound_files(g)]
     results["revert"] = list(bpy.ops.ewa_texture_filter.revert(scope="SCENE"))
     results["groups_after"] = len(scan.ewa_trees(scene))
     return results
@@ -1078,7 +1079,7 @@ def case_usage(args):
         tree.links.new(tex.outputs["Color"], _principled(tree)[0].inputs[socket])
         pair.append(convert.convert_node(tree, tex))
         nodes.add_sequence_input(pair[-1].node_tree)
-    chain = node_path.sequence_tree(tree, nodes.is_ewa_node)
+    chain = schedule.sequence_tree(tree, nodes.is_ewa_node)
     sequenced = [usage.classify(node.node_tree, [node]).kind for node in pair]
     return {"setups": found, "inside": [inside.kind, list(inside.uses)],
             "sequenced": [sequenced, len(chain), sum(len(n.inputs[nodes.SEQUENCE_INPUT].links)

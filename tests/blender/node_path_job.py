@@ -199,7 +199,8 @@ def main():
         ewa_texture_filter = importlib.import_module("ewa_texture_filter")
         ewa_texture_filter.register()
     api = importlib.import_module(".api", ewa_texture_filter.__name__)
-    node_path = importlib.import_module(".node_path", ewa_texture_filter.__name__)
+    binding = importlib.import_module(".node_path.binding", ewa_texture_filter.__name__)
+    policy = importlib.import_module(".node_path.policy", ewa_texture_filter.__name__)
     quiet = lambda *args: None
     textures = job["textures"]
     result = {"version": list(bpy.app.version)}
@@ -231,11 +232,11 @@ def main():
     result["types"] = reached_types(mat.node_tree, [(n, mat.node_tree) for n in outputs])
     result["osl"] = bool(sc.cycles.shading_system)
     groups = [n.node_tree for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeGroup"]
-    result["groups"] = [{"name": g.name, "atlas": bpy.path.abspath(g[node_path.ATLAS_PROP]),
-                         "table": bpy.path.abspath(g[node_path.TABLE_PROP]),
-                         "tiles": list(g.get(node_path.TILES_PROP, ())),
-                         "probes": g.get(node_path.BUILT_PROP), "nodes": len(g.nodes)}
-                        for g in groups if g.get(node_path.ATLAS_PROP)]
+    result["groups"] = [{"name": g.name, "atlas": bpy.path.abspath(g[binding.ATLAS_PROP]),
+                         "table": bpy.path.abspath(g[binding.TABLE_PROP]),
+                         "tiles": binding.tiles(g), "probes": policy.built(g),
+                         "nodes": len(g.nodes)}
+                        for g in groups if binding.is_bound(g)]
     info = api.scene_info(sc)
     result["status"], result["folder"] = [t["path"] for t in info["textures"]], info["folder"]
     # texture k's group (the AOV tex<k> it feeds)

@@ -1,0 +1,149 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Per render: which read each EWA group renders on the node path, and the values the
+render tells its graph.
+
+- A colour texture at **one sample per pixel** is filtered: Cycles puts the single
+  sample on the pixel centre, so the pixel filter's integral of the texture is the
+  pixel's value and nothing else integrates it (docs/math.md, "The node path").
+- Beyond one sample, the converted node's own read: the jittered samples integrate
+  the pixel themselves (measured there).
+- A **data** texture at one sample reads where a jittered sample would land
+  (``core.jitter``), on either path; beyond, where each sample lands.
+
+Switching between them is relinking the group (``wiring``); the graphs are copies of
+templates (``graphs``). What changes per render without a new graph (the kernel's
+variance, the camera, the seed) sits in Value nodes written before each render; a
+.blend keeps the last written, so it renders on a machine without the add-on.
+"""
+
+from .. import nodes
+from . import binding, graphs, schedule, trees, wiring
+
+def probe_count(spec):
+    """Probes per lookup for a render of ``spec``: the preset's at one sample per pixel,
+    where Cycles' single sample sits on the pixel centre and the filter is the pixel's
+    value; none beyond (the converted node's own read, which the jittered samples
+    integrate: docs/math.md, "The node path", measured there)."""
+    return spec.settings["node_probes"] if spec.samples == 1 else 0
+
+
+def jittered(spec, own_read):
+    """Whether a group whose ``schedule.own_read_reason`` is ``own_read`` reads jittered in
+    a render of ``spec``: a data texture at one sample, not in a height."""
+    return own_read == schedule.DATA_READ and spec.samples == 1
+
+
+def apply(tree, spec, scene, own_read=None):
+    """Wire the group for a render of ``spec``: filtered where it has probes and a baked
+    atlas (and ``own_read``, ``schedule.own_read_reason``, says nothing against it), read
+    jittered where a data texture renders at one sample, else Blender's read; then the
+    render's values."""
+    camera = camera_values(scene)
+    if jittered(spec, own_read):
+        jitter = graphs.jitter_tree(spec.kernel)
+        wiring.show_jitter(tree, jitter, osl=spec.settings["path"] == "osl")
+        trees.write_values(jitter, dict(camera, **jitter_values(scene, spec, camera)))
+        return
+    count = 0 if own_read else probe_count(spec)
+    if count and binding.files_exist(tree):
+        current = wiring.group_tree(tree, wiring.FILTER_NODE)
+        filter_tree = graphs.filter_tree(tree, spec, count, current)
+        wiring.show_filter(tree, filter_tree)
+        sigma = spec.shader_inputs()["kernel_sigma"]  # cached per kernel, not re-integrated
+        variance = sigma * sigma * spec.scale * spec.scale
+        trees.write_values(filter_tree, dict(camera, **{"EWA Kernel Variance": variance}))
+    else:
+        wiring.show_blender(tree)
+
+
+def use_osl(tree):
+    """The OSL script's wiring (the group as ``nodes.new_group`` makes it)."""
+    if wiring.state(tree) != "osl":
+        wiring.show_osl(tree)
+
+
+def built(tree):
+    """What the group renders now, as a word for tests and ``info``: the filter's probe
+    count, the jitter tree's kernel (``graphs.jitter_key``), or 0 for Blender's read."""
+    current = wiring.state(tree)
+    if current == "filter":
+        return graphs.probe_count(wiring.group_tree(tree, wiring.FILTER_NODE))
+    if current == "jitter":
+        return wiring.group_tree(tree, wiring.JITTER_NODE).get(trees.KEY_PROP, "").rsplit(
+            " ", 1)[0]
+    return 0
+
+
+def status(tree, spec, baked=None, own_read=None):
+    """Which path the group renders on for ``spec``, and why: one line for the sidebar
+    and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
+    binds a cached atlas itself); by default, whether the group is bound to one.
+    ``own_read``: why it renders Blender's read at every sample count
+    (``schedule.own_read_reason``)."""
+    if jittered(spec, own_read):
+        return schedule.JITTER_READ
+    if spec.settings["path"] == "osl":
+        if own_read in schedule.DATA_READS:
+            return f"OSL script, {own_read} (OSL on, CPU or OptiX)"
+        return "OSL script (exact texel walk; OSL on, CPU or OptiX)"
+    if own_read:
+        return f"Blender's read: {own_read}"
+    image = nodes.bound_image(tree)
+    if image is not None and image.source == "SEQUENCE":
+        return "Blender's read: image sequences are filtered on the OSL path only"
+    if tree.get(binding.UNBOUND_PROP):
+        return f"Blender's read: {tree[binding.UNBOUND_PROP]}"
+    if baked is None:
+        if not binding.is_bound(tree):
+            return "Blender's read until baked"
+        if not binding.files_exist(tree):
+            return "Blender's read: the baked files are missing (bake again)"
+    elif not baked:
+        return "Blender's read until baked"
+    count = probe_count(spec)
+    if not count:
+        return f"Blender's read: at {spec.samples} spp the samples integrate the pixel"
+    return f"Node path, {count} probes (1 spp)"
+
+
+def camera_values(scene):
+    """The graphs' camera Value nodes for ``scene``'s render camera."""
+    camera = scene.camera
+    render = scene.render
+    width = render.resolution_x * render.resolution_percentage / 100.0
+    height = render.resolution_y * render.resolution_percentage / 100.0
+    values = {"EWA Footprint": 1.0, "EWA Perspective": 1.0, "EWA Focal Pixels": 1000.0,
+              "EWA Pixel Size": 0.01}
+    if camera is None or camera.type != "CAMERA":
+        values["EWA Footprint"] = 0.0
+        return values
+    data = camera.data
+    aspect_x, aspect_y = render.pixel_aspect_x, render.pixel_aspect_y
+    fit = data.sensor_fit
+    if fit == "AUTO":
+        fit = "HORIZONTAL" if width * aspect_x >= height * aspect_y else "VERTICAL"
+    if fit == "HORIZONTAL":
+        fitted, sensor = width, data.sensor_width
+    else:
+        fitted, sensor = height, (data.sensor_height if data.sensor_fit == "VERTICAL"
+                                  else data.sensor_width)
+    if data.type == "PERSP":
+        values["EWA Focal Pixels"] = data.lens / sensor * fitted
+    elif data.type == "ORTHO":
+        values["EWA Perspective"] = 0.0
+        values["EWA Pixel Size"] = data.ortho_scale / fitted
+    else:
+        values["EWA Footprint"] = 0.0
+    return values
+
+
+def jitter_values(scene, spec, camera):
+    """The jitter graph's Value nodes for a render of ``spec``: the seed (one more
+    per frame when Cycles animates its seed) and the kernel's radius in pixels (0 where
+    the camera gives no footprint: the read at the centre)."""
+    cycles = getattr(scene, "cycles", None)
+    seed = float(cycles.seed % 65536) if cycles is not None else 0.0  # exact in float32
+    if cycles is not None and cycles.use_animated_seed:
+        seed += float(scene.frame_current % 256) * 65536.0
+    radius = spec.kernel.radius_px * spec.scale * camera["EWA Footprint"]
+    return {"EWA Seed": seed, "EWA Sample Radius": radius}
