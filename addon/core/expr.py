@@ -635,6 +635,8 @@ class _Lowering:
         self.separates = {}
 
     def source(self, expr):
+        if expr.op == "const":
+            return expr.constant
         where = self.at[id(expr)]
         if isinstance(where, Link):
             self.used.add(where.node)

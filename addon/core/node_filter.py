@@ -427,19 +427,24 @@ def _texel_rows(row_u, row_v, sequence):
 def _level_places(level, tile):
     """Where levels l and l + 1 stand in the atlas, in atlas UV: per level its corner
     ``at`` (the level's texel (0, 0) corner, v up) and ``extent`` (its size, v negative),
-    read from the level table (x, y, W_l, H_l per texel; Closest)."""
+    read from the level table (x, y, W_l, H_l per texel; Closest). Made of Math nodes:
+    an Image Texture node leaves its outputs' derivatives unset where Blender 5.2
+    differentiates the graph (an atlas read through its texture cache), and Math nodes
+    carry none, so the atlas reads' mip level stays 0."""
     values = _values(TEXTURE_VALUES)
     levels = values["EWA Levels"]
-    inverse = E.combine(1.0 / values["EWA Atlas Width"], -1.0 / values["EWA Atlas Height"])
+    across, down = 1.0 / values["EWA Atlas Width"], 1.0 / values["EWA Atlas Height"]
     places = []
     for side in (0, 1):
         index = level + (side + 0.5)
         rect, height = E.image(TABLE_SLOT, E.combine(index / levels, 0.5), "Closest")
-        at = E.madd(rect, inverse, (0.0, 1.0, 0.0))
+        x, y, width = (E.component(rect, k) for k in (0, 1, 2))
+        at = E.combine(x * across, E.madd(y, -down, 1.0))
         if tile is not None:
             at = at + tile
-        size = E.combine(E.component(rect, 2), height)
-        places.append({"at": at, "extent": size * inverse, "size": size, "inverse": inverse})
+        places.append({"at": at, "extent": E.combine(width * across, height * -down),
+                       "size": E.combine(width, E.detach(height)),
+                       "inverse": E.combine(across, -down)})
     return places
 
 
