@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 from . import node_path, nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, frames, mip, node_filter, probe, udim
+from .core import cache, constants, exr, frames, mip, node_atlas, probe, udim
 
 #: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -389,7 +389,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     try:
         asset = _ensure_texture(cache.ensure_node_tiles, cache.ensure_node_atlas, name, tiles,
                                 source, folder, settings, texture_progress)
-    except node_filter.TileSizeError as error:
+    except node_atlas.TileSizeError as error:
         for group in members:
             node_path.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
                                            "filters them)")
@@ -405,7 +405,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     if tiles:
         atlas, table = cache.node_tiles_template(asset.path), asset.path
     else:
-        atlas, table = asset.path, node_filter.table_path(asset.path)
+        atlas, table = asset.path, node_atlas.table_path(asset.path)
     for group in members:
         node_path.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
                              _shader_path(table, shown_folder, folder), asset.meta, tiles or ())

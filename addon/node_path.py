@@ -33,7 +33,7 @@ import os
 import bpy
 
 from . import nodes, usage
-from .core import constants, jitter, node_filter, reconstruction
+from .core import constants, gaussian_pyramid, jitter, node_atlas, node_filter, reconstruction
 
 MARK = "ewa_node_path"
 #: Value nodes the add-on writes before each render (name -> default).
@@ -138,7 +138,7 @@ def load_image(path, name, tiles=()):
     tile of each coordinate."""
     image = next((i for i in bpy.data.images if i.filepath == path), None)
     if image is None and tiles:
-        image = bpy.data.images.load(node_filter.tile_atlas_path(path, min(tiles)))
+        image = bpy.data.images.load(node_atlas.tile_atlas_path(path, min(tiles)))
         image.source = "TILED"
         image.filepath = path
     elif image is None:
@@ -247,7 +247,7 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
     read_var = g.math("MAXIMUM", minor_var, floor)
     # Levels around b (node_filter.level_blend): below 1 the texels and level 1, from 1 on
     # the Gaussian levels l and l + 1, 2^(l - 1) apart.
-    gauss_var, source_var = node_filter.GAUSSIAN_VARIANCE, node_filter.SOURCE_VARIANCE
+    gauss_var, source_var = gaussian_pyramid.GAUSSIAN_VARIANCE, gaussian_pyramid.SOURCE_VARIANCE
     gaussian = g.math("GREATER_THAN", read_var, gauss_var)
     octave = g.math("FLOOR", g.math("LOGARITHM", g.math(
         "MAXIMUM", g.math("DIVIDE", read_var, gauss_var), 1.0), 2.0))
@@ -268,7 +268,7 @@ def build(tree, uv, source_color, source_alpha, atlas, table, size, levels, wrap
         magnified = values["EWA Footprint"]
     if K > 1:
         probe_var = g.math("MAXIMUM", g.math("SUBTRACT", major_var, g.math(
-            "MAXIMUM", read_var, node_filter.SOURCE_VARIANCE)), 0.0)
+            "MAXIMUM", read_var, gaussian_pyramid.SOURCE_VARIANCE)), 0.0)
         step = g.math("SQRT", g.math("DIVIDE", probe_var, spread))
         major = g.vec("SCALE", e1, scale=step)
         # sin^2(2 alpha) of the pixel direction J^T e1 (the weights' blend)
@@ -716,7 +716,7 @@ def bound_files(tree):
     atlas, table = (os.path.normpath(bpy.path.abspath(tree[key])) if tree.get(key) else ""
                     for key in (ATLAS_PROP, TABLE_PROP))
     tiles = list(tree.get(TILES_PROP, ())) if atlas else ()
-    atlases = [node_filter.tile_atlas_path(atlas, number) for number in tiles] if tiles else [atlas]
+    atlases = [node_atlas.tile_atlas_path(atlas, number) for number in tiles] if tiles else [atlas]
     return atlases + [table]
 
 

@@ -28,13 +28,13 @@ import numpy as np
 
 BAKE = r"""
 import json, os, resource, sys, time
-from ewa_texture_filter.core import cache, node_filter
+from ewa_texture_filter.core import cache, node_atlas
 kind, source, folder = sys.argv[1:4]
 start = time.perf_counter()
 ensure = cache.ensure_node_atlas if kind == "nodes" else cache.ensure_atlas
 asset = ensure(source, folder, "repeat")
 seconds = time.perf_counter() - start
-files = [asset.path] + ([node_filter.table_path(asset.path)] if kind == "nodes" else [])
+files = [asset.path] + ([node_atlas.table_path(asset.path)] if kind == "nodes" else [])
 print("RESULT " + json.dumps({"seconds": seconds, "bytes": sum(os.path.getsize(f) for f in files),
                                "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}))
 """

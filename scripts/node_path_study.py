@@ -12,7 +12,7 @@ if hasattr(bpy.utils, "expose_bundled_modules"): bpy.utils.expose_bundled_module
 import OpenImageIO as oiio
 from PIL import Image
 import skimage.data
-from ewa_texture_filter.core import node_filter as nf, mip, kernels, synthetic, reconstruction
+from ewa_texture_filter.core import gaussian_pyramid, node_atlas, node_filter as nf, mip, kernels, synthetic, reconstruction
 from ewa_texture_filter import node_path
 import tempfile
 D = os.path.join(tempfile.gettempdir(), "node-path-study"); os.makedirs(D, exist_ok=True)
@@ -26,8 +26,8 @@ def write(path, arr, fmt):
     spec = oiio.ImageSpec(arr.shape[1], arr.shape[0], arr.shape[2], fmt)
     out = oiio.ImageOutput.create(path); out.open(path, spec); out.write_image(np.ascontiguousarray(arr)); out.close()
 t = time.time()
-levels = nf.bake_levels(tex, "repeat")
-atlas, table = nf.build_atlas(levels, "repeat", dtype=np.float16)
+levels = gaussian_pyramid.bake_levels(tex, "repeat")
+atlas, table = node_atlas.build_atlas(levels, "repeat", dtype=np.float16)
 write(atlas_path, np.repeat(atlas, 3, axis=2) if atlas.shape[2] == 1 else atlas, "half")
 write(table_path, table[None, :, :], "float")
 print("bake", time.time() - t, atlas.shape)

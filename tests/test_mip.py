@@ -10,6 +10,7 @@ import skimage.data
 from PIL import Image
 
 from ewa_texture_filter.core import exr, mip
+from ewa_texture_filter.core.atlas import wrap_indices
 from ewa_texture_filter.core.wrap import WRAPS
 
 import PyOpenColorIO as ocio  # noqa: E402  (after OIIO on purpose: both OCIO builds coexist)
@@ -179,9 +180,9 @@ def test_atlas_gutters_equal_wrap_mode_lookups(wrap):
 
 def test_mirror_gutter_wider_than_the_level():
     level = np.array([[[1.0], [2.0]]], dtype=np.float32)
-    assert list(mip.wrap_indices(2, 4, "mirror")) == [0, 1, 1, 0, 0, 1, 1, 0, 0, 1]
-    assert list(mip.wrap_indices(2, 3, "repeat")) == [1, 0, 1, 0, 1, 0, 1, 0]
-    assert list(mip.wrap_indices(2, 2, "clip")) == [-1, -1, 0, 1, -1, -1]
+    assert list(wrap_indices(2, 4, "mirror")) == [0, 1, 1, 0, 0, 1, 1, 0, 0, 1]
+    assert list(wrap_indices(2, 3, "repeat")) == [1, 0, 1, 0, 1, 0, 1, 0]
+    assert list(wrap_indices(2, 2, "clip")) == [-1, -1, 0, 1, -1, -1]
     atlas = mip.build_atlas([level, level[:, :1]], "mirror", gutter=4)
     assert list(atlas[4, :10, 0]) == [1, 2, 2, 1, 1, 2, 2, 1, 1, 2]
 

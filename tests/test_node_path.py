@@ -16,8 +16,8 @@ from PIL import Image
 
 from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures, srgb_to_linear
-from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
-                                     synthetic, udim)
+from ewa_texture_filter.core import (constants, exr, gaussian_pyramid, kernels, mip, node_atlas,
+                                     node_filter, reconstruction, synthetic, udim)
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
 BH = kernels.blackman_harris(1.5)
@@ -68,14 +68,14 @@ def nmse(a, b):
 
 def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
     texture = real_textures()["gravel"].astype(np.float32)
-    levels = node_filter.bake_levels(texture, "repeat")
-    atlas, table = node_filter.build_atlas(levels, "repeat")
+    levels = gaussian_pyramid.bake_levels(texture, "repeat")
+    atlas, table = node_atlas.build_atlas(levels, "repeat")
     W, H = texture.shape[1], texture.shape[0]
     # an impulse: the Cubic read of each level is the Gaussian of its variance
     impulse = np.zeros((64, 64, 1), dtype=np.float32)
     impulse[32, 32] = 1.0
-    spikes = node_filter.bake_levels(impulse, "repeat")
-    s_atlas, s_table = node_filter.build_atlas(spikes, "repeat")
+    spikes = gaussian_pyramid.bake_levels(impulse, "repeat")
+    s_atlas, s_table = node_atlas.build_atlas(spikes, "repeat")
     for level in range(0, 7):  # level 0: the texels, whose B-spline has variance 1/3
         rect = np.repeat(s_table[level:level + 1].astype(np.float64), 4096, axis=0)
         x = np.linspace(0, 64, 4096, endpoint=False)
@@ -83,10 +83,10 @@ def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
         profile = node_filter.cubic_read(s_atlas, rect, pos)[:, 0]
         mean = np.sum(profile * x) / profile.sum()
         variance = np.sum(profile * (x - mean) ** 2) / profile.sum()
-        assert variance == pytest.approx(node_filter.level_variance(level), rel=0.04)
+        assert variance == pytest.approx(gaussian_pyramid.level_variance(level), rel=0.04)
     for level, (x, y, w, h) in enumerate(table.astype(int)):
         assert atlas[y:y + h, x:x + w].mean() == pytest.approx(texture.mean(), rel=2e-3)
-    assert len(table) == len(node_filter.level_sizes(W, H))
+    assert len(table) == len(gaussian_pyramid.level_sizes(W, H))
 
 
 def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
@@ -96,10 +96,10 @@ def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     t0, J = random_footprints(np.random.default_rng(1), 2000, 512, 512, max_anisotropy=16)
     kv = BH.second_moment_px2()
     foot = node_filter.plan(J, kv, 1 / 6, probes, 19)
-    low = node_filter.level_variance(foot.level)
-    high = node_filter.level_variance(foot.level + 1)
+    low = gaussian_pyramid.level_variance(foot.level)
+    high = gaussian_pyramid.level_variance(foot.level + 1)
     mixed = (1 - foot.level_blend) * low + foot.level_blend * high
-    covered = foot.read_variance >= node_filter.SOURCE_VARIANCE
+    covered = foot.read_variance >= gaussian_pyramid.SOURCE_VARIANCE
     assert 0.05 < np.mean(foot.read_variance < 1.0) < 0.95  # both kinds of pair are tried
     assert np.allclose(mixed[covered], foot.read_variance[covered], rtol=1e-9)
     finer = ~covered  # finer than the texels: level 0 alone, blended with the node's read
@@ -113,7 +113,7 @@ def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     assert np.all(m[covered] == 1.0) and 0.1 < np.mean(m[finer] == 1.0) < 0.9
     spread = np.dot(probes.axis_weights, np.square(probes.positions))
     probe_var = np.sum(foot.major ** 2, axis=1) * spread
-    floor = np.maximum(foot.read_variance, node_filter.SOURCE_VARIANCE)
+    floor = np.maximum(foot.read_variance, gaussian_pyramid.SOURCE_VARIANCE)
     spread_out = major_var > floor
     assert spread_out.mean() > 0.5
     assert np.allclose((probe_var + floor)[spread_out],
@@ -137,8 +137,8 @@ def _pixel_integral(source, t0, J, n=96):
 
 
 def _mirror(texture, t0, J, source):
-    levels = node_filter.bake_levels(texture.astype(np.float32), "repeat")
-    atlas, table = node_filter.build_atlas(levels, "repeat", dtype=np.float16)
+    levels = gaussian_pyramid.bake_levels(texture.astype(np.float32), "repeat")
+    atlas, table = node_atlas.build_atlas(levels, "repeat", dtype=np.float16)
     return node_filter.filter_lookups(atlas, table, texture.shape[1::-1], t0, J,
                                       BH.second_moment_px2(), reconstruction.variance("linear"),
                                       node_filter.probes(BH, PROBES), source=source)
@@ -207,8 +207,8 @@ def test_footprints_magnified_across_but_long_are_blurred_along_their_length():
 @pytest.mark.parametrize("wrap", ["repeat", "extend", "clip", "mirror"])
 def test_a_million_random_footprints_give_finite_bounded_values(wrap):
     texture = real_textures()["grass"][:128, :96].astype(np.float32)
-    levels = node_filter.bake_levels(texture, wrap)
-    atlas, table = node_filter.build_atlas(levels, wrap, dtype=np.float16)
+    levels = gaussian_pyramid.bake_levels(texture, wrap)
+    atlas, table = node_atlas.build_atlas(levels, wrap, dtype=np.float16)
     rng = np.random.default_rng(7)
     n = 250_000  # four wraps: a million footprints
     t0 = rng.uniform(-1e9, 1e9, (n, 2)) * (rng.uniform(size=(n, 1)) < 0.1) + \
@@ -232,11 +232,11 @@ def test_node_atlas_bakes_once_into_the_cache(tmp_path):
     first = cache.ensure_node_atlas(path, tmp_path / "out", "repeat")
     again = cache.ensure_node_atlas(path, tmp_path / "out", "repeat")
     assert first.baked and not again.baked and first.path == again.path
-    atlas, meta = exr.read(first.path, kind=node_filter.KIND)
-    table, _ = exr.read(node_filter.table_path(first.path), kind=node_filter.TABLE_KIND)
+    atlas, meta = exr.read(first.path, kind=node_atlas.KIND)
+    table, _ = exr.read(node_atlas.table_path(first.path), kind=node_atlas.TABLE_KIND)
     assert table.shape == (1, meta["levels"], 4)
     assert atlas.shape[:2] == (meta["atlas_height"], meta["atlas_width"])
-    size = os.path.getsize(first.path) + os.path.getsize(node_filter.table_path(first.path))
+    size = os.path.getsize(first.path) + os.path.getsize(node_atlas.table_path(first.path))
     raw = 512 * 512  # the 8-bit grey source's pixels
     assert size < 12 * raw  # half-float levels, 3x the texels, zip-compressed
 
@@ -296,8 +296,8 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     assert np.isfinite(render).all() and render[:, :, :3].min() >= 0.0
     # the mirror fed the same footprints (the plane's exact Jacobian)
     texture = mip.load_texture(str(brick)).pixels
-    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_filter.KIND)
-    table, _ = exr.read(node_filter.table_path(result["groups"][0]["atlas"]))
+    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
+    table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
     view = synthetic.plane_view((96, 96), (512, 512))
     inside = covered & view.covered
     mirror = node_filter.filter_lookups(
@@ -323,8 +323,8 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
     render = read(tmp_path, "nodes")
     covered = render[:, :, 3] > 0.999
     texture = mip.load_texture(str(brick)).pixels
-    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_filter.KIND)
-    table, _ = exr.read(node_filter.table_path(result["groups"][0]["atlas"]))
+    atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
+    table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
     view = synthetic.plane_view((64, 64), (512, 512), tiles=2.0)
     inside = covered & view.covered
     t0 = view.t0[inside] + np.array([-0.5 * 512, 0.5 * 512])  # u + offset, (1 - v - offset)
@@ -354,7 +354,7 @@ def _udim_case(tmp_path, extension="REPEAT", **blender):
     assert group["tiles"] == [1001, 1002, 1011] and "<UDIM>" in group["atlas"]
     assert set(result["types"]) <= SVM_NODES | SKIPPED_BY_CYCLES
     render = read(tmp_path / "run", "nodes")
-    table, _ = exr.read(group["table"], kind=node_filter.TABLE_KIND)
+    table, _ = exr.read(group["table"], kind=node_atlas.TABLE_KIND)
     view = synthetic.plane_view((64, 64), (512, 512), tiles=2.0)
     covered = (render[:, :, 3] > 0.999) & view.covered
     uv = np.stack([view.t0[..., 0], 512.0 - view.t0[..., 1]], axis=-1)[covered] / 512.0
@@ -365,8 +365,8 @@ def _udim_case(tmp_path, extension="REPEAT", **blender):
     wrap = extension.lower()
     for number in images:
         sel = (numbers == number) & away
-        atlas, _ = exr.read(node_filter.tile_atlas_path(group["atlas"], number),
-                            kind=node_filter.KIND)
+        atlas, _ = exr.read(node_atlas.tile_atlas_path(group["atlas"], number),
+                            kind=node_atlas.KIND)
         texture = mip.load_texture(str(folder / f"wall.{number}.png")).pixels
         mirror = node_filter.filter_lookups(
             atlas, table[0], (512, 512), t0[sel], view.J[covered][sel], BH.second_moment_px2(),

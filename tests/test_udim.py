@@ -177,23 +177,23 @@ def test_cached_tiles_bake_once_and_again_when_a_tile_or_the_table_changes(tmp_p
 # --- the node path's tile atlases ----------------------------------------------
 
 def test_node_tiles_are_each_tiles_node_atlas_under_one_level_table(tmp_path):
-    from ewa_texture_filter.core import node_filter
+    from ewa_texture_filter.core import node_atlas
     tiles = {n: write_png(tmp_path / f"t.{n}.png", n, (48, 40, 3)) for n in (1001, 1002, 1011)}
     asset = cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
-    assert asset.baked and asset.meta["kind"] == node_filter.TABLE_KIND
+    assert asset.baked and asset.meta["kind"] == node_atlas.TABLE_KIND
     template = cache.node_tiles_template(asset.path)
-    assert node_filter.TILE_TOKEN in template
-    table, _ = exr.read(asset.path, kind=node_filter.TABLE_KIND)
+    assert node_atlas.TILE_TOKEN in template
+    table, _ = exr.read(asset.path, kind=node_atlas.TABLE_KIND)
     for number, path in tiles.items():  # byte for byte the atlas of the tile alone
         alone = cache.ensure_node_atlas(path, tmp_path / f"alone{number}", "repeat")
-        ours, meta = exr.read(node_filter.tile_atlas_path(template, number),
-                              kind=node_filter.KIND)
-        theirs, _ = exr.read(alone.path, kind=node_filter.KIND)
+        ours, meta = exr.read(node_atlas.tile_atlas_path(template, number),
+                              kind=node_atlas.KIND)
+        theirs, _ = exr.read(alone.path, kind=node_atlas.KIND)
         assert np.array_equal(ours, theirs) and meta["tile"] == number
-        assert np.array_equal(table, exr.read(node_filter.table_path(alone.path))[0])
+        assert np.array_equal(table, exr.read(node_atlas.table_path(alone.path))[0])
     assert (asset.meta["width"], asset.meta["height"], asset.meta["channels"]) == (40, 48, 3)
     assert not cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t").baked
-    os.remove(node_filter.tile_atlas_path(template, 1002))  # a tile lost: baked again
+    os.remove(node_atlas.tile_atlas_path(template, 1002))  # a tile lost: baked again
     again = cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
     assert again.baked and again.path == asset.path
     write_png(tiles[1011], 7, (48, 40, 3))  # a tile changed: a new key, new files
@@ -202,10 +202,10 @@ def test_node_tiles_are_each_tiles_node_atlas_under_one_level_table(tmp_path):
 
 
 def test_node_tiles_of_different_sizes_are_refused_before_anything_is_written(tmp_path):
-    from ewa_texture_filter.core import node_filter
+    from ewa_texture_filter.core import node_atlas
     tiles = {1001: write_png(tmp_path / "t.1001.png", 1, (48, 40, 3)),
              1002: write_png(tmp_path / "t.1002.png", 2, (32, 40, 3))}
-    with pytest.raises(node_filter.TileSizeError, match="tile 1002 is 40 x 32"):
+    with pytest.raises(node_atlas.TileSizeError, match="tile 1002 is 40 x 32"):
         cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
     assert [name for name in os.listdir(tmp_path / "out") if not name.startswith(".")] == []
 

@@ -27,7 +27,7 @@ import re
 import time
 from dataclasses import dataclass
 
-from . import constants, exr, kernels, mip, node_filter, weightmap
+from . import constants, exr, gaussian_pyramid, kernels, mip, node_atlas, weightmap
 from .wrap import check as check_wrap
 
 try:
@@ -39,8 +39,8 @@ except ImportError:  # Windows
 #: Pixel type and compression of cached atlases (both are part of the key).
 ATLAS_DTYPE = "half"
 ATLAS_COMPRESSION = mip.DEFAULT_COMPRESSION
-#: The node path's (``node_filter.ATLAS_COMPRESSION``: Cycles decodes it at every render).
-NODE_ATLAS_COMPRESSION = node_filter.ATLAS_COMPRESSION
+#: The node path's (``node_atlas.ATLAS_COMPRESSION``: Cycles decodes it at every render).
+NODE_ATLAS_COMPRESSION = node_atlas.ATLAS_COMPRESSION
 #: Compression ``weightmap.save`` uses (part of a weight map's key).
 WEIGHT_MAP_COMPRESSION = "zip"
 #: Longest wait for another process's bake of the same asset.
@@ -231,19 +231,20 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
 
 def _node_fields(colorspace, alpha, wrap, ocio_config):
     return {"spacing": constants.NODE_PROBE_SPACING,
-            "level_variances": [node_filter.SOURCE_VARIANCE, node_filter.GAUSSIAN_VARIANCE],
+            "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
+                                gaussian_pyramid.GAUSSIAN_VARIANCE],
             **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
 
 
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
-    return _digest({"kind": node_filter.KIND, "source_sha256": source_hash,
+    return _digest({"kind": node_atlas.KIND, "source_sha256": source_hash,
                     **_node_fields(colorspace, alpha, wrap, ocio_config)})
 
 
 def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
                       progress=None):
     """The cached node-path atlas of a texture and its level table
-    (``node_filter.table_path``), baked into ``folder`` first if need be; as
+    (``node_atlas.table_path``), baked into ``folder`` first if need be; as
     ``ensure_atlas``."""
     started = time.perf_counter()
     source_path = os.path.abspath(os.fspath(source_path))
@@ -253,22 +254,22 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
     stem = os.path.splitext(os.path.basename(source_path))[0] + "-nodes"
 
     def bake(target):
-        meta = node_filter.bake_atlas(source_path, target, wrap, colorspace=colorspace,
-                                      alpha=alpha, ocio_config=ocio_config,
-                                      compression=NODE_ATLAS_COMPRESSION, progress=progress,
-                                      extra_meta={KEY_FIELD: key})
+        meta = node_atlas.bake_atlas(source_path, target, wrap, colorspace=colorspace,
+                                     alpha=alpha, ocio_config=ocio_config,
+                                     compression=NODE_ATLAS_COMPRESSION, progress=progress,
+                                     extra_meta={KEY_FIELD: key})
         if _file_hash(source_path, "texture file") != source_hash:
             _remove(target)
-            _remove(node_filter.table_path(target))
+            _remove(node_atlas.table_path(target))
             raise CacheError(f"{source_path}: the file changed while it was being baked; "
                              "bake again")
         return meta
 
     def table_matches(target, meta):
-        table = _cached_meta(node_filter.table_path(target), node_filter.TABLE_KIND, key)
+        table = _cached_meta(node_atlas.table_path(target), node_atlas.TABLE_KIND, key)
         return table is not None and table.get("content_hash") == meta.get("table_hash")
 
-    return _ensure(folder, _asset_name(stem, key), node_filter.KIND, key, bake, progress,
+    return _ensure(folder, _asset_name(stem, key), node_atlas.KIND, key, bake, progress,
                    started, table_matches)
 
 
@@ -279,7 +280,7 @@ def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
 
 
 def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
-    return _digest({"kind": node_filter.TABLE_KIND,
+    return _digest({"kind": node_atlas.TABLE_KIND,
                     "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
                     **_node_fields(colorspace, alpha, wrap, ocio_config)})
 
@@ -288,7 +289,7 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
                       progress=None, stem=None):
     """The cached node-path atlases of a UDIM image's tiles ({tile number: image path})
     and their level table, baked into ``folder`` first if need be
-    (``node_filter.bake_tile_atlases``). The Asset is the table: its meta holds what the
+    (``node_atlas.bake_tile_atlases``). The Asset is the table: its meta holds what the
     graph needs and ``node_tiles_template(asset.path)`` names the tiles' files. Cached
     when the table and every tile's atlas are complete and hold the key."""
     started = time.perf_counter()
@@ -300,7 +301,7 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
 
     def bake(target):
-        meta = node_filter.bake_tile_atlases(
+        meta = node_atlas.bake_tile_atlases(
             tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
             alpha=alpha, ocio_config=ocio_config, compression=NODE_ATLAS_COMPRESSION,
             progress=progress, extra_meta={KEY_FIELD: key})
@@ -313,17 +314,17 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
 
     def tiles_complete(target, meta):
         template = node_tiles_template(target)
-        return all(_cached_meta(node_filter.tile_atlas_path(template, number), node_filter.KIND,
+        return all(_cached_meta(node_atlas.tile_atlas_path(template, number), node_atlas.KIND,
                                 key) is not None for number in tiles)
 
     return _ensure(folder, _asset_name(stem, key)[:-len(".exr")] + "-levels.exr",
-                   node_filter.TABLE_KIND, key, bake, progress, started, tiles_complete)
+                   node_atlas.TABLE_KIND, key, bake, progress, started, tiles_complete)
 
 
 def node_tiles_template(table):
     """The tiles' atlas files of a cached UDIM level table: ``<stem>.<UDIM>.exr``."""
     table = os.fspath(table)
-    return table[:-len("-levels.exr")] + "." + node_filter.TILE_TOKEN + ".exr"
+    return table[:-len("-levels.exr")] + "." + node_atlas.TILE_TOKEN + ".exr"
 
 
 def table_path(atlas_path):

@@ -22,10 +22,10 @@ import OpenEXR
 import OpenImageIO as oiio
 
 from . import constants, exr, udim
+from .atlas import Layout, fill_gutter, pack_levels, place_level, tile_numbers, with_extra
 from .footprint import level_sizes
 from .wrap import WRAPS
 from .wrap import check as check_wrap
-from .wrap import wrap_index
 
 #: Ways to read a file's alpha channel; ``None`` lets the file say.
 ALPHA_MODES = ("straight", "premultiplied", "none")
@@ -479,16 +479,6 @@ def build_levels(pixels):
     return [pixels] + builder.finish()
 
 
-@dataclass(frozen=True)
-class AtlasLayout:
-    """Where each level sits in the atlas: rects are (x, y, w, h) of level texels."""
-
-    width: int
-    height: int
-    gutter: int
-    rects: tuple
-
-
 def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
     """The atlas placement, computable by the shader from W, H and the gutter g alone.
 
@@ -508,48 +498,13 @@ def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
         y += h + 2 * g
     atlas_width = width + (width + 1) // 2 + 4 * g
     atlas_height = max(height + 2 * g, y - g)
-    return AtlasLayout(atlas_width, atlas_height, g, tuple(rects))
-
-
-def wrap_indices(n, gutter, wrap):
-    """Source texel for each of the positions -gutter .. n + gutter - 1 (-1: zero)."""
-    return wrap_index(np.arange(-gutter, n + gutter), n, wrap)
-
-
-def _place(atlas, level, rect, wrap, g):
-    """Copy a level into the atlas and fill its gutter per wrap mode."""
-    x, y, w, h = rect
-    atlas[y:y + h, x:x + w] = level
-    _frame(atlas, rect, wrap, g)
-
-
-def _frame(atlas, rect, wrap, g):
-    """Fill the gutter around the level at ``rect`` from the level's own atlas texels."""
-    if g == 0 or wrap == "clip":
-        return  # the atlas is zero-initialised: clip's gutter is already transparent black
-    x, y, w, h = rect
-    level = atlas[y:y + h, x:x + w]
-    ix, iy = wrap_indices(w, g, wrap), wrap_indices(h, g, wrap)
-    atlas[y - g:y, x - g:x + w + g] = level[iy[:g]][:, ix]
-    atlas[y + h:y + h + g, x - g:x + w + g] = level[iy[g + h:]][:, ix]
-    atlas[y:y + h, x - g:x] = level[:, ix[:g]]
-    atlas[y:y + h, x + w:x + w + g] = level[:, ix[g + w:]]
+    return Layout(atlas_width, atlas_height, g, tuple(rects))
 
 
 def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
     """The H_a x W_a x C atlas of ``levels`` with gutters per ``wrap``; unused area 0."""
-    check_wrap(wrap)
-    height, width, channels = levels[0].shape
-    layout = atlas_layout(width, height, gutter)
-    if len(levels) != len(layout.rects):
-        raise ValueError(f"{len(levels)} levels given, a {width} x {height} texture has "
-                         f"{len(layout.rects)}")
-    atlas = np.zeros((layout.height, layout.width, channels), dtype=dtype)
-    for level, rect in zip(levels, layout.rects):
-        if level.shape != (rect[3], rect[2], channels):
-            raise ValueError(f"level of shape {level.shape} does not fit rect {rect}")
-        _place(atlas, level, rect, wrap, gutter)
-    return atlas
+    height, width = levels[0].shape[:2]
+    return pack_levels(levels, atlas_layout(width, height, gutter), wrap, dtype)
 
 
 def _check_bake(wrap, dtype):
@@ -600,17 +555,10 @@ def _bake_into(source, atlas, layout, wrap, channels, report):
         atlas[y + first_row:y + first_row + rows.shape[0], x:x + width] = rows
         builder.add(first_row, rows)
         report((first_row + rows.shape[0]) / height)
-    _frame(atlas, layout.rects[0], wrap, layout.gutter)
+    fill_gutter(atlas, layout.rects[0], wrap, layout.gutter)
     for level, rect in zip(builder.finish(), layout.rects[1:]):
-        _place(atlas, level, rect, wrap, layout.gutter)
+        place_level(atlas, level, rect, wrap, layout.gutter)
     return clamped
-
-
-def _checked_extra(meta, extra_meta):
-    clash = sorted(set(extra_meta or ()) & set(meta))
-    if clash:
-        raise ValueError(f"extra metadata may not override {', '.join(clash)}")
-    return dict(meta, **(extra_meta or {}))
 
 
 def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
@@ -633,7 +581,7 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
     report(0.0)
     with _SourceImage(path, colorspace, ocio_config, alpha) as source:
         layout = atlas_layout(source.width, source.height, gutter)
-        meta = _checked_extra({
+        meta = with_extra({
             "kind": KIND,
             "width": source.width,
             "height": source.height,
@@ -671,13 +619,9 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
     other arguments are ``bake_mip``'s; ``extra_meta`` goes into both files.
     """
     _check_bake(wrap, dtype)
-    if not tiles:
-        raise ValueError("a UDIM atlas needs at least one tile")
-    for number in tiles:
-        udim.check_number(number)
+    numbers = tile_numbers(tiles)
     report = progress or (lambda fraction: None)
     report(0.0)
-    numbers = sorted(tiles)
     with contextlib.ExitStack() as stack:
         sources = {number: stack.enter_context(_SourceImage(tiles[number], colorspace,
                                                             ocio_config, alpha))
@@ -703,9 +647,9 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
                               "source_hash": source.source_hash, "clamped_values": clamped})
     report(0.75)
     table = exr.write(table_path, udim.table_pixels(entries),
-                      _checked_extra({"kind": TABLE_KIND, "atlas": os.path.basename(out_path)},
+                      with_extra({"kind": TABLE_KIND, "atlas": os.path.basename(out_path)},
                                      extra_meta), compression="zip")
-    meta = _checked_extra({
+    meta = with_extra({
         "kind": TILES_KIND,
         "width": width,
         "height": height,

@@ -1,0 +1,165 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The node path's atlas: its Gaussian levels (``gaussian_pyramid``) in one EXR, and a
+level table beside it saying where each level is, which the node graph reads.
+
+A UDIM image's tiles become one atlas file each, named by Blender's tile token, under
+one level table: Cycles' Image Texture node picks a tile's file by the tile the graph
+adds to its atlas coordinates, so the tiles share one layout.
+"""
+
+import contextlib
+import os
+
+import numpy as np
+
+from . import constants, exr, mip
+from .atlas import Layout, pack_levels, tile_numbers, with_extra
+from .gaussian_pyramid import bake_levels, level_sizes
+from .wrap import check as check_wrap
+
+#: EXR ``kind`` of the node path's atlas and of its level table.
+KIND = "node-atlas"
+TABLE_KIND = "node-table"
+#: The node atlases' compression: none. Cycles reads an Image Texture node's whole file at
+#: every render session (no texture cache), so a compressed atlas is decoded again for
+#: each F12 render and each frame of an animation: a 2048² photo's atlas reads in 95 ms
+#: uncompressed against 324 ms as zips, for 2.2x the bytes (docs/mip-layout.md). The OSL
+#: path's atlas stays zips: OIIO's texture system reads only the blocks its lookups need.
+ATLAS_COMPRESSION = "none"
+
+
+def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
+    """The three full-size levels in two rows (0 and 1, then 2 below 0), the coarser
+    levels in pairs side by side below level 1, one pair per row: about 2 W x 2 H pixels
+    (every level framed by its gutter)."""
+    sizes = level_sizes(width, height)
+    g = gutter
+    (w0, h0), rest = sizes[0], sizes[1:]
+    rects = [(g, g, w0, h0)]
+    if rest:
+        rects.append((w0 + 3 * g, g) + rest[0])
+    if len(rest) > 1:
+        rects.append((g, h0 + 3 * g) + rest[1])
+    x0, y = w0 + 3 * g, max(h0, rest[0][1] if rest else 0) + 3 * g
+    for pair in range(3, len(sizes), 2):
+        x, row_height = x0, 0
+        for w, h in sizes[pair:pair + 2]:
+            rects.append((x, y, w, h))
+            x += w + 2 * g
+            row_height = max(row_height, h)
+        y += row_height + 2 * g
+    atlas_width = max(x + w for x, _, w, _ in rects) + g
+    atlas_height = max(y + h for _, y, _, h in rects) + g
+    return Layout(int(atlas_width), int(atlas_height), g, tuple(rects))
+
+
+def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
+    """The atlas array of ``levels`` with gutters filled per ``wrap``; the level table
+    (N, 4): x, y, W_l, H_l of each level (float32, what the graph reads)."""
+    height, width = levels[0].shape[:2]
+    layout = atlas_layout(width, height, gutter)
+    return pack_levels(levels, layout, wrap, dtype), np.array(layout.rects, dtype=np.float32)
+
+
+def table_path(atlas_path):
+    """Where a node atlas's level table is: beside it, named after it."""
+    return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
+
+
+def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
+    """(atlas float16, level table, its metadata) of the image at ``path``."""
+    texture = mip.load_texture(path, colorspace=colorspace, ocio_config=ocio_config, alpha=alpha)
+    pixels = texture.pixels
+    height, width, channels = pixels.shape
+    levels = bake_levels(pixels, wrap, report=report)
+    del pixels, texture
+    atlas, table = build_atlas(levels, wrap, dtype=np.float16)
+    meta = {"kind": KIND, "width": width, "height": height, "channels": channels,
+            "levels": len(table), "gutter": constants.ATLAS_GUTTER, "wrap": wrap,
+            "atlas_width": atlas.shape[1], "atlas_height": atlas.shape[0],
+            "source": os.fspath(path)}
+    return atlas, table, meta
+
+
+def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
+               compression=ATLAS_COMPRESSION, progress=None, extra_meta=None):
+    """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
+    table beside it (``table_path``), both written atomically, the table first. Returns
+    the atlas metadata. The source is read as ``mip.load_texture`` reads it (scene
+    linear, premultiplied alpha)."""
+    check_wrap(wrap)
+    report = progress or (lambda fraction: None)
+    report(0.0)
+    atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config,
+                                   lambda done, total: report(0.8 * done / total))
+    table_meta = exr.write(table_path(out_path), table[None, :, :],
+                           with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
+    meta["table_hash"] = table_meta["content_hash"]
+    report(0.9)
+    written = exr.write(out_path, atlas, with_extra(meta, extra_meta), compression=compression)
+    report(1.0)
+    return written
+
+
+#: The tile token of a UDIM atlas set's file names, as Blender spells it.
+TILE_TOKEN = "<UDIM>"
+
+
+class TileSizeError(ValueError):
+    """UDIM tiles of different sizes: the node path reads every tile with one layout."""
+
+
+def tile_atlas_path(template, number):
+    """The atlas file of tile ``number`` in a set named by ``template`` (``TILE_TOKEN``)."""
+    return template.replace(TILE_TOKEN, str(int(number)))
+
+
+def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=None,
+                      ocio_config=None, compression=ATLAS_COMPRESSION, progress=None,
+                      extra_meta=None):
+    """Bake the node-path atlas of each UDIM tile ({tile number: image path}) into
+    ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
+    (written last, its metadata naming every tile). Cycles picks a tile's file where the
+    graph adds the tile's column and row to its atlas coordinates, so the tiles must share
+    one layout: one size (``TileSizeError`` otherwise, before anything is written); a tile
+    that fails to bake takes the tiles written before it away. Returns the table's
+    metadata, which carries what the graph is built from (size, levels, wrap, channels:
+    the largest)."""
+    check_wrap(wrap)
+    numbers = tile_numbers(tiles)
+    if TILE_TOKEN not in os.fspath(template):
+        raise ValueError(f"{template}: a tile atlas template needs the {TILE_TOKEN} token")
+    sizes = {number: mip.image_size(tiles[number]) for number in numbers}
+    for number in numbers:
+        if sizes[number] != sizes[numbers[0]]:
+            raise TileSizeError(
+                f"UDIM tile {number} is {sizes[number][0]} x {sizes[number][1]} and tile "
+                f"{numbers[0]} {sizes[numbers[0]][0]} x {sizes[numbers[0]][1]}: the node path "
+                "needs tiles of one size")
+    report = progress or (lambda fraction: None)
+    report(0.0)
+    table, described = None, []
+    try:
+        for k, number in enumerate(numbers):
+            atlas, table, meta = _atlas_of(
+                tiles[number], wrap, colorspace, alpha, ocio_config,
+                lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
+            exr.write(tile_atlas_path(template, number), atlas,
+                      with_extra(dict(meta, tile=number), extra_meta), compression=compression)
+            described.append({"number": number, "channels": meta["channels"],
+                              "source": meta["source"]})
+            del atlas
+    except BaseException:
+        for tile in described:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tile_atlas_path(template, tile["number"]))
+        raise
+    width, height = sizes[numbers[0]]
+    layout = atlas_layout(width, height)
+    written = exr.write(out_table, table[None, :, :], with_extra({
+        "kind": TABLE_KIND, "width": width, "height": height,
+        "channels": max(tile["channels"] for tile in described), "levels": len(table),
+        "wrap": wrap, "atlas_width": layout.width, "atlas_height": layout.height,
+        "tiles": described}, extra_meta), compression="none")
+    report(1.0)
+    return written
