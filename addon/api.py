@@ -19,7 +19,7 @@ import bpy
 
 from . import (bake, convert, node_path, nodes, preferences, preset_ui, properties,
                render_settings, scan, usage)
-from .core import cache, mip, node_atlas, preset_library, presets
+from .core import cache, node_atlas, osl_atlas, preset_library, presets
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -209,7 +209,7 @@ def scene_info(scene):
     shown, folder = bake.asset_folder()
     cached = {asset["key"]: asset["path"] for asset in cache.list_assets(folder)
               if asset["key"] and asset["complete"]
-              and asset["kind"] not in (mip.TABLE_KIND, node_atlas.TABLE_KIND)
+              and asset["kind"] not in (osl_atlas.TABLE_KIND, node_atlas.TABLE_KIND)
               } if os.path.isdir(folder) else {}
     node_mode = not uses_osl(scene)
     atlas_key = cache.node_atlas_key if node_mode else cache.texture_key

@@ -16,9 +16,9 @@ import bpy
 import numpy as np
 
 from . import node_path, nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, frames, mip, node_atlas, probe, udim
+from .core import cache, constants, exr, frames, node_atlas, probe, source_image, udim
 
-#: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
+#: Blender's alpha modes -> how ``core.source_image`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
 ALPHA_MODES = {"STRAIGHT": "straight", "PREMUL": "premultiplied",
                "CHANNEL_PACKED": "premultiplied", "NONE": "none"}
@@ -122,7 +122,7 @@ def memory_source(image, folder, write=True):
     path = os.path.join(folder, "memory", name)
     if write and not os.path.isfile(path):
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        mip.save_pixels(path, pixels)
+        source_image.save_pixels(path, pixels)
         older = re.compile(re.escape(stem) + r"-[0-9a-f]{16}\.(png|exr)")
         for entry in os.scandir(os.path.dirname(path)):
             if entry.name != name and older.fullmatch(entry.name):
@@ -236,7 +236,7 @@ def _texture_jobs(groups, folder, reach, scene_frame):
                 source = frame_source(image, group, scene_frame)
             else:
                 source = image_source(image, folder)
-        except (BakeError, OSError, mip.TextureError) as error:
+        except (BakeError, OSError, source_image.TextureError) as error:
             failed.append((image.name, str(error)))
             continue
         jobs.setdefault((source,) + settings, []).append(group)

@@ -9,7 +9,7 @@ that it does not compress to nothing), then times, in this one process, the medi
   converts sRGB -> Linear Rec.709 (``maketx:incolorspace``/``outcolorspace``), builds
   a box-filtered mip pyramid, writes a tiled (64 x 64) half EXR with the given
   compression; all OIIO defaults otherwise (it also hashes the pixels, as we do).
-- ``mip.bake_mip(png, out.exr, "repeat", dtype="half", compression=c)``: reads the PNG
+- ``osl_atlas.bake_mip(png, out.exr, "repeat", dtype="half", compression=c)``: reads the PNG
   with OIIO, converts sRGB -> Linear Rec.709 with OIIO, exact area-average levels in
   NumPy, the gutter atlas, a scanline half EXR written by OpenEXR (file hash and pixel
   content hash included).
@@ -29,7 +29,7 @@ import skimage.data
 
 from timing import median_time
 
-from ewa_texture_filter.core import mip
+from ewa_texture_filter.core import osl_atlas
 
 
 def make_source(path, size):
@@ -78,7 +78,8 @@ def main():
             ours = os.path.join(folder, f"mip-{compression}.exr")
             t_theirs = median_time(lambda: make_texture(src, theirs, compression), args.repeats)
             t_ours = median_time(
-                lambda: mip.bake_mip(src, ours, "repeat", dtype="half", compression=compression),
+                lambda: osl_atlas.bake_mip(src, ours, "repeat", dtype="half",
+                                           compression=compression),
                 args.repeats)
             print(f"{compression:<12} {t_theirs:>14.3f} {os.path.getsize(theirs) / 1e6:>7.1f} "
                   f"{t_ours:>11.3f} {os.path.getsize(ours) / 1e6:>7.1f} "

@@ -24,7 +24,7 @@ from bench_filter_accuracy import jobs  # noqa: E402
 import scenes  # noqa: E402
 from scenes import PLANE, SCENES, interior, linear_exr  # noqa: E402
 
-from ewa_texture_filter.core import kernels, mip, synthetic, weightmap  # noqa: E402
+from ewa_texture_filter.core import kernels, osl_atlas, synthetic, weightmap  # noqa: E402
 
 #: Weight maps read with texture() (name: layout, indexing, size, shader layout code).
 WEIGHT_MAPS = {
@@ -57,7 +57,7 @@ def main():
     with tempfile.TemporaryDirectory() as work:
         source = linear_exr(work, "brick")
         atlas = os.path.join(work, "brick-mip.exr")
-        mip.bake_mip(source, atlas, "repeat", dtype="float")
+        osl_atlas.bake_mip(source, atlas, "repeat", dtype="float")
         view = synthetic.plane_view((args.resolution, args.resolution), (512, 512),
                                     camera=camera["location"], pitch_deg=pitch, yaw_deg=yaw,
                                     roll_deg=roll)

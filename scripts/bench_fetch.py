@@ -19,7 +19,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 import jobs  # noqa: E402
 from scenes import PLANE, SCENES, linear_exr  # noqa: E402
 
-from ewa_texture_filter.core import mip, synthetic  # noqa: E402
+from ewa_texture_filter.core import osl_atlas, synthetic  # noqa: E402
 
 LOOP = """
 shader ewa_texture(string atlas = "", int width = 1, int height = 1,
@@ -45,8 +45,8 @@ def main():
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as work:
         atlas = os.path.join(work, "brick-mip.exr")
-        mip.bake_mip(linear_exr(work, "brick"), atlas, "repeat", dtype="float")
-        layout = mip.atlas_layout(512, 512)
+        osl_atlas.bake_mip(linear_exr(work, "brick"), atlas, "repeat", dtype="float")
+        layout = osl_atlas.atlas_layout(512, 512)
         aw, ah = layout.width, layout.height
         lookups = None
         rows = []

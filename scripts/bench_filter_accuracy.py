@@ -19,7 +19,7 @@ import tempfile
 
 import numpy as np
 
-from ewa_texture_filter.core import exact, mip
+from ewa_texture_filter.core import exact, osl_atlas
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "tests", "blender"))
@@ -46,8 +46,8 @@ def main():
         for texture in args.textures.split(","):
             source = linear_exr(work, texture)
             atlas = os.path.join(work, f"{texture}-mip.exr")
-            mip.bake_mip(source, atlas, "repeat", dtype="float")
-            levels, meta = mip.read_mip(atlas)
+            osl_atlas.bake_mip(source, atlas, "repeat", dtype="float")
+            levels, meta = osl_atlas.read_mip(atlas)
             for scene in args.scenes.split(","):
                 view, bands, geometry = scene_view(scene, res, (meta["width"], meta["height"]))
                 mask = interior(view.covered)

@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Which mip storage layout: one atlas EXR, one EXR per level, or a multi-part EXR?
 
-For one texture's levels (``mip.build_levels``) this times, per layout and
+For one texture's levels (``box_pyramid.build_levels``) this times, per layout and
 compression: writing (OpenEXR, half, all threads), reading every level back
 (OpenEXR), the bytes on disk, and OIIO TextureSystem point lookups (bilinear, zero
 derivatives, as the shader fetches) at random texel centres of random levels,
@@ -21,7 +21,7 @@ import skimage.data
 
 from timing import median_time
 
-from ewa_texture_filter.core import mip
+from ewa_texture_filter.core import box_pyramid, osl_atlas
 from ewa_texture_filter.core.exr import _COMPRESSION
 
 
@@ -31,7 +31,7 @@ def make_levels(size):
     reps = -(-size // base.shape[0])
     image = np.repeat(np.repeat(base, reps, axis=0), reps, axis=1)[:size, :size]
     image = image ** 2.2 + np.random.default_rng(0).normal(0, 0.02, image.shape).astype(np.float32)
-    return mip.build_levels(np.ascontiguousarray(image, dtype=np.float32))
+    return box_pyramid.build_levels(np.ascontiguousarray(image, dtype=np.float32))
 
 
 def header(compression):
@@ -47,8 +47,8 @@ class Atlas:
 
     def __init__(self, folder, levels):
         self.path = os.path.join(folder, "atlas.exr")
-        self.layout = mip.atlas_layout(levels[0].shape[1], levels[0].shape[0])
-        self.atlas = mip.build_atlas(levels, "repeat", dtype=np.float16)
+        self.layout = osl_atlas.atlas_layout(levels[0].shape[1], levels[0].shape[0])
+        self.atlas = osl_atlas.build_atlas(levels, "repeat", dtype=np.float16)
 
     def write(self, compression):
         OpenEXR.File(header(compression), channels(self.atlas)).write(self.path)

@@ -21,7 +21,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "blend
 from footprints import random_footprints, real_textures  # noqa: E402
 from scenes import SCENES, interior, scene_view  # noqa: E402
 
-from ewa_texture_filter.core import constants, exact, kernels, mip, reference  # noqa: E402
+from ewa_texture_filter.core import box_pyramid, constants, exact, kernels, reference  # noqa: E402
 from ewa_texture_filter.core import footprint as fp  # noqa: E402
 
 
@@ -35,7 +35,7 @@ def main():
         t0, J = random_footprints(np.random.default_rng(7), 1000, texture.shape[1],
                                   texture.shape[0])
         truth = exact.exact_filter(texture, t0, J, sigma_px=constants.DEFAULT_SIGMA_PX)
-        data.append((name, t0, J, truth, reference.Pyramid(mip.build_levels(
+        data.append((name, t0, J, truth, reference.Pyramid(box_pyramid.build_levels(
             texture.astype(np.float32)))))
     print("| setting | " + " | ".join(d[0] for d in data) + " | mean texels |")
     print("|---|" + "---|" * (len(data) + 1))
@@ -68,7 +68,7 @@ def settings_table(textures, res=128):
             mask = interior(view.covered)
             truth = np.zeros(mask.shape)
             truth[mask] = exact.exact_filter(texture, view.t0[mask], view.J[mask])[:, 0]
-            pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+            pyramid = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
             for label, (kernel, settings) in presets.items():
                 image = np.zeros(mask.shape)
                 values, stats = reference.mirror_filter(pyramid, view.t0[mask], view.J[mask],

@@ -12,14 +12,15 @@ if hasattr(bpy.utils, "expose_bundled_modules"): bpy.utils.expose_bundled_module
 import OpenImageIO as oiio
 from PIL import Image
 import skimage.data
-from ewa_texture_filter.core import gaussian_pyramid, node_atlas, node_filter as nf, mip, kernels, synthetic, reconstruction
+from ewa_texture_filter.core import node_filter as nf, kernels, synthetic, reconstruction
+from ewa_texture_filter.core import gaussian_pyramid, node_atlas, source_image
 from ewa_texture_filter import node_path
 import tempfile
 D = os.path.join(tempfile.gettempdir(), "node-path-study"); os.makedirs(D, exist_ok=True)
 RES = int(os.environ.get("RES", 128)); K = int(os.environ.get("K", 16)); SPP = int(os.environ.get("SPP", 1))
 tex_path = os.path.join(D, "brick.png")
 if not os.path.exists(tex_path): Image.fromarray(skimage.data.brick()).save(tex_path)
-tex = mip.load_texture(tex_path).pixels
+tex = source_image.load_texture(tex_path).pixels
 W, H = tex.shape[1], tex.shape[0]
 atlas_path, table_path = os.path.join(D, "atlas.exr"), os.path.join(D, "table.exr")
 def write(path, arr, fmt):

@@ -36,7 +36,7 @@ import warnings
 
 import numpy as np
 
-from ewa_texture_filter.core import constants, kernels, mip, reference, weightmap
+from ewa_texture_filter.core import box_pyramid, constants, kernels, reference, weightmap
 from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core.wrap import WRAPS
 
@@ -163,7 +163,7 @@ def _setup():
     _STATE["textures"] = {}
     for name, texture in textures().items():
         texture = texture.astype(np.float32)  # the range of what is stored
-        _STATE["textures"][name] = (reference.Pyramid(mip.build_levels(texture)),
+        _STATE["textures"][name] = (reference.Pyramid(box_pyramid.build_levels(texture)),
                                     texture.min(axis=(0, 1)).astype(np.float64),
                                     texture.max(axis=(0, 1)).astype(np.float64))
     _STATE["sources"] = sources()

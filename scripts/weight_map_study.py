@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ewa_texture_filter.core import constants, kernels, mip, reference, synthetic, weightmap
+from ewa_texture_filter.core import (box_pyramid, constants, kernels, reference, synthetic,
+                                     weightmap)
 
 # the real textures live with the tests (pytest imports them the same way)
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
@@ -314,7 +315,7 @@ def main():
     textures = real_textures()
     names = list(textures)
     stacked = np.concatenate([textures[n] for n in names], axis=2).astype(np.float32)
-    pyramid = reference.Pyramid(mip.build_levels(stacked))
+    pyramid = reference.Pyramid(box_pyramid.build_levels(stacked))
     views = {name: synthetic.plane_view(IMAGE_SIZE, TEXTURE_SIZE, **angles)
              for name, angles in SCENES.items()}
     gauss = run(kernels.gaussian(), QUICK_SIZES if args.quick else SIZES, pyramid, views)

@@ -13,7 +13,7 @@ import pytest
 import skimage.data
 
 from conftest import bpy42_python, bpy52_python
-from ewa_texture_filter.core import exact, frames, mip
+from ewa_texture_filter.core import exact, frames, osl_atlas, source_image
 
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
@@ -291,7 +291,7 @@ def udim_truth(tiles, shape):
         if number not in tiles:
             truth[sel] = (1.0, 0.0, 1.0)
             continue
-        texture = mip.load_texture(tiles[number]).pixels.astype(np.float64)
+        texture = source_image.load_texture(tiles[number]).pixels.astype(np.float64)
         th, tw = texture.shape[:2]
         u = 0.05 + (x[sel] - (2.0 * k - 0.9)) / 1.8 * 0.9  # the quad's UVs, within its tile
         v = 0.05 + (y[sel] + 0.9) / 1.8 * 0.9
@@ -303,9 +303,9 @@ def udim_truth(tiles, shape):
 
 def check_udim_render(result, tiles, out):
     assert result["converted"] == [["udim", result["converted"][0][1]]]
-    entries, _ = mip.read_tile_table(result["tiles"])
+    entries, _ = osl_atlas.read_tile_table(result["tiles"])
     assert sorted(entries) == [1001, 1002]  # of four tiles, the two the UVs reach
-    levels, meta = mip.read_tiles(result["atlas"])
+    levels, meta = osl_atlas.read_tiles(result["atlas"])
     assert [meta["width"], meta["height"]] == result["atlas_size"]
     assert levels[1002][0].shape[:2] == (96, 160)
     assert any("tile(s) 1001, 1002 of 4 read" in note and "1003 reached but not in the image"

@@ -24,7 +24,8 @@ import pytest
 from footprints import random_footprints
 from PIL import Image
 
-from ewa_texture_filter.core import cache, constants, exact, exr, kernels, mip, reference, weightmap
+from ewa_texture_filter.core import (box_pyramid, cache, constants, exact, exr, kernels, osl_atlas,
+                                     reference, source_image, weightmap)
 from ewa_texture_filter.core.footprint import level_sizes
 from ewa_texture_filter.core.wrap import WRAPS
 
@@ -72,15 +73,16 @@ def make_bad_sources(folder):
     return {
         "missing.png": (cache.CacheError, "texture file not found"),
         "folder.png": (cache.CacheError, "texture file is a folder, not a file"),
-        "empty.png": (mip.TextureError, "file is empty (0 bytes)"),
-        "text.png": (mip.TextureError, "cannot read image (Not a PNG file)"),
-        "signature-only.png": (mip.TextureError, "cannot read image"),
-        "truncated.png": (mip.TextureError, "cannot read image"),
-        "truncated.exr": (mip.TextureError, "cannot read image"),
-        "notes.xyz": (mip.TextureError,
+        "empty.png": (source_image.TextureError, "file is empty (0 bytes)"),
+        "text.png": (source_image.TextureError, "cannot read image (Not a PNG file)"),
+        "signature-only.png": (source_image.TextureError, "cannot read image"),
+        "truncated.png": (source_image.TextureError, "cannot read image"),
+        "truncated.exr": (source_image.TextureError, "cannot read image"),
+        "notes.xyz": (source_image.TextureError,
                       "cannot read image (OpenImageIO could not find a format reader"),
-        "five.exr": (mip.TextureError, "5 channels; textures need 1 to 4"),
-        "giant.png": (mip.TextureError, "Image claimed to be 100000x100000"),  # OIIO's check
+        "five.exr": (source_image.TextureError, "5 channels; textures need 1 to 4"),
+        # OIIO's own check:
+        "giant.png": (source_image.TextureError, "Image claimed to be 100000x100000"),
     }
 
 
@@ -105,7 +107,7 @@ def bake(kind, folder):
     if kind == "atlas":
         image = np.random.default_rng(2).integers(0, 256, (40, 50, 3))
         source = write_png(folder.parent / "t.png", image)
-        return (lambda: cache.ensure_atlas(source, folder, "repeat")), mip.read_mip
+        return (lambda: cache.ensure_atlas(source, folder, "repeat")), osl_atlas.read_mip
     return (lambda: cache.ensure_weight_map(folder, SPEC)), weightmap.load
 
 
@@ -189,7 +191,7 @@ def test_a_read_only_cache_folder_serves_its_assets_and_refuses_to_bake(tmp_path
             assert message.startswith(f"{folder}: cannot write in the cache folder ("), message
             assert "Permission denied" in message or "Operation not permitted" in message
         assert listing(folder) == [os.path.basename(asset.path)]
-    mip.read_mip(asset.path)
+    osl_atlas.read_mip(asset.path)
 
 
 def test_a_cache_folder_that_is_a_file_or_lies_under_one_is_refused(tmp_path):
@@ -241,7 +243,7 @@ def test_two_processes_baking_the_same_texture_at_once_make_one_correct_file(tmp
                 process.wait()
     assert sorted(result["baked"] for result in results) == [False, True]
     assert results[0]["path"] == results[1]["path"] and results[0]["key"] == results[1]["key"]
-    levels, meta = mip.read_mip(results[0]["path"])  # complete, pixels match their hash
+    levels, meta = osl_atlas.read_mip(results[0]["path"])  # complete, pixels match their hash
     assert meta["cache_key"] == cache.texture_key(source, None, None, "repeat")
     assert listing(folder) == [os.path.basename(results[0]["path"])]
 
@@ -265,11 +267,11 @@ def test_tiny_and_thin_textures_bake_and_filter_correctly(tmp_path, shape, wrap)
     image = np.random.default_rng(sum(shape)).integers(0, 256, shape + (3,))
     source = write_png(tmp_path / "thin.png", image)
     asset = cache.ensure_atlas(source, tmp_path / "cache", wrap, colorspace="Non-Color")
-    levels, meta = mip.read_mip(asset.path)
+    levels, meta = osl_atlas.read_mip(asset.path)
     atlas, _ = exr.read(asset.path)
     level0 = (image / 255.0).astype(np.float16).astype(np.float64)  # as stored (half)
     g = meta["gutter"]
-    for level, (x, y, w, h) in zip(levels, mip.level_rects(meta)):
+    for level, (x, y, w, h) in zip(levels, osl_atlas.level_rects(meta)):
         np.testing.assert_allclose(level, cell_averages(image / 255.0, w, h), atol=5e-4)
         framed = np.pad(level, ((g, g), (g, g), (0, 0)), mode=PAD_MODES[wrap])
         np.testing.assert_array_equal(atlas[y - g:y + h + g, x - g:x + w + g], framed)
@@ -342,15 +344,15 @@ def test_a_16384_texture_bakes_correctly_within_a_memory_bound(tmp_path):
     # (built before they are placed), and a few float32 strips in flight. Reading the
     # whole texture first, as the bake once did, holds up to 3 float copies of it (12
     # bytes per texel and channel) and fails it.
-    layout = mip.atlas_layout(size, size)
+    layout = osl_atlas.atlas_layout(size, size)
     atlas_bytes = layout.width * layout.height * 2
     level_bytes = sum(w * h * 4 for w, h in level_sizes(size, size)[1:])
-    bound = atlas_bytes + level_bytes + 8 * mip.STRIP_BYTES
+    bound = atlas_bytes + level_bytes + 8 * box_pyramid.STRIP_BYTES
     assert result["peak"] - result["before"] <= bound, (result, bound)
 
     # Content: texels of level 0 and the 1 x 1 level's mean, read row by row from the file.
     codes = np.arange(256)[None, :, None].repeat(3, axis=2)
-    linear = mip.load_texture(write_png(tmp_path / "ramp.png", codes)).pixels[0, :, 0]
+    linear = source_image.load_texture(write_png(tmp_path / "ramp.png", codes)).pixels[0, :, 0]
     linear = linear.astype(np.float64)
     image = oiio.ImageInput.open(result["path"])
     try:
@@ -379,8 +381,8 @@ def test_values_the_atlas_cannot_hold_are_clamped_and_counted(tmp_path):
     buf = oiio.ImageBuf(oiio.ImageSpec(8, 8, 3, oiio.FLOAT))
     buf.set_pixels(oiio.ROI(), pixels)
     assert buf.write(str(source))
-    meta = mip.bake_mip(str(source), str(tmp_path / "atlas.exr"), "repeat")
-    levels, _ = mip.read_mip(str(tmp_path / "atlas.exr"))
+    meta = osl_atlas.bake_mip(str(source), str(tmp_path / "atlas.exr"), "repeat")
+    levels, _ = osl_atlas.read_mip(str(tmp_path / "atlas.exr"))
     assert all(np.isfinite(level).all() for level in levels)
     assert meta["clamped_values"] == 9
     assert levels[0][0, 0, 0] == 0.0 and levels[0][2, 2, 0] == np.float16(65504)

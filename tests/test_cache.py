@@ -19,7 +19,8 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from ewa_texture_filter.core import cache, constants, exr, kernels, mip, weightmap
+from ewa_texture_filter.core import (box_pyramid, cache, constants, exr, kernels, osl_atlas,
+                                     source_image, weightmap)
 
 SPEC = {"kernel": "gaussian", "params": {"sigma_px": 0.5, "cutoff": 3.0}, "layout": "1d",
         "size": 256, "indexing": "r2"}
@@ -65,9 +66,9 @@ def test_unchanged_textures_bake_nothing_and_a_changed_one_bakes_alone(tmp_path)
     assert [asset.baked for asset in third] == [True, False]
     assert third[0].path != first[0].path and third[1].path == first[1].path
     assert identity(third[1].path) == before[third[1].path]
-    levels, meta = mip.read_mip(third[0].path)
+    levels, meta = osl_atlas.read_mip(third[0].path)
     assert meta["source_hash"] == hashlib.sha256(open(a, "rb").read()).hexdigest()
-    expected = mip.build_levels(mip.load_texture(a).pixels)
+    expected = box_pyramid.build_levels(source_image.load_texture(a).pixels)
     np.testing.assert_array_equal(levels[0], expected[0].astype(np.float16).astype(np.float32))
     assert os.path.basename(third[0].path).startswith("a-")
     assert listing(folder) == sorted(os.path.basename(p) for p in
@@ -99,7 +100,7 @@ def test_the_stored_key_is_the_texture_key_and_names_the_file(tmp_path):
     key = cache.texture_key(source, "sRGB", None, "mirror")
     assert asset.meta[cache.KEY_FIELD] == key == exr.read_meta(asset.path)[cache.KEY_FIELD]
     assert os.path.basename(asset.path) == f"brick_wall_v2-{key[:16]}.exr"
-    assert (asset.meta["wrap"], asset.meta["kind"]) == ("mirror", mip.KIND)
+    assert (asset.meta["wrap"], asset.meta["kind"]) == ("mirror", osl_atlas.KIND)
 
 
 def test_a_moved_texture_keeps_its_key_and_finds_its_atlas(tmp_path):
@@ -254,11 +255,11 @@ def test_a_damaged_or_foreign_file_under_the_atlas_name_is_baked_over(tmp_path, 
         os.replace(other.path, good.path)
     else:
         os.replace(cache.ensure_weight_map(tmp_path / "other", SPEC).path, good.path)
-    assert cache._cached_meta(good.path, mip.KIND, good.meta[cache.KEY_FIELD]) is None
+    assert cache._cached_meta(good.path, osl_atlas.KIND, good.meta[cache.KEY_FIELD]) is None
     again = cache.ensure_atlas(source, folder, "repeat")
     assert again.baked and again.path == good.path
     assert open(good.path, "rb").read() == data  # the same bytes as the first bake
-    mip.read_mip(good.path)  # pixels match their content hash
+    osl_atlas.read_mip(good.path)  # pixels match their content hash
     assert listing(folder) == [os.path.basename(good.path)]
 
 
@@ -270,7 +271,7 @@ def test_list_assets_reports_our_files_only(tmp_path):
     atlas = cache.ensure_atlas(source, folder, "extend")
     table = cache.ensure_weight_map(folder, SPEC)
     foreign_exr(folder / "foreign.exr")
-    mip.bake_mip(source, folder / "by-hand.exr", "repeat")  # ours, not the cache's
+    osl_atlas.bake_mip(source, folder / "by-hand.exr", "repeat")  # ours, not the cache's
     data = open(atlas.path, "rb").read()
     open(folder / "half.exr", "wb").write(data[:len(data) // 2])
     (folder / "notes.txt").write_text("keep me")
@@ -278,7 +279,7 @@ def test_list_assets_reports_our_files_only(tmp_path):
     assert sorted(found) == sorted([os.path.basename(atlas.path), os.path.basename(table.path),
                                     "by-hand.exr", "half.exr"])
     assert found[os.path.basename(atlas.path)]["key"] == atlas.meta[cache.KEY_FIELD]
-    assert found["by-hand.exr"]["key"] is None and found["by-hand.exr"]["kind"] == mip.KIND
+    assert found["by-hand.exr"]["key"] is None and found["by-hand.exr"]["kind"] == osl_atlas.KIND
     assert not found["half.exr"]["complete"]
     assert found[os.path.basename(table.path)]["kind"] == weightmap.KIND
     assert found[os.path.basename(table.path)]["bytes"] == os.path.getsize(table.path)
@@ -292,7 +293,7 @@ def test_clean_removes_only_the_caches_files_and_spares_what_is_kept_or_busy(tmp
     old = cache.ensure_atlas(source, folder, "clip")
     table = cache.ensure_weight_map(folder, SPEC)
     foreign_exr(folder / "foreign.exr")
-    mip.bake_mip(source, folder / "by-hand.exr", "repeat")  # ours, but not the cache's
+    osl_atlas.bake_mip(source, folder / "by-hand.exr", "repeat")  # ours, but not the cache's
     (folder / "notes.txt").write_text("keep me")
     (folder / "sub").mkdir()
     nested = cache.ensure_weight_map(folder / "sub", SPEC)
@@ -400,7 +401,7 @@ def test_a_held_lock_makes_others_wait_and_a_killed_holder_releases_it(tmp_path,
     assert len([name for name in listing(folder) if name.endswith(".lock")]) == 1
     asset = cache.ensure_atlas(source, folder, "repeat")  # the killed holder's file is no obstacle
     assert asset.baked
-    mip.read_mip(asset.path)
+    osl_atlas.read_mip(asset.path)
     assert listing(folder) == [os.path.basename(asset.path)]
 
 
@@ -426,4 +427,4 @@ def test_a_waiting_process_takes_the_first_ones_result(tmp_path):
                 process.wait()
     assert result["baked"] is False  # had it not waited, it would have baked too
     assert listing(folder) == [os.path.basename(result["path"])]
-    mip.read_mip(result["path"])
+    osl_atlas.read_mip(result["path"])

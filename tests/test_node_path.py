@@ -16,8 +16,8 @@ from PIL import Image
 
 from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures, srgb_to_linear
-from ewa_texture_filter.core import (constants, exr, gaussian_pyramid, kernels, mip, node_atlas,
-                                     node_filter, reconstruction, synthetic, udim)
+from ewa_texture_filter.core import (constants, exr, gaussian_pyramid, kernels, node_atlas,
+                                     node_filter, reconstruction, source_image, synthetic, udim)
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
 BH = kernels.blackman_harris(1.5)
@@ -295,7 +295,7 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     covered = render[:, :, 3] > 0.999
     assert np.isfinite(render).all() and render[:, :, :3].min() >= 0.0
     # the mirror fed the same footprints (the plane's exact Jacobian)
-    texture = mip.load_texture(str(brick)).pixels
+    texture = source_image.load_texture(str(brick)).pixels
     atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
     table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
     view = synthetic.plane_view((96, 96), (512, 512))
@@ -322,7 +322,7 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
                      extension=extension)
     render = read(tmp_path, "nodes")
     covered = render[:, :, 3] > 0.999
-    texture = mip.load_texture(str(brick)).pixels
+    texture = source_image.load_texture(str(brick)).pixels
     atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
     table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
     view = synthetic.plane_view((64, 64), (512, 512), tiles=2.0)
@@ -367,7 +367,7 @@ def _udim_case(tmp_path, extension="REPEAT", **blender):
         sel = (numbers == number) & away
         atlas, _ = exr.read(node_atlas.tile_atlas_path(group["atlas"], number),
                             kind=node_atlas.KIND)
-        texture = mip.load_texture(str(folder / f"wall.{number}.png")).pixels
+        texture = source_image.load_texture(str(folder / f"wall.{number}.png")).pixels
         mirror = node_filter.filter_lookups(
             atlas, table[0], (512, 512), t0[sel], view.J[covered][sel], BH.second_moment_px2(),
             reconstruction.variance("linear"), node_filter.probes(BH, PROBES), wrap=wrap,

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets,
+from ewa_texture_filter.core import (box_pyramid, constants, exact, filter_spec, kernels, presets,
                                      reference, shader)
 from ewa_texture_filter.core import osl_header, weightmap
 
@@ -140,7 +140,7 @@ def test_reference_is_closer_to_the_exact_integral_than_production():
     mask = np.zeros_like(view.covered)
     mask[::2, ::2] = scenes.interior(view.covered)[::2, ::2]
     truth = exact.exact_filter(texture, view.t0[mask], view.J[mask])[:, 0]
-    pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    pyramid = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
     errors = {}
     for name in ("Production", "Reference"):
         resolved = filter_spec.resolve(dict(presets.find(name).settings, kernel_source="gaussian"))

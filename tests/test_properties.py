@@ -47,8 +47,8 @@ LEVELS = None
 def levels():
     global LEVELS
     if LEVELS is None:
-        from ewa_texture_filter.core import mip
-        LEVELS = reference.Pyramid(mip.build_levels(TEXTURE))
+        from ewa_texture_filter.core import box_pyramid
+        LEVELS = reference.Pyramid(box_pyramid.build_levels(TEXTURE))
     return LEVELS
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from footprints import random_footprints, real_textures
 
-from ewa_texture_filter.core import constants, exact, kernels, mip, reference, synthetic, weightmap
+from ewa_texture_filter.core import (box_pyramid, constants, exact, kernels, reference, synthetic,
+                                     weightmap)
 from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core.wrap import WRAPS
 
@@ -23,7 +24,7 @@ def test_mirror_mode_is_within_1e_4_of_the_exact_integral(name):
     texture = TEXTURES[name]
     t0, J = random_footprints(np.random.default_rng(7), 1000, texture.shape[1], texture.shape[0])
     truth = exact.exact_filter(texture, t0, J, sigma_px=constants.DEFAULT_SIGMA_PX)
-    levels = mip.build_levels(texture.astype(np.float32))
+    levels = box_pyramid.build_levels(texture.astype(np.float32))
     mirrored, stats = reference.mirror_filter(levels, t0, J, GAUSS, return_stats=True)
     assert nmse(mirrored, truth) <= 1e-4
     # the footprints really exercise levels, sub-sampled cells and clamps
@@ -39,7 +40,7 @@ def test_grazing_plane_matches_the_exact_reference_in_every_band(kind):
     columns[:, ::6 if kind == "closest" else 24] = True
     mask = view.covered & columns
     truth = exact.exact_filter(texture, view.t0[mask], view.J[mask], reconstruction=kind)
-    levels = mip.build_levels(texture.astype(np.float32))
+    levels = box_pyramid.build_levels(texture.astype(np.float32))
     mirrored = reference.mirror_filter(levels, view.t0[mask], view.J[mask], GAUSS,
                                        settings=fp.FilterSettings(reconstruction=kind))
     point = texture[np.floor(view.t0[mask][:, 1]).astype(int) % 512,
@@ -53,7 +54,7 @@ def test_grazing_plane_matches_the_exact_reference_in_every_band(kind):
 
 def test_default_weight_source_matches_analytic_weights_within_1e_7():
     texture = TEXTURES["grass"]
-    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    levels = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
     view = synthetic.plane_view((96, 96), (512, 512), pitch_deg=75, yaw_deg=30, roll_deg=15)
     t0, J = view.t0[view.covered], view.J[view.covered]
     table = weightmap.bake(GAUSS, "1d", constants.DEFAULT_TABLE_SIZE)
@@ -67,7 +68,7 @@ def test_default_weight_source_matches_analytic_weights_within_1e_7():
 
 def test_quarter_map_filters_exactly_like_the_2d_map():
     texture = TEXTURES["gravel"]
-    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    levels = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
     t0, J = random_footprints(np.random.default_rng(3), 500, 512, 512)
     full = reference.mirror_filter(levels, t0, J, GAUSS, weights=weightmap.bake(GAUSS, "2d", 128))
     quarter = reference.mirror_filter(levels, t0, J, GAUSS,
@@ -84,15 +85,15 @@ def test_wrap_modes_match_the_exact_integral_across_edges(wrap):
     J = fp.compose(rng.uniform(2, 8, 300), rng.uniform(2, 3, 300), rng.uniform(0, 6, 300),
                    rng.uniform(0, 6, 300))
     truth = exact.exact_filter(texture, t0, J, wrap=wrap)
-    mirrored = reference.mirror_filter(mip.build_levels(texture.astype(np.float32)), t0, J, GAUSS,
-                                       wrap=wrap)
+    mirrored = reference.mirror_filter(box_pyramid.build_levels(texture.astype(np.float32)), t0, J,
+                                       GAUSS, wrap=wrap)
     assert nmse(mirrored, truth) <= 1e-4
 
 
 def test_huge_footprints_answer_with_the_texture_mean():
     texture = TEXTURES["grass"]
     J = np.array([[[1e7, 0.0], [0.0, 1e7]]])
-    out, stats = reference.mirror_filter(mip.build_levels(texture.astype(np.float32)),
+    out, stats = reference.mirror_filter(box_pyramid.build_levels(texture.astype(np.float32)),
                                          np.array([[10.0, 20.0]]), J, GAUSS, return_stats=True)
     assert stats["coarsest"][0] and stats["texels"][0] == 1
     assert out[0, 0] == pytest.approx(texture.mean(), rel=1e-5)
@@ -100,7 +101,7 @@ def test_huge_footprints_answer_with_the_texture_mean():
 
 def test_zero_and_nan_derivatives_read_the_texel_under_the_centre():
     texture = TEXTURES["brick"]
-    levels = mip.build_levels(texture.astype(np.float32))
+    levels = box_pyramid.build_levels(texture.astype(np.float32))
     t0 = np.array([[100.5, 200.5], [7.5, 9.5]])
     J = np.array([np.zeros((2, 2)), np.full((2, 2), np.nan)])
     out = reference.mirror_filter(levels, t0, J, GAUSS)
@@ -125,7 +126,7 @@ def test_point_samples_of_many_sample_renders_average_to_the_exact_integral():
                          np.stack([np.sin(angle), np.cos(angle)], -1)], -2)
     J = rotation * scale[:, None, :]
     spec = filter_spec.resolve({}, filter_spec.PixelFilter("GAUSSIAN", 2.0), samples)
-    levels = mip.build_levels(texture.astype(np.float32))
+    levels = box_pyramid.build_levels(texture.astype(np.float32))
     offsets = rng.normal(0.0, 0.5, (samples, n, 2))  # the pixel filter's raster offsets
     positions = (t0[None] + np.einsum("nij,snj->sni", J, offsets)).reshape(-1, 2)
     values, stats = reference.mirror_filter(levels, positions, np.tile(J, (samples, 1, 1)),
@@ -154,7 +155,7 @@ def _magnified(rng, n, width, height):
 @pytest.mark.parametrize("kind", ["linear", "cubic"])
 def test_smooth_reconstructions_match_the_exact_integral_magnified_and_minified(kind):
     texture = TEXTURES["brick"]
-    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    levels = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
     settings = fp.FilterSettings(reconstruction=kind)
     rng = np.random.default_rng(17)
     t0, J, scale = _magnified(rng, 600, 512, 512)
@@ -176,7 +177,7 @@ def test_smooth_reconstructions_match_the_exact_integral_magnified_and_minified(
 
 def test_one_of_many_samples_reads_the_reconstruction_at_its_centre():
     texture = TEXTURES["grass"][:32, :32]
-    levels = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
+    levels = reference.Pyramid(box_pyramid.build_levels(texture.astype(np.float32)))
     rng = np.random.default_rng(2)
     t0 = rng.uniform(-4, 36, (200, 2))
     J = np.tile(np.eye(2) * 0.01, (200, 1, 1))

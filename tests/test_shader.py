@@ -12,8 +12,8 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets, probe,
-                                     reference, shader, udim, weightmap)
+from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, osl_atlas, presets,
+                                     probe, reference, shader, udim, weightmap)
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -37,8 +37,8 @@ def brick_atlas(folder, wrap):
     buf.set_pixels(oiio.ROI(), data.brick()[:, :, None])
     assert buf.write(png)
     atlas = str(folder / f"brick-{wrap}.exr")
-    mip.bake_mip(png, atlas, wrap, dtype="float")
-    return atlas, mip.read_mip(atlas)[0]
+    osl_atlas.bake_mip(png, atlas, wrap, dtype="float")
+    return atlas, osl_atlas.read_mip(atlas)[0]
 
 
 def footprints(images):
@@ -211,7 +211,7 @@ def test_panoramic_cameras_take_the_ray_cone_and_beat_the_image_node(tmp_path, p
     off (the add-on sets it from the scene camera) camera rays take the ray cone."""
     source = scenes.linear_exr(str(tmp_path), "brick")
     atlas = str(tmp_path / "brick-mip.exr")
-    mip.bake_mip(source, atlas, "repeat", dtype="float")
+    osl_atlas.bake_mip(source, atlas, "repeat", dtype="float")
     base = {"resolution": 64, "plane": {"size": 20, "uv_tiles": 8},
             "camera": {"location": [0, -3, 1.0], "rotation_deg": [75, 0, 0], "type": "PANO",
                        "panorama": panorama}}
@@ -238,8 +238,8 @@ def test_stress_scenes_give_finite_plausible_pixels(tmp_path, case):
     buf.set_pixels(oiio.ROI(), lifted[:, :, None])
     assert buf.write(png)
     atlas = str(tmp_path / "lifted.exr")
-    mip.bake_mip(png, atlas, "repeat", dtype="float")
-    levels, _ = mip.read_mip(atlas)
+    osl_atlas.bake_mip(png, atlas, "repeat", dtype="float")
+    levels, _ = osl_atlas.read_mip(atlas)
     job = {"resolution": 48, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
            "plane": {"size": 4, "uv_tiles": 4},
            "shader": {"atlas": atlas, "width": 512, "height": 512},
@@ -316,8 +316,8 @@ def test_filter_accuracy_against_the_exact_gaussian_pixel(tmp_path, scene):
     every band, and at least 30x closer than the Image Texture node with OSL shading."""
     source = scenes.linear_exr(str(tmp_path), "brick")
     atlas = str(tmp_path / "brick-mip.exr")
-    mip.bake_mip(source, atlas, "repeat", dtype="float")
-    levels, _ = mip.read_mip(atlas)
+    osl_atlas.bake_mip(source, atlas, "repeat", dtype="float")
+    levels, _ = osl_atlas.read_mip(atlas)
     view, bands, geometry = scenes.scene_view(scene, 128, (512, 512))
     mask = scenes.interior(view.covered)
     truth = np.zeros(mask.shape)
@@ -392,8 +392,8 @@ def test_rgba_texture_filters_colour_and_alpha_like_the_reference(tmp_path):
     buf.set_pixels(oiio.ROI(), rgba)
     assert buf.write(png)
     atlas = str(tmp_path / "rgba.exr")
-    mip.bake_mip(png, atlas, "repeat", dtype="float")
-    levels, meta = mip.read_mip(atlas)
+    osl_atlas.bake_mip(png, atlas, "repeat", dtype="float")
+    levels, meta = osl_atlas.read_mip(atlas)
     assert meta["channels"] == 4
     job = {"resolution": 64, "camera": {"location": [0, -2.2, 0.6], "rotation_deg": [78, 0, 20]},
            "plane": {"size": 4, "uv_tiles": 4},
@@ -435,8 +435,8 @@ def udim_scene(folder, wrap, res, outputs):
     tiles baked into one atlas: (job, levels per tile, view in UV units)."""
     tiles = scenes.udim_exrs(str(folder))
     atlas, table = str(folder / "udim-mip.exr"), str(folder / "udim-tiles.exr")
-    meta = mip.bake_tiles(tiles, atlas, table, wrap, dtype="float")
-    levels, _ = mip.read_tiles(atlas)
+    meta = osl_atlas.bake_tiles(tiles, atlas, table, wrap, dtype="float")
+    levels, _ = osl_atlas.read_tiles(atlas)
     view, geometry = scenes.uv_view("udim", res, 2, 4.0)
     job = dict(geometry, resolution=res, outputs=outputs, shader={
         "atlas": atlas, "tiles": table, "atlas_width": meta["width"],

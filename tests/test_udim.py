@@ -9,7 +9,7 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from ewa_texture_filter.core import cache, exr, mip, udim
+from ewa_texture_filter.core import cache, exr, osl_atlas, source_image, udim
 
 
 def write_png(path, seed, shape):
@@ -99,31 +99,31 @@ def tiles_on_disk(folder):
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "clip", "extend"])
 def test_each_tile_in_the_udim_atlas_is_its_own_atlas_where_the_table_says(tmp_path, wrap):
     tiles = tiles_on_disk(tmp_path)
-    meta = mip.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", wrap)
-    entries, _ = mip.read_tile_table(tmp_path / "u-tiles.exr")
+    meta = osl_atlas.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", wrap)
+    entries, _ = osl_atlas.read_tile_table(tmp_path / "u-tiles.exr")
     assert sorted(entries) == [1001, 1002, 1013] and meta["channels"] == 3
     atlas = raw_atlas(tmp_path / "u.exr")
     assert atlas.shape == (meta["height"], meta["width"], 3)
     for number, path in tiles.items():
-        mip.bake_mip(path, tmp_path / f"{number}.exr", wrap)
+        osl_atlas.bake_mip(path, tmp_path / f"{number}.exr", wrap)
         alone = raw_atlas(tmp_path / f"{number}.exr")
         x, y, width, height = entries[number]
         assert (width, height) == Image.open(path).size
         # byte for byte: levels, gutters and the unused area
         assert np.array_equal(atlas[y:y + alone.shape[0], x:x + alone.shape[1]], alone)
-    levels, _ = mip.read_tiles(tmp_path / "u.exr")
+    levels, _ = osl_atlas.read_tiles(tmp_path / "u.exr")
     assert levels[1002][0].shape == (17, 64, 3) and len(levels[1002]) == 7
 
 
 def test_tiles_of_fewer_channels_take_the_atlas_channel_count(tmp_path):
     grey = write_png(tmp_path / "g.png", 4, (16, 16))
     rgba = write_png(tmp_path / "a.png", 5, (16, 16, 4))
-    mip.bake_tiles({1001: grey, 1002: rgba}, tmp_path / "u.exr", tmp_path / "u-tiles.exr",
-                   "repeat", dtype="float")
-    levels, meta = mip.read_tiles(tmp_path / "u.exr")
+    osl_atlas.bake_tiles({1001: grey, 1002: rgba}, tmp_path / "u.exr", tmp_path / "u-tiles.exr",
+                         "repeat", dtype="float")
+    levels, meta = osl_atlas.read_tiles(tmp_path / "u.exr")
     assert meta["channels"] == 4 and meta["alpha"] == "premultiplied"
-    mip.bake_mip(grey, tmp_path / "g.exr", "repeat", dtype="float")
-    alone, _ = mip.read_mip(tmp_path / "g.exr")
+    osl_atlas.bake_mip(grey, tmp_path / "g.exr", "repeat", dtype="float")
+    alone, _ = osl_atlas.read_mip(tmp_path / "g.exr")
     for promoted, level in zip(levels[1001], alone):
         assert np.array_equal(promoted[..., :3], np.repeat(level, 3, axis=2))
         assert (promoted[..., 3] == 1.0).all()
@@ -131,21 +131,22 @@ def test_tiles_of_fewer_channels_take_the_atlas_channel_count(tmp_path):
 
 def test_a_table_from_another_bake_is_refused(tmp_path):
     tiles = tiles_on_disk(tmp_path)
-    mip.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", "repeat")
-    mip.bake_tiles({1001: tiles[1001]}, tmp_path / "v.exr", tmp_path / "v-tiles.exr", "repeat")
+    osl_atlas.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", "repeat")
+    osl_atlas.bake_tiles({1001: tiles[1001]}, tmp_path / "v.exr", tmp_path / "v-tiles.exr",
+                         "repeat")
     os.replace(tmp_path / "v-tiles.exr", tmp_path / "u-tiles.exr")
     with pytest.raises(exr.ExrError, match="baked with another atlas"):
-        mip.read_tiles(tmp_path / "u.exr")
+        osl_atlas.read_tiles(tmp_path / "u.exr")
 
 
 def test_bad_tiles_are_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ValueError, match="at least one tile"):
-        mip.bake_tiles({}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
+        osl_atlas.bake_tiles({}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
     with pytest.raises(ValueError, match="tile 999: not a UDIM tile number"):
-        mip.bake_tiles({999: "x.png"}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
-    with pytest.raises(mip.TextureError, match="missing.png: no such file"):
-        mip.bake_tiles({1001: str(tmp_path / "missing.png")}, tmp_path / "u.exr",
-                       tmp_path / "t.exr", "repeat")
+        osl_atlas.bake_tiles({999: "x.png"}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
+    with pytest.raises(source_image.TextureError, match="missing.png: no such file"):
+        osl_atlas.bake_tiles({1001: str(tmp_path / "missing.png")}, tmp_path / "u.exr",
+                             tmp_path / "t.exr", "repeat")
     assert os.listdir(tmp_path) == []
 
 

@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..core import exact, filter_spec, mip
+from ..core import exact, filter_spec, osl_atlas
 from . import methods, metrics, scenes
 from .errors import BenchError
 from .methods import BASELINE, BUILTIN, CONSTANTS
@@ -53,7 +53,7 @@ class Context:
         atlas = os.path.join(folder, f"{name}-{digest}-mip.exr")
         if not os.path.exists(atlas):
             scenes.write_exr(image, pixels)
-            mip.bake_mip(image, atlas, "repeat", dtype="float")
+            osl_atlas.bake_mip(image, atlas, "repeat", dtype="float")
         return {"image": image, "atlas": atlas, "width": pixels.shape[1],
                 "height": pixels.shape[0]}
 

@@ -25,13 +25,13 @@ def bake_weights(args):
 
 
 def bake_mip(args):
-    from ..core import mip
+    from ..core import osl_atlas
 
     def progress(fraction):
         print(f"\rbaking {args.texture}: {fraction:4.0%}", end="", file=sys.stderr, flush=True)
 
-    meta = mip.bake_mip(args.texture, args.output, args.wrap, colorspace=args.colorspace,
-                        progress=progress)
+    meta = osl_atlas.bake_mip(args.texture, args.output, args.wrap, colorspace=args.colorspace,
+                              progress=progress)
     print(file=sys.stderr)
     print(f"wrote {args.output}: {meta['width']} x {meta['height']}, {meta['levels']} levels, "
           f"{meta['wrap']}, from {meta['colorspace']}")

@@ -27,7 +27,8 @@ import re
 import time
 from dataclasses import dataclass
 
-from . import constants, exr, gaussian_pyramid, kernels, mip, node_atlas, weightmap
+from . import (constants, exr, gaussian_pyramid, kernels, node_atlas, osl_atlas, source_image,
+               weightmap)
 from .wrap import check as check_wrap
 
 try:
@@ -38,7 +39,7 @@ except ImportError:  # Windows
 
 #: Pixel type and compression of cached atlases (both are part of the key).
 ATLAS_DTYPE = "half"
-ATLAS_COMPRESSION = mip.DEFAULT_COMPRESSION
+ATLAS_COMPRESSION = osl_atlas.DEFAULT_COMPRESSION
 #: The node path's (``node_atlas.ATLAS_COMPRESSION``: Cycles decodes it at every render).
 NODE_ATLAS_COMPRESSION = node_atlas.ATLAS_COMPRESSION
 #: Compression ``weightmap.save`` uses (part of a weight map's key).
@@ -141,8 +142,8 @@ def _ocio_identity(ocio_config):
 
 def _check_settings(wrap, alpha):
     check_wrap(wrap)
-    if alpha is not None and alpha not in mip.ALPHA_MODES:
-        raise ValueError(f"alpha mode {alpha!r} is not one of {mip.ALPHA_MODES}")
+    if alpha is not None and alpha not in source_image.ALPHA_MODES:
+        raise ValueError(f"alpha mode {alpha!r} is not one of {source_image.ALPHA_MODES}")
 
 
 def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
@@ -161,7 +162,7 @@ def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression):
 
 
 def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
-    return _digest({"kind": mip.KIND, "source_sha256": source_hash,
+    return _digest({"kind": osl_atlas.KIND, "source_sha256": source_hash,
                     **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
 
 
@@ -174,10 +175,10 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
                  progress=None):
     """The cached mip atlas of a texture, baked into ``folder`` first if need be.
 
-    Arguments as ``mip.bake_mip``; ``progress(fraction)`` is passed to the bake (a cache
+    Arguments as ``osl_atlas.bake_mip``; ``progress(fraction)`` is passed to the bake (a cache
     hit reports 1.0) and may raise to cancel it, leaving nothing behind. A read-only
     folder serves what it holds. Raises CacheError (folder, lock, missing source) or
-    mip.TextureError (a file that is not a usable image), one line naming the path.
+    source_image.TextureError (a file that is not a usable image), one line naming the path.
     """
     started = time.perf_counter()
     source_path = os.path.abspath(os.fspath(source_path))
@@ -187,16 +188,17 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
     stem = os.path.splitext(os.path.basename(source_path))[0]
 
     def bake(target):
-        meta = mip.bake_mip(source_path, target, wrap, colorspace=colorspace, dtype=ATLAS_DTYPE,
-                            compression=ATLAS_COMPRESSION, alpha=alpha, ocio_config=ocio_config,
-                            progress=progress, extra_meta={KEY_FIELD: key})
+        meta = osl_atlas.bake_mip(source_path, target, wrap, colorspace=colorspace,
+                                  dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
+                                  ocio_config=ocio_config, progress=progress,
+                                  extra_meta={KEY_FIELD: key})
         if meta["source_hash"] != source_hash:
             _remove(target)
             raise CacheError(f"{source_path}: the file changed while it was being baked; "
                              "bake again")
         return meta
 
-    return _ensure(folder, _asset_name(stem, key), mip.KIND, key, bake, progress, started)
+    return _ensure(folder, _asset_name(stem, key), osl_atlas.KIND, key, bake, progress, started)
 
 
 def _tile_files(tiles):
@@ -216,7 +218,7 @@ def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
 
 def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
     return _digest({
-        "kind": mip.TILES_KIND,
+        "kind": osl_atlas.TILES_KIND,
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
         **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
@@ -335,7 +337,7 @@ def table_path(atlas_path):
 def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
                  progress=None, stem=None):
     """The cached atlas of a UDIM image's tiles ({tile number: image path}) and its tile
-    table (``table_path``), baked into ``folder`` first if need be (``mip.bake_tiles``).
+    table (``table_path``), baked into ``folder`` first if need be (``osl_atlas.bake_tiles``).
 
     As ``ensure_atlas``; the asset is cached when both files are complete, hold the key
     and the atlas names the table's content. ``stem`` starts the file names (default:
@@ -350,10 +352,10 @@ def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=N
     stem = stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]
 
     def bake(target):
-        meta = mip.bake_tiles(tiles, target, table_path(target), wrap, colorspace=colorspace,
-                              dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
-                              ocio_config=ocio_config, progress=progress,
-                              extra_meta={KEY_FIELD: key})
+        meta = osl_atlas.bake_tiles(tiles, target, table_path(target), wrap, colorspace=colorspace,
+                                    dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
+                                    ocio_config=ocio_config, progress=progress,
+                                    extra_meta={KEY_FIELD: key})
         changed = [tile["number"] for tile in meta["tiles"]
                    if tile["source_hash"] != hashes[tile["number"]]]
         if changed:
@@ -364,10 +366,10 @@ def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=N
         return meta
 
     def table_matches(target, meta):
-        table = _cached_meta(table_path(target), mip.TABLE_KIND, key)
+        table = _cached_meta(table_path(target), osl_atlas.TABLE_KIND, key)
         return table is not None and table.get("content_hash") == meta.get("table_hash")
 
-    return _ensure(folder, _asset_name(stem, key), mip.TILES_KIND, key, bake, progress,
+    return _ensure(folder, _asset_name(stem, key), osl_atlas.TILES_KIND, key, bake, progress,
                    started, table_matches)
 
 

@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from . import constants, exr, mip
+from . import constants, exr, source_image
 from .atlas import Layout, pack_levels, tile_numbers, with_extra
 from .gaussian_pyramid import bake_levels, level_sizes
 from .wrap import check as check_wrap
@@ -68,7 +68,8 @@ def table_path(atlas_path):
 
 def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
     """(atlas float16, level table, its metadata) of the image at ``path``."""
-    texture = mip.load_texture(path, colorspace=colorspace, ocio_config=ocio_config, alpha=alpha)
+    texture = source_image.load_texture(path, colorspace=colorspace, ocio_config=ocio_config,
+                                        alpha=alpha)
     pixels = texture.pixels
     height, width, channels = pixels.shape
     levels = bake_levels(pixels, wrap, report=report)
@@ -85,7 +86,7 @@ def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=No
                compression=ATLAS_COMPRESSION, progress=None, extra_meta=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
     table beside it (``table_path``), both written atomically, the table first. Returns
-    the atlas metadata. The source is read as ``mip.load_texture`` reads it (scene
+    the atlas metadata. The source is read as ``source_image.load_texture`` reads it (scene
     linear, premultiplied alpha)."""
     check_wrap(wrap)
     report = progress or (lambda fraction: None)
@@ -129,7 +130,7 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     numbers = tile_numbers(tiles)
     if TILE_TOKEN not in os.fspath(template):
         raise ValueError(f"{template}: a tile atlas template needs the {TILE_TOKEN} token")
-    sizes = {number: mip.image_size(tiles[number]) for number in numbers}
+    sizes = {number: source_image.image_size(tiles[number]) for number in numbers}
     for number in numbers:
         if sizes[number] != sizes[numbers[0]]:
             raise TileSizeError(
