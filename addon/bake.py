@@ -16,10 +16,10 @@ import bpy
 import numpy as np
 
 from . import nodes, preferences, render_settings, scan
+from .core import cache, constants, exr, frames, node_atlas, probe, source_image, udim
 from .node_path import binding
-from .core import cache, constants, exr, frames, mip, node_filter, probe, udim
 
-#: Blender's alpha modes -> how ``core.mip`` reads the file's alpha. Channel-packed
+#: Blender's alpha modes -> how ``core.source_image`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
 ALPHA_MODES = {"STRAIGHT": "straight", "PREMUL": "premultiplied",
                "CHANNEL_PACKED": "premultiplied", "NONE": "none"}
@@ -123,7 +123,7 @@ def memory_source(image, folder, write=True):
     path = os.path.join(folder, "memory", name)
     if write and not os.path.isfile(path):
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        mip.save_pixels(path, pixels)
+        source_image.save_pixels(path, pixels)
         older = re.compile(re.escape(stem) + r"-[0-9a-f]{16}\.(png|exr)")
         for entry in os.scandir(os.path.dirname(path)):
             if entry.name != name and older.fullmatch(entry.name):
@@ -237,7 +237,7 @@ def _texture_jobs(groups, folder, reach, scene_frame):
                 source = frame_source(image, group, scene_frame)
             else:
                 source = image_source(image, folder)
-        except (BakeError, OSError, mip.TextureError) as error:
+        except (BakeError, OSError, source_image.TextureError) as error:
             failed.append((image.name, str(error)))
             continue
         jobs.setdefault((source,) + settings, []).append(group)
@@ -390,7 +390,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     try:
         asset = _ensure_texture(cache.ensure_node_tiles, cache.ensure_node_atlas, name, tiles,
                                 source, folder, settings, texture_progress)
-    except node_filter.TileSizeError as error:
+    except node_atlas.TileSizeError as error:
         for group in members:
             binding.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
                                            "filters them)")
@@ -406,7 +406,7 @@ def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, 
     if tiles:
         atlas, table = cache.node_tiles_template(asset.path), asset.path
     else:
-        atlas, table = asset.path, node_filter.table_path(asset.path)
+        atlas, table = asset.path, node_atlas.table_path(asset.path)
     for group in members:
         binding.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
                              _shader_path(table, shown_folder, folder), asset.meta, tiles or ())

@@ -9,7 +9,7 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from ewa_texture_filter.core import cache, exr, mip, udim
+from ewa_texture_filter.core import cache, exr, osl_atlas, source_image, udim
 
 
 def write_png(path, seed, shape):
@@ -99,31 +99,31 @@ def tiles_on_disk(folder):
 @pytest.mark.parametrize("wrap", ["repeat", "mirror", "clip", "extend"])
 def test_each_tile_in_the_udim_atlas_is_its_own_atlas_where_the_table_says(tmp_path, wrap):
     tiles = tiles_on_disk(tmp_path)
-    meta = mip.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", wrap)
-    entries, _ = mip.read_tile_table(tmp_path / "u-tiles.exr")
+    meta = osl_atlas.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", wrap)
+    entries, _ = osl_atlas.read_tile_table(tmp_path / "u-tiles.exr")
     assert sorted(entries) == [1001, 1002, 1013] and meta["channels"] == 3
     atlas = raw_atlas(tmp_path / "u.exr")
     assert atlas.shape == (meta["height"], meta["width"], 3)
     for number, path in tiles.items():
-        mip.bake_mip(path, tmp_path / f"{number}.exr", wrap)
+        osl_atlas.bake_mip(path, tmp_path / f"{number}.exr", wrap)
         alone = raw_atlas(tmp_path / f"{number}.exr")
         x, y, width, height = entries[number]
         assert (width, height) == Image.open(path).size
         # byte for byte: levels, gutters and the unused area
         assert np.array_equal(atlas[y:y + alone.shape[0], x:x + alone.shape[1]], alone)
-    levels, _ = mip.read_tiles(tmp_path / "u.exr")
+    levels, _ = osl_atlas.read_tiles(tmp_path / "u.exr")
     assert levels[1002][0].shape == (17, 64, 3) and len(levels[1002]) == 7
 
 
 def test_tiles_of_fewer_channels_take_the_atlas_channel_count(tmp_path):
     grey = write_png(tmp_path / "g.png", 4, (16, 16))
     rgba = write_png(tmp_path / "a.png", 5, (16, 16, 4))
-    mip.bake_tiles({1001: grey, 1002: rgba}, tmp_path / "u.exr", tmp_path / "u-tiles.exr",
-                   "repeat", dtype="float")
-    levels, meta = mip.read_tiles(tmp_path / "u.exr")
+    osl_atlas.bake_tiles({1001: grey, 1002: rgba}, tmp_path / "u.exr", tmp_path / "u-tiles.exr",
+                         "repeat", dtype="float")
+    levels, meta = osl_atlas.read_tiles(tmp_path / "u.exr")
     assert meta["channels"] == 4 and meta["alpha"] == "premultiplied"
-    mip.bake_mip(grey, tmp_path / "g.exr", "repeat", dtype="float")
-    alone, _ = mip.read_mip(tmp_path / "g.exr")
+    osl_atlas.bake_mip(grey, tmp_path / "g.exr", "repeat", dtype="float")
+    alone, _ = osl_atlas.read_mip(tmp_path / "g.exr")
     for promoted, level in zip(levels[1001], alone):
         assert np.array_equal(promoted[..., :3], np.repeat(level, 3, axis=2))
         assert (promoted[..., 3] == 1.0).all()
@@ -131,21 +131,22 @@ def test_tiles_of_fewer_channels_take_the_atlas_channel_count(tmp_path):
 
 def test_a_table_from_another_bake_is_refused(tmp_path):
     tiles = tiles_on_disk(tmp_path)
-    mip.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", "repeat")
-    mip.bake_tiles({1001: tiles[1001]}, tmp_path / "v.exr", tmp_path / "v-tiles.exr", "repeat")
+    osl_atlas.bake_tiles(tiles, tmp_path / "u.exr", tmp_path / "u-tiles.exr", "repeat")
+    osl_atlas.bake_tiles({1001: tiles[1001]}, tmp_path / "v.exr", tmp_path / "v-tiles.exr",
+                         "repeat")
     os.replace(tmp_path / "v-tiles.exr", tmp_path / "u-tiles.exr")
     with pytest.raises(exr.ExrError, match="baked with another atlas"):
-        mip.read_tiles(tmp_path / "u.exr")
+        osl_atlas.read_tiles(tmp_path / "u.exr")
 
 
 def test_bad_tiles_are_refused_before_anything_is_written(tmp_path):
     with pytest.raises(ValueError, match="at least one tile"):
-        mip.bake_tiles({}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
+        osl_atlas.bake_tiles({}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
     with pytest.raises(ValueError, match="tile 999: not a UDIM tile number"):
-        mip.bake_tiles({999: "x.png"}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
-    with pytest.raises(mip.TextureError, match="missing.png: no such file"):
-        mip.bake_tiles({1001: str(tmp_path / "missing.png")}, tmp_path / "u.exr",
-                       tmp_path / "t.exr", "repeat")
+        osl_atlas.bake_tiles({999: "x.png"}, tmp_path / "u.exr", tmp_path / "t.exr", "repeat")
+    with pytest.raises(source_image.TextureError, match="missing.png: no such file"):
+        osl_atlas.bake_tiles({1001: str(tmp_path / "missing.png")}, tmp_path / "u.exr",
+                             tmp_path / "t.exr", "repeat")
     assert os.listdir(tmp_path) == []
 
 
@@ -177,23 +178,23 @@ def test_cached_tiles_bake_once_and_again_when_a_tile_or_the_table_changes(tmp_p
 # --- the node path's tile atlases ----------------------------------------------
 
 def test_node_tiles_are_each_tiles_node_atlas_under_one_level_table(tmp_path):
-    from ewa_texture_filter.core import node_filter
+    from ewa_texture_filter.core import node_atlas
     tiles = {n: write_png(tmp_path / f"t.{n}.png", n, (48, 40, 3)) for n in (1001, 1002, 1011)}
     asset = cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
-    assert asset.baked and asset.meta["kind"] == node_filter.TABLE_KIND
+    assert asset.baked and asset.meta["kind"] == node_atlas.TABLE_KIND
     template = cache.node_tiles_template(asset.path)
-    assert node_filter.TILE_TOKEN in template
-    table, _ = exr.read(asset.path, kind=node_filter.TABLE_KIND)
+    assert node_atlas.TILE_TOKEN in template
+    table, _ = exr.read(asset.path, kind=node_atlas.TABLE_KIND)
     for number, path in tiles.items():  # byte for byte the atlas of the tile alone
         alone = cache.ensure_node_atlas(path, tmp_path / f"alone{number}", "repeat")
-        ours, meta = exr.read(node_filter.tile_atlas_path(template, number),
-                              kind=node_filter.KIND)
-        theirs, _ = exr.read(alone.path, kind=node_filter.KIND)
+        ours, meta = exr.read(node_atlas.tile_atlas_path(template, number),
+                              kind=node_atlas.KIND)
+        theirs, _ = exr.read(alone.path, kind=node_atlas.KIND)
         assert np.array_equal(ours, theirs) and meta["tile"] == number
-        assert np.array_equal(table, exr.read(node_filter.table_path(alone.path))[0])
+        assert np.array_equal(table, exr.read(node_atlas.table_path(alone.path))[0])
     assert (asset.meta["width"], asset.meta["height"], asset.meta["channels"]) == (40, 48, 3)
     assert not cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t").baked
-    os.remove(node_filter.tile_atlas_path(template, 1002))  # a tile lost: baked again
+    os.remove(node_atlas.tile_atlas_path(template, 1002))  # a tile lost: baked again
     again = cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
     assert again.baked and again.path == asset.path
     write_png(tiles[1011], 7, (48, 40, 3))  # a tile changed: a new key, new files
@@ -202,10 +203,10 @@ def test_node_tiles_are_each_tiles_node_atlas_under_one_level_table(tmp_path):
 
 
 def test_node_tiles_of_different_sizes_are_refused_before_anything_is_written(tmp_path):
-    from ewa_texture_filter.core import node_filter
+    from ewa_texture_filter.core import node_atlas
     tiles = {1001: write_png(tmp_path / "t.1001.png", 1, (48, 40, 3)),
              1002: write_png(tmp_path / "t.1002.png", 2, (32, 40, 3))}
-    with pytest.raises(node_filter.TileSizeError, match="tile 1002 is 40 x 32"):
+    with pytest.raises(node_atlas.TileSizeError, match="tile 1002 is 40 x 32"):
         cache.ensure_node_tiles(tiles, tmp_path / "out", "repeat", stem="t")
     assert [name for name in os.listdir(tmp_path / "out") if not name.startswith(".")] == []
 

@@ -8,7 +8,7 @@ import os
 
 import bpy
 
-from ..core import node_filter
+from ..core import node_atlas
 
 #: Tree properties binding the node path's baked files (set by the bake).
 ATLAS_PROP, TABLE_PROP, SIZE_PROP, LEVELS_PROP = ("ewa_node_atlas", "ewa_node_table",
@@ -58,7 +58,7 @@ def bound_files(tree):
     atlas, table = (os.path.normpath(bpy.path.abspath(tree[key])) if tree.get(key) else ""
                     for key in (ATLAS_PROP, TABLE_PROP))
     tiles = list(tree.get(TILES_PROP, ())) if atlas else ()
-    atlases = [node_filter.tile_atlas_path(atlas, number) for number in tiles] if tiles else [atlas]
+    atlases = [node_atlas.tile_atlas_path(atlas, number) for number in tiles] if tiles else [atlas]
     return atlases + [table]
 
 
@@ -79,7 +79,7 @@ def load_image(path, name, tile_numbers=()):
     coordinate."""
     image = next((i for i in bpy.data.images if i.filepath == path), None)
     if image is None and tile_numbers:
-        image = bpy.data.images.load(node_filter.tile_atlas_path(path, min(tile_numbers)))
+        image = bpy.data.images.load(node_atlas.tile_atlas_path(path, min(tile_numbers)))
         image.source = "TILED"
         image.filepath = path
     elif image is None:
