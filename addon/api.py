@@ -19,7 +19,7 @@ import bpy
 
 from . import (bake, convert, node_path, nodes, preferences, preset_ui, properties,
                render_settings, scan, usage)
-from .core import cache, mip, node_filter, preset_library, presets
+from .core import cache, mip, node_filter, preset_discovery, preset_library, preset_schema
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -79,7 +79,7 @@ def use_path(scene, path):
     """Run the scene's EWA nodes on ``path``: "nodes" (Cycles' own nodes, every device,
     OSL off) or "osl" (the exact script), as the sidebar's Path field does; the shading
     system and the groups follow at once."""
-    choices = [choice[0] for choice in presets.FIELD_BY_NAME["path"].choices]
+    choices = [choice[0] for choice in preset_schema.FIELD_BY_NAME["path"].choices]
     if path not in choices:
         raise EWAError(f"unknown path {path!r}: one of {', '.join(choices)}")
     scene.ewa_texture_filter.path = path
@@ -101,14 +101,14 @@ def prepare_scene(scene, report=None):
 
 def _libraries(pairs):
     """(name, folder) pairs as library sources, searched after the configured ones."""
-    return tuple(presets.Source(name, os.path.abspath(folder), "library")
+    return tuple(preset_discovery.Source(name, os.path.abspath(folder), "library")
                  for name, folder in pairs)
 
 
 def _presets_call(action, *args, **kwargs):
     try:
         return action(*args, **kwargs)
-    except presets.PresetError as error:
+    except preset_schema.PresetError as error:
         raise EWAError(str(error)) from None
 
 
@@ -136,7 +136,7 @@ def show_preset(name, libraries=()):
     return _presets_call(show)
 
 
-def import_preset(path, into=presets.USER, replace=False):
+def import_preset(path, into=preset_discovery.USER, replace=False):
     """Copy a preset file into the user folder or the writable library named ``into``
     (checked as data, never run); returns the written path."""
     return _presets_call(preset_ui.import_preset_file, path, into, replace)
@@ -192,7 +192,7 @@ def bake_scene(scene, progress=None, report=print):
     reused) and point the nodes at them. Raises EWAError if any texture failed."""
     try:
         result = bake.bake_scene(scene, progress=progress)
-    except (bake.BakeError, cache.CacheError, presets.PresetError) as error:
+    except (bake.BakeError, cache.CacheError, preset_schema.PresetError) as error:
         raise EWAError(str(error)) from None
     if result.failed:
         name, message = result.failed[0]

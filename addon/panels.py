@@ -5,7 +5,7 @@ image, the operators, and what stands between the scene and a correct render."""
 import bpy
 
 from . import api, bake, node_path, nodes, preset_ui, render_settings, scan, usage
-from .core import presets
+from .core import preset_schema
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
 
@@ -47,7 +47,7 @@ class EWA_PT_texture_filter(bpy.types.Panel):
         try:
             layout.label(text=render_settings.describe(render_settings.resolve(scene)),
                          icon="INFO")
-        except presets.PresetError as error:
+        except preset_schema.PresetError as error:
             layout.label(text=str(error), icon="ERROR")
 
         node = context.active_node
@@ -66,7 +66,7 @@ class EWA_PT_texture_filter(bpy.types.Panel):
                                                 {node.node_tree.as_pointer(): found})
                 box.label(text=node_path.status(node.node_tree, render_settings.resolve(scene),
                                                 own_read=own))
-            except presets.PresetError:
+            except preset_schema.PresetError:
                 pass  # the settings' error is shown above
 
         layout.operator(EWA_OT_add_texture.bl_idname, icon="ADD")

@@ -4,7 +4,7 @@ preferences' library list.
 
 Blender's own preset system (``AddPresetBase``, ``.py`` presets) runs preset files as
 Python, which a shared preset library must never do; these operators read and write
-the TOML data files of ``core.presets`` instead. Their logic lives in plain functions
+the TOML data files of ``core.preset_files`` instead. Their logic lives in plain functions
 taking the scene and plain values, so that it runs headless and in tests.
 
 A menu is drawn often and a library may sit on a share that is down, so the menu draws
@@ -23,7 +23,7 @@ import bpy
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import properties
-from .core import preset_library, presets
+from .core import preset_discovery, preset_files, preset_library, preset_schema
 
 CACHE_SECONDS = 30.0
 MENU_TIME_LIMIT_S = 0.2
@@ -38,7 +38,7 @@ def catalogue(refresh=False):
     sources, faults = properties.preset_sources()
     stale = time.monotonic() - _cache["made"] > CACHE_SECONDS
     if refresh or stale or _cache["sources"] != sources:
-        scanned = presets.scan(sources, MENU_TIME_LIMIT_S)
+        scanned = preset_discovery.scan(sources, MENU_TIME_LIMIT_S)
         scanned = replace(scanned, faults=tuple(faults) + scanned.faults)
         _cache.update(sources=sources, catalogue=scanned, made=time.monotonic())
         report_once(scanned.faults)
@@ -67,19 +67,21 @@ def apply_named_preset(scene, name):
 
 def save_user_preset(scene, name):
     """Save the scene's settings as the user preset ``name``; returns the file's path."""
-    path = presets.save(properties.settings_dict(scene), name, properties.user_presets_folder())
+    path = preset_library.save(properties.settings_dict(scene), name,
+                               properties.user_presets_folder())
     forget_scan()
     scene.ewa_texture_filter.preset = name
-    scene.ewa_texture_filter[properties.PRESET_SOURCE] = presets.USER
+    scene.ewa_texture_filter[properties.PRESET_SOURCE] = preset_discovery.USER
     return path
 
 
 def remove_user_preset(scene, name):
     """Delete the user preset ``name``; the scene forgets it was the last one applied."""
-    presets.remove(name, properties.user_presets_folder())
+    preset_library.remove(name, properties.user_presets_folder())
     forget_scan()
     group = scene.ewa_texture_filter
-    if group.preset == name and properties.applied_source(scene) in (None, "", presets.USER):
+    users = (None, "", preset_discovery.USER)  # a scene from before sources were recorded
+    if group.preset == name and properties.applied_source(scene) in users:
         group.preset = ""
         group[properties.PRESET_SOURCE] = ""
 
@@ -90,7 +92,7 @@ def import_preset_file(path, destination, replace_existing=False):
     sources, _faults = properties.preset_sources()
     target = next((source for source in sources if source.label == destination), None)
     if target is None:
-        raise presets.PresetError(f"no preset folder named {destination!r}")
+        raise preset_schema.PresetError(f"no preset folder named {destination!r}")
     written = preset_library.import_preset(path, target, replace=replace_existing)
     forget_scan()
     return written
@@ -128,7 +130,7 @@ class _Reporting:
     def run(self, action, done):
         try:
             result = action()
-        except presets.PresetError as error:
+        except preset_schema.PresetError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
         self.report({"INFO"}, done.format(name=getattr(self, "name", ""), result=result))
@@ -138,8 +140,8 @@ class _Reporting:
 class _PresetFile(_Reporting):
     """A file browser that shows preset files."""
 
-    filename_ext = presets.SUFFIX
-    filter_glob: bpy.props.StringProperty(default="*" + presets.SUFFIX, options={"HIDDEN"})
+    filename_ext = preset_files.SUFFIX
+    filter_glob: bpy.props.StringProperty(default="*" + preset_files.SUFFIX, options={"HIDDEN"})
 
 
 class _PresetOperator(_Reporting):
@@ -157,7 +159,7 @@ class EWA_OT_preset_apply(_PresetOperator, bpy.types.Operator):
     def description(cls, context, properties_):
         try:
             found = catalogue().resolve(properties_.name)
-        except presets.PresetError as error:
+        except preset_schema.PresetError as error:
             return str(error)
         if found is None:
             return f"no preset named {properties_.name!r}"
@@ -296,7 +298,7 @@ class EWA_OT_preset_library_remove(_Reporting, bpy.types.Operator):
 
 def _heading(source):
     if source.kind == "shipped":
-        return presets.SHIPPED
+        return preset_discovery.SHIPPED
     return f"{source.label} ({source.folder})" + (" read-only" if source.read_only else "")
 
 
@@ -343,9 +345,9 @@ def draw_preset_header(layout, context):
     scene = context.scene
     current, source = scene.ewa_texture_filter.preset, properties.applied_source(scene)
     try:
-        user_preset = bool(current) and (source == presets.USER if source
-                                         else not presets.is_shipped(current))
-    except presets.PresetError:
+        user_preset = bool(current) and (source == preset_discovery.USER if source
+                                         else not preset_discovery.is_shipped(current))
+    except preset_schema.PresetError:
         user_preset = False
     row = layout.row(align=True)
     row.menu(EWA_MT_presets.__name__, text=current or EWA_MT_presets.bl_label)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The scene's filter settings as Blender properties, generated from ``presets.FIELDS``.
+"""The scene's filter settings as Blender properties, generated from ``preset_schema.FIELDS``.
 
 One schema drives the panel, the presets and the shader inputs, so a setting cannot
 exist in one place and be missing or differently bounded in another. Register
@@ -10,7 +10,7 @@ import struct
 
 import bpy
 
-from .core import preset_library, presets
+from .core import preset_discovery, preset_library, preset_schema
 
 #: ID property of the settings group: the source ("Shipped", "User" or a library's
 #: name) of the preset last applied, so the menu can say which one the scene uses.
@@ -26,14 +26,14 @@ def _property(field):
         return bpy.props.IntProperty(default=field.default, min=field.min, max=field.max, **common)
     if field.kind == "enum":
         return bpy.props.EnumProperty(items=field.choices, default=field.default, **common)
-    return bpy.props.StringProperty(default=presets.format_params(field.default), **common)
+    return bpy.props.StringProperty(default=preset_schema.format_params(field.default), **common)
 
 
 EWA_PG_settings = type("EWA_PG_settings", (bpy.types.PropertyGroup,), {
     "__module__": __name__,
-    "__doc__": "EWA texture filter settings of the scene (see core/presets.py, FIELDS)",
+    "__doc__": "EWA texture filter settings of the scene (see core/preset_schema.py, FIELDS)",
     "__annotations__": dict(
-        {field.name: _property(field) for field in presets.FIELDS},
+        {field.name: _property(field) for field in preset_schema.FIELDS},
         preset=bpy.props.StringProperty(name="Preset",
                                         description="Name of the preset last applied"),
     ),
@@ -68,7 +68,7 @@ def preset_sources(extra_libraries=()):
 
 def find_preset(name, extra_libraries=()):
     """The preset ``name`` resolves to among ``preset_sources``; PresetError if none."""
-    return presets.find_in(preset_sources(extra_libraries)[0], name)
+    return preset_discovery.find_in(preset_sources(extra_libraries)[0], name)
 
 
 def applied_source(scene):
@@ -92,27 +92,27 @@ def settings_dict(scene):
     """The scene's settings, validated (PresetError names the faulty setting)."""
     group = scene.ewa_texture_filter
     raw = {}
-    for field in presets.FIELDS:
+    for field in preset_schema.FIELDS:
         value = getattr(group, field.name)
         if field.kind == "float":
             value = _shortest_float32(value)
         elif field.kind == "params":
-            value = presets.parse_params(value)
+            value = preset_schema.parse_params(value)
         raw[field.name] = value
-    return presets.validate(raw)
+    return preset_schema.validate(raw)
 
 
 def apply_preset(scene, preset):
-    """Set every setting of the scene from ``preset`` (a ``presets.Preset`` or a name,
+    """Set every setting of the scene from ``preset`` (a ``preset_files.Preset`` or a name,
     looked up as ``find_preset`` does); all or nothing."""
     if isinstance(preset, str):
         preset = find_preset(preset)
-    settings = presets.validate(preset.settings)
+    settings = preset_schema.validate(preset.settings)
     group = scene.ewa_texture_filter
-    for field in presets.FIELDS:
+    for field in preset_schema.FIELDS:
         value = settings[field.name]
         if field.kind == "params":
-            value = presets.format_params(value)
+            value = preset_schema.format_params(value)
         setattr(group, field.name, value)
     group.preset = preset.name
     group[PRESET_SOURCE] = preset.source

@@ -13,7 +13,7 @@ sample count) is open.
 import bpy
 
 from . import node_path, nodes, properties, scan, usage
-from .core import constants, filter_spec, presets
+from .core import constants, filter_spec, preset_schema
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
 #: are counted as this many.
@@ -85,7 +85,7 @@ def signature(scene):
     group = scene.ewa_texture_filter
     render = () if cycles is None else (cycles.samples, cycles.preview_samples,
                                         cycles.pixel_filter_type, cycles.filter_width)
-    return render + tuple(getattr(group, field.name) for field in presets.FIELDS)
+    return render + tuple(getattr(group, field.name) for field in preset_schema.FIELDS)
 
 
 def sync(scene, viewport=False):

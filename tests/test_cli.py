@@ -84,14 +84,14 @@ def test_header_check_reports_a_stale_file(tmp_path):
 def preset_config(tmp_path):
     """A Blender config folder with user presets and a library list of two libraries (Studio
     read-only) and a missing one; names found twice."""
-    from ewa_texture_filter.core import preset_library, presets
+    from ewa_texture_filter.core import preset_library
 
     config = tmp_path / "config"
     user = preset_library.user_folder(config)
-    presets.save({"cutoff": 3.5}, "Hero Closeup", user)
-    presets.save({"cutoff": 2.0}, "Hero Closeup", tmp_path / "studio")
-    presets.save({"texel_budget": 4096}, "Ground at 4K", tmp_path / "studio")
-    presets.save({"fold": "pairs"}, "Ground at 4K", tmp_path / "show")
+    preset_library.save({"cutoff": 3.5}, "Hero Closeup", user)
+    preset_library.save({"cutoff": 2.0}, "Hero Closeup", tmp_path / "studio")
+    preset_library.save({"texel_budget": 4096}, "Ground at 4K", tmp_path / "studio")
+    preset_library.save({"fold": "pairs"}, "Ground at 4K", tmp_path / "show")
     listed = preset_library.libraries_file(config)
     preset_library.add_library(listed, "Studio", str(tmp_path / "studio"), read_only=True)
     preset_library.add_library(listed, "Show", str(tmp_path / "show"))
@@ -155,9 +155,9 @@ def test_presets_show_resolves_a_library_name(tmp_path):
 
 
 def test_presets_check_fails_on_one_bad_file_and_names_it(tmp_path):
-    from ewa_texture_filter.core import presets
+    from ewa_texture_filter.core import preset_library
 
-    presets.save({}, "Good", tmp_path)
+    preset_library.save({}, "Good", tmp_path)
     good = run("presets", "check", str(tmp_path))
     assert good.returncode == 0 and good.stdout == f"{tmp_path}: 1 preset(s), all load\n"
     bad = tmp_path / "broken.toml"

@@ -345,10 +345,10 @@ def test_library_presets_on_the_command_line_and_a_farm_node_without_them(projec
     """``--preset`` finds a library's preset (from the config's library list, or
     ``--library``); once baked into the .blend with it, a farm node that has no library
     renders the file exactly as a render that applied the preset itself."""
-    from ewa_texture_filter.core import preset_library, presets
+    from ewa_texture_filter.core import preset_discovery, preset_library
 
     share = tmp_path / "share"
-    presets.save({"kernel_source": "gaussian", "sigma": 0.8, "min_minor_sigma": 0.5},
+    preset_library.save({"kernel_source": "gaussian", "sigma": 0.8, "min_minor_sigma": 0.5},
                  "Ground at 4K", share)
     config = tmp_path / "artist-config"
     preset_library.add_library(preset_library.libraries_file(config), "Studio", str(share),
@@ -356,7 +356,7 @@ def test_library_presets_on_the_command_line_and_a_farm_node_without_them(projec
     artist = dict(os.environ, BLENDER_USER_CONFIG=str(config))
     farm = dict(os.environ, BLENDER_USER_CONFIG=str(tmp_path / "farm-config"))
     blend = project / "scene.blend"
-    expected = presets.find("Ground at 4K", None, [presets.Source("Studio", str(share),
+    expected = preset_discovery.find("Ground at 4K", None, [preset_discovery.Source("Studio", str(share),
                                                                   "library")]).settings
     info = json.loads(succeeded(cli("info", blend, "--convert", "--preset", "Ground at 4K",
                                     "--json", env=artist)).stdout)

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from ewa_texture_filter.core import preset_library, presets
+from ewa_texture_filter.core import preset_discovery, preset_files, preset_library, preset_schema
 from test_presets import GOOD, MALFORMED
 
 #: The shipped Production preset of format 1, before kernel_source and sample_scale.
@@ -31,19 +31,19 @@ weight_source = "analytic"
 
 
 def library(name, folder, read_only=False):
-    return presets.Source(name, str(folder), "library", read_only)
+    return preset_discovery.Source(name, str(folder), "library", read_only)
 
 
 @pytest.fixture
 def studio(tmp_path):
     """A user folder and two libraries (Studio read-only), with names found twice."""
     user, first, second = tmp_path / "user", tmp_path / "studio", tmp_path / "show"
-    presets.save({"cutoff": 3.5}, "Hero Closeup", user)
-    presets.save({"cutoff": 2.0, "kernel_source": "gaussian"}, "Hero Closeup", first)
-    presets.save({"texel_budget": 4096}, "Ground at 4K", first)
-    presets.save({"fold": "pairs"}, "Ground at 4K", second)
-    presets.save({"max_anisotropy": 8.0}, "Show Look", second)
-    return presets.sources(user, [library("Studio", first, read_only=True),
+    preset_library.save({"cutoff": 3.5}, "Hero Closeup", user)
+    preset_library.save({"cutoff": 2.0, "kernel_source": "gaussian"}, "Hero Closeup", first)
+    preset_library.save({"texel_budget": 4096}, "Ground at 4K", first)
+    preset_library.save({"fold": "pairs"}, "Ground at 4K", second)
+    preset_library.save({"max_anisotropy": 8.0}, "Show Look", second)
+    return preset_discovery.sources(user, [library("Studio", first, read_only=True),
                                   library("Show", second)])
 
 
@@ -54,44 +54,44 @@ def test_a_format_1_preset_reads_as_it_was_meant(tmp_path):
     shipped Production is today's Gaussian Pixel preset, not today's Production."""
     path = tmp_path / "old_production.toml"
     path.write_text(FORMAT_1_PRODUCTION, encoding="utf-8")
-    preset = presets.load(path)
+    preset = preset_files.load(path)
     assert preset.format == 1
-    assert preset.settings == presets.find("Gaussian Pixel").settings
-    assert preset.settings != presets.find("Production").settings
+    assert preset.settings == preset_discovery.find("Gaussian Pixel").settings
+    assert preset.settings != preset_discovery.find("Production").settings
 
 
 def test_a_format_1_weight_map_of_a_named_kernel_still_loads(tmp_path):
     path = tmp_path / "old_map.toml"
     path.write_text('format = 1\nname = "Old Map"\n[filter]\nweight_source = "map"\n'
                     '[weight_map]\nkernel = "paper"\nlayout = "1d"\n', encoding="utf-8")
-    settings = presets.load(path).settings
+    settings = preset_files.load(path).settings
     assert (settings["kernel_source"], settings["map_kernel"]) == ("gaussian", "paper")
     # the same file in today's format means the scene's filter, which a named kernel contradicts
-    path.write_text(path.read_text().replace("format = 1", f"format = {presets.FORMAT}"))
-    with pytest.raises(presets.PresetError, match="apply to kernel_source 'gaussian'"):
-        presets.load(path)
+    path.write_text(path.read_text().replace("format = 1", f"format = {preset_files.FORMAT}"))
+    with pytest.raises(preset_schema.PresetError, match="apply to kernel_source 'gaussian'"):
+        preset_files.load(path)
 
 
 def test_format_1_fields_it_names_win_over_its_defaults(tmp_path):
     path = tmp_path / "named.toml"
     path.write_text('format = 1\nname = "Named"\n[filter]\nkernel_source = "pixel_filter"\n'
                     'sample_scale = 0.5\n', encoding="utf-8")
-    settings = presets.load(path).settings
+    settings = preset_files.load(path).settings
     assert (settings["kernel_source"], settings["sample_scale"]) == ("pixel_filter", 0.5)
 
 
 def test_presets_are_written_in_the_current_format(tmp_path):
-    path = presets.save({}, "New", tmp_path)
-    assert f"\nformat = {presets.FORMAT}\n" in open(path, encoding="utf-8").read()
-    assert presets.load(path).format == presets.FORMAT == 2
-    for preset in presets.load_all().values():
-        assert preset.format == presets.FORMAT, preset.path
+    path = preset_library.save({}, "New", tmp_path)
+    assert f"\nformat = {preset_files.FORMAT}\n" in open(path, encoding="utf-8").read()
+    assert preset_files.load(path).format == preset_files.FORMAT == 2
+    for preset in preset_discovery.load_all().values():
+        assert preset.format == preset_files.FORMAT, preset.path
 
 
 # -- resolution order, clashes ---------------------------------------------------------------
 
 def test_names_resolve_shipped_then_user_then_libraries_in_order(studio):
-    catalogue = presets.scan(studio)
+    catalogue = preset_discovery.scan(studio)
     winners = catalogue.winners()
     assert winners["Hero Closeup"].source == "User" and winners["Hero Closeup"].settings[
         "cutoff"] == 3.5
@@ -101,14 +101,14 @@ def test_names_resolve_shipped_then_user_then_libraries_in_order(studio):
                 for item in catalogue.found if item.shadowed_by}
     assert shadowed == {("Studio", "Hero Closeup"): "User", ("Show", "Ground at 4K"): "Studio"}
     for name, preset in winners.items():
-        assert presets.find_in(studio, name) == preset
+        assert preset_discovery.find_in(studio, name) == preset
     assert catalogue.faults == ()
 
 
 def test_a_shipped_name_cannot_be_shadowed(studio, tmp_path):
-    with open(os.path.join(presets.shipped_folder(), "fast.toml"), encoding="utf-8") as handle:
+    with open(os.path.join(preset_discovery.shipped_folder(), "fast.toml"), encoding="utf-8") as handle:
         (tmp_path / "show" / "fast.toml").write_text(handle.read(), encoding="utf-8")
-    catalogue = presets.scan(studio)
+    catalogue = preset_discovery.scan(studio)
     assert catalogue.winners()["Fast"].source == "Shipped"
     assert catalogue.faults == (
         f"{tmp_path / 'show' / 'fast.toml'}: the name 'Fast' belongs to a shipped preset",)
@@ -117,9 +117,9 @@ def test_a_shipped_name_cannot_be_shadowed(studio, tmp_path):
 def test_a_refused_file_blocks_its_name_rather_than_falling_through(studio, tmp_path):
     bad = tmp_path / "user" / "ground_at_4k.toml"
     bad.write_text("import os\n", encoding="utf-8")
-    with pytest.raises(presets.PresetError, match=re.escape(f"{bad}: not valid TOML")):
-        presets.find_in(studio, "Ground at 4K")
-    catalogue = presets.scan(studio)
+    with pytest.raises(preset_schema.PresetError, match=re.escape(f"{bad}: not valid TOML")):
+        preset_discovery.find_in(studio, "Ground at 4K")
+    catalogue = preset_discovery.scan(studio)
     assert "Ground at 4K" not in catalogue.winners()
     records = [r for r in preset_library.records(catalogue) if r["name"] == "ground_at_4k"
                or r["name"] == "Ground at 4K"]
@@ -130,10 +130,10 @@ def test_a_refused_file_blocks_its_name_rather_than_falling_through(studio, tmp_
 def test_library_names_are_checked_and_unique(tmp_path):
     for name, fault in (("User", "taken by the User presets"), ("shipped", "taken"),
                         ("", "without leading"), ("a/b", "may hold"), (" x", "without")):
-        with pytest.raises(presets.PresetError, match=re.escape(fault)):
-            presets.sources(None, [library(name, tmp_path)])
-    with pytest.raises(presets.PresetError, match="two libraries are named 'studio'"):
-        presets.sources(None, [library("Studio", tmp_path), library("studio", tmp_path)])
+        with pytest.raises(preset_schema.PresetError, match=re.escape(fault)):
+            preset_discovery.sources(None, [library(name, tmp_path)])
+    with pytest.raises(preset_schema.PresetError, match="two libraries are named 'studio'"):
+        preset_discovery.sources(None, [library("Studio", tmp_path), library("studio", tmp_path)])
 
 
 # -- missing, unreadable and slow folders ----------------------------------------------------
@@ -142,15 +142,15 @@ def test_a_missing_or_unusable_library_is_skipped_with_one_fault(studio, tmp_pat
     (tmp_path / "plain_file").write_text("not a folder")
     sources = studio + (library("Gone", tmp_path / "gone"),
                         library("File", tmp_path / "plain_file"))
-    catalogue = presets.scan(sources)
-    assert catalogue.winners() == presets.scan(studio).winners()
+    catalogue = preset_discovery.scan(sources)
+    assert catalogue.winners() == preset_discovery.scan(studio).winners()
     assert catalogue.faults == (
         f"{tmp_path / 'gone'}: library 'Gone': no such folder; skipped",
         f"{tmp_path / 'plain_file'}: library 'File': not a folder; skipped")
-    with pytest.raises(presets.PresetError, match="no preset named 'Nothing'.*Gone.*skipped"):
-        presets.find_in(sources, "Nothing")
+    with pytest.raises(preset_schema.PresetError, match="no preset named 'Nothing'.*Gone.*skipped"):
+        preset_discovery.find_in(sources, "Nothing")
     # a user folder that does not exist yet is no fault: it holds no presets
-    assert presets.scan(presets.sources(tmp_path / "no_user")).faults == ()
+    assert preset_discovery.scan(preset_discovery.sources(tmp_path / "no_user")).faults == ()
 
 
 def test_a_library_that_does_not_answer_costs_one_wait(studio, tmp_path, monkeypatch):
@@ -158,30 +158,30 @@ def test_a_library_that_does_not_answer_costs_one_wait(studio, tmp_path, monkeyp
     while that read is pending, and once it answers it is listed again."""
     hung = str(tmp_path / "show")
     release = threading.Event()
-    read = presets._read_folder
+    read = preset_discovery._read_folder
 
     def hanging(folder):
         if folder == hung:
             release.wait(10)
         return read(folder)
 
-    monkeypatch.setattr(presets, "_read_folder", hanging)
+    monkeypatch.setattr(preset_discovery, "_read_folder", hanging)
     started = time.monotonic()
-    first = presets.scan(studio, time_limit=0.2)
+    first = preset_discovery.scan(studio, time_limit=0.2)
     waited = time.monotonic() - started
     assert 0.2 <= waited < 1.0
     assert first.faults == (f"{hung}: library 'Show': not answering within 0.2 s; skipped",)
     assert "Show Look" not in first.winners() and "Ground at 4K" in first.winners()
     started = time.monotonic()
-    second = presets.scan(studio, time_limit=0.2)
+    second = preset_discovery.scan(studio, time_limit=0.2)
     assert time.monotonic() - started < 0.1
     assert second.faults == first.faults  # the same words: a menu reports it once
     release.set()
     for _ in range(100):
-        if hung not in presets._pending_reads:
+        if hung not in preset_discovery._pending_reads:
             break
         time.sleep(0.01)
-    assert presets.scan(studio).winners()["Show Look"].source == "Show"
+    assert preset_discovery.scan(studio).winners()["Show Look"].source == "Show"
 
 
 # -- the library list ---------------------------------------------------------------------
@@ -196,9 +196,9 @@ def test_the_library_list_round_trips(tmp_path):
         library("Show (2026)", tmp_path / 'b "quoted"'))
     assert preset_library.remove_library(path, "Studio") == (
         library("Show (2026)", tmp_path / 'b "quoted"'),)
-    with pytest.raises(presets.PresetError, match="no library named 'Studio'"):
+    with pytest.raises(preset_schema.PresetError, match="no library named 'Studio'"):
         preset_library.remove_library(path, "Studio")
-    with pytest.raises(presets.PresetError, match="two libraries are named"):
+    with pytest.raises(preset_schema.PresetError, match="two libraries are named"):
         preset_library.add_library(path, "show (2026)", str(tmp_path))
     assert len(preset_library.read_libraries(path)) == 1
 
@@ -217,7 +217,7 @@ def test_the_library_list_round_trips(tmp_path):
 def test_a_bad_library_list_is_refused_naming_the_file(tmp_path, text, fault):
     path = tmp_path / "libraries.toml"
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(presets.PresetError) as caught:
+    with pytest.raises(preset_schema.PresetError) as caught:
         preset_library.read_libraries(path)
     assert str(caught.value).startswith(f"{path}: ") and fault in str(caught.value)
     # the menu still opens: the list is a fault, shipped and user presets stay
@@ -261,10 +261,10 @@ def test_import_refuses_every_bad_file_and_writes_nothing(tmp_path, case):
     source = tmp_path / "mailed.toml"
     source.write_text(text.replace("{marker}", str(marker)), encoding="utf-8")
     user = tmp_path / "user"
-    presets.save({"cutoff": 3.5}, "Bad", user)  # the name the bad files give
+    preset_library.save({"cutoff": 3.5}, "Bad", user)  # the name the bad files give
     before = listing(user)
-    with pytest.raises(presets.PresetError) as caught:
-        preset_library.import_preset(source, presets.Source("User", str(user), "user"),
+    with pytest.raises(preset_schema.PresetError) as caught:
+        preset_library.import_preset(source, preset_discovery.Source("User", str(user), "user"),
                                      replace=True)
     message = str(caught.value)
     assert message.startswith(f"{source}: ") and fault in message and "\n" not in message
@@ -278,8 +278,8 @@ def test_import_takes_any_file_name_and_writes_the_names_file(tmp_path):
     source = tmp_path / "Other (1).toml"
     source.write_text(text, encoding="utf-8")
     user = tmp_path / "user"
-    written = preset_library.import_preset(source, presets.Source("User", str(user), "user"))
-    assert written == str(user / "other.toml") and presets.load(written).name == "Other"
+    written = preset_library.import_preset(source, preset_discovery.Source("User", str(user), "user"))
+    assert written == str(user / "other.toml") and preset_files.load(written).name == "Other"
 
 
 def test_import_refuses_shipped_names_existing_files_and_read_only_libraries(tmp_path):
@@ -287,27 +287,27 @@ def test_import_refuses_shipped_names_existing_files_and_read_only_libraries(tmp
     share.mkdir()
     mine = tmp_path / "mine.toml"
     mine.write_text(GOOD.replace('"Bad"', '"Mine"'), encoding="utf-8")
-    fast = os.path.join(presets.shipped_folder(), "fast.toml")
-    target = presets.Source("User", str(user), "user")
-    with pytest.raises(presets.PresetError, match="'Fast' belongs to a shipped preset"):
+    fast = os.path.join(preset_discovery.shipped_folder(), "fast.toml")
+    target = preset_discovery.Source("User", str(user), "user")
+    with pytest.raises(preset_schema.PresetError, match="'Fast' belongs to a shipped preset"):
         preset_library.import_preset(fast, target)
-    with pytest.raises(presets.PresetError, match="cannot import into Studio: library 'Studio' is listed as read-only"):
+    with pytest.raises(preset_schema.PresetError, match="cannot import into Studio: library 'Studio' is listed as read-only"):
         preset_library.import_preset(mine, library("Studio", share, read_only=True))
-    with pytest.raises(presets.PresetError, match="no such folder"):
+    with pytest.raises(preset_schema.PresetError, match="no such folder"):
         preset_library.import_preset(mine, library("Gone", tmp_path / "gone"))
     assert not user.exists() and list(share.iterdir()) == []
     first = preset_library.import_preset(mine, target)
-    presets.save({"cutoff": 2.0}, "Mine", user)
-    with pytest.raises(presets.PresetError, match="already there; import with replace"):
+    preset_library.save({"cutoff": 2.0}, "Mine", user)
+    with pytest.raises(preset_schema.PresetError, match="already there; import with replace"):
         preset_library.import_preset(mine, target)
-    assert presets.load(first).settings["cutoff"] == 2.0
+    assert preset_files.load(first).settings["cutoff"] == 2.0
     preset_library.import_preset(mine, target, replace=True)
-    assert presets.load(first).settings == presets.validate({"sigma": 0.5})
+    assert preset_files.load(first).settings == preset_schema.validate({"sigma": 0.5})
     assert preset_library.import_preset(mine, library("Show", share)) == str(share / "mine.toml")
 
 
 def test_export_then_import_gives_identical_settings(tmp_path):
-    settings = presets.validate({
+    settings = preset_schema.validate({
         "kernel_source": "gaussian", "sample_scale": 0.1, "sigma": 0.3, "cutoff": 2.7,
         "min_minor_sigma": 1.3, "max_anisotropy": 24.0, "texel_budget": 4096,
         "max_subsamples": 4, "fold": "pairs", "weight_source": "map",
@@ -318,14 +318,14 @@ def test_export_then_import_gives_identical_settings(tmp_path):
     path = preset_library.export_preset(settings, tmp_path / "out" / "hero.toml", "Hero Shot",
                                         description)
     user = tmp_path / "user"
-    imported = presets.load(preset_library.import_preset(
-        path, presets.Source("User", str(user), "user")))
+    imported = preset_files.load(preset_library.import_preset(
+        path, preset_discovery.Source("User", str(user), "user")))
     assert (imported.name, imported.description, imported.settings) == (
         "Hero Shot", description, settings)
-    assert presets.find("Hero Shot", user).settings == settings
-    with pytest.raises(presets.PresetError, match="export under another name"):
+    assert preset_discovery.find("Hero Shot", user).settings == settings
+    with pytest.raises(preset_schema.PresetError, match="export under another name"):
         preset_library.export_preset(settings, tmp_path / "p.toml", "Production")
-    with pytest.raises(presets.PresetError, match="a preset file's name ends in .toml"):
+    with pytest.raises(preset_schema.PresetError, match="a preset file's name ends in .toml"):
         preset_library.export_preset(settings, tmp_path / "p.txt", "Mine")
     assert sorted(os.listdir(tmp_path)) == ["out", "user"]
 
@@ -333,18 +333,18 @@ def test_export_then_import_gives_identical_settings(tmp_path):
 def test_a_format_1_file_imports_in_todays_format(tmp_path):
     source = tmp_path / "old.toml"
     source.write_text(FORMAT_1_PRODUCTION, encoding="utf-8")
-    written = preset_library.import_preset(source, presets.Source("User", str(tmp_path / "u"),
+    written = preset_library.import_preset(source, preset_discovery.Source("User", str(tmp_path / "u"),
                                                                   "user"))
-    assert presets.load(written).format == presets.FORMAT
-    assert presets.load(written).settings == presets.load(source.rename(
+    assert preset_files.load(written).format == preset_files.FORMAT
+    assert preset_files.load(written).settings == preset_files.load(source.rename(
         tmp_path / "old_production.toml")).settings
 
 
 # -- checking a folder, listing ----------------------------------------------------------------
 
 def test_check_folder_names_each_bad_file(tmp_path):
-    presets.save({}, "Good One", tmp_path)
-    presets.save({"cutoff": 4.0}, "Good Two", tmp_path)
+    preset_library.save({}, "Good One", tmp_path)
+    preset_library.save({"cutoff": 4.0}, "Good Two", tmp_path)
     assert ([p.name for p in preset_library.check_folder(tmp_path)[0]],
             preset_library.check_folder(tmp_path)[1]) == (["Good One", "Good Two"], [])
     (tmp_path / "bad.toml").write_text(GOOD.replace("0.5", "nan"), encoding="utf-8")
@@ -352,8 +352,8 @@ def test_check_folder_names_each_bad_file(tmp_path):
     assert len(found) == 2 and faults == [f"{tmp_path / 'bad.toml'}: sigma must be finite, got nan"]
     assert preset_library.check_folder(tmp_path / "gone")[1] == [
         f"{tmp_path / 'gone'}: library 'Checked': no such folder; skipped"]
-    found, faults = preset_library.check_folder(presets.shipped_folder())
-    assert len(found) == len(presets.load_all()) and faults == []
+    found, faults = preset_library.check_folder(preset_discovery.shipped_folder())
+    assert len(found) == len(preset_discovery.load_all()) and faults == []
 
 
 def test_records_list_every_file_with_source_path_and_state(studio, tmp_path):

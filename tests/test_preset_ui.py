@@ -16,7 +16,7 @@ import sys
 
 import pytest
 
-from ewa_texture_filter.core import presets
+from ewa_texture_filter.core import preset_discovery
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 JOB = os.path.join(HERE, "blender", "preset_job.py")
@@ -44,8 +44,8 @@ def run_job(tmp_path, python, extension_zip=None):
 def check_record(record, user):
     folder = record["folder"]
     assert folder.startswith(str(user))
-    production = presets.find("Production").settings
-    fast = presets.find("Fast").settings
+    production = preset_discovery.find("Production").settings
+    fast = preset_discovery.find("Fast").settings
     mine = dict(fast, **EDITED)
     assert record["initial"]["settings"] == production and record["initial"]["files"] == []
 
@@ -61,7 +61,7 @@ def check_record(record, user):
     assert record["apply_user"] == {"result": ["FINISHED"]}
     assert record["after_user"]["settings"] == mine
     assert record["after_user"]["preset"] == "My Grazing"
-    assert record["menu"] == {"shipped": sorted(presets.load_all()), "user": ["My Grazing"],
+    assert record["menu"] == {"shipped": sorted(preset_discovery.load_all()), "user": ["My Grazing"],
                               "faults": []}
 
     refused = record["refused"]
@@ -84,7 +84,7 @@ def check_record(record, user):
 
     check_drawing(record, hostile)
 
-    assert record["after_paper"]["settings"] == presets.find("Paper").settings
+    assert record["after_paper"]["settings"] == preset_discovery.find("Paper").settings
     assert record["paper_params_text"] == ""
 
     check_libraries(record, user)
@@ -116,7 +116,7 @@ def check_drawing(record, hostile):
         ["menu", "EWA_MT_presets", "My Grazing"],
         ["operator", add, "", "ADD", {"name": "My Grazing"}],
         ["set", "enabled", True], ["operator", remove, "", "REMOVE", {"name": "My Grazing"}]]
-    shipped = sorted(presets.load_all())
+    shipped = sorted(preset_discovery.load_all())
     user_heading = ["label", f"User ({record['folder']})", "NONE"]
     assert record["menu_drawn_user"] == (
         [["label", "Shipped", "NONE"]] + [apply_entry(name, "My Grazing") for name in shipped]

@@ -10,8 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets,
-                                     reference, shader)
+from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip,
+                                     preset_discovery, preset_files, preset_library,
+                                     preset_schema, reference, shader)
 from ewa_texture_filter.core import osl_header, weightmap
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -45,16 +46,16 @@ def bound(meta, which):
 # -- shipped presets -------------------------------------------------------------------
 
 def test_every_shipped_preset_loads_and_feeds_the_shader():
-    found = presets.load_all()
+    found = preset_discovery.load_all()
     assert set(SHIPPED) <= set(found)
     names = shader_parameters()
     for name, preset in found.items():
-        assert preset.shipped and os.path.basename(preset.path) == presets.file_name(name)
+        assert preset.shipped and os.path.basename(preset.path) == preset_files.file_name(name)
         assert preset.description
         for pixel_filter in filter_spec.PIXEL_FILTERS:
             inputs = inputs_of(preset.settings, filter_spec.PixelFilter(pixel_filter, 1.5))
             assert set(inputs) <= set(names), name
-        assert presets.find(name).settings == preset.settings
+        assert preset_discovery.find(name).settings == preset.settings
 
 
 def inputs_of(settings, pixel_filter=filter_spec.DEFAULT_PIXEL_FILTER, samples=1):
@@ -65,16 +66,16 @@ def test_the_gaussian_pixel_model_is_the_shader_defaults():
     """The shader's defaults are the Gaussian pixel model (test 1's unit test of the math);
     Production with a Gaussian pixel filter of width 2 (sigma 0.5 px) is the same filter."""
     defaults = {name: value for name, (value, _) in shader_parameters().items()}
-    for inputs in (inputs_of(presets.find("Gaussian Pixel").settings),
-                   inputs_of(presets.find("Production").settings,
+    for inputs in (inputs_of(preset_discovery.find("Gaussian Pixel").settings),
+                   inputs_of(preset_discovery.find("Production").settings,
                              filter_spec.PixelFilter("GAUSSIAN", 2.0))):
         for name, value in inputs.items():
             assert value == pytest.approx(defaults[name], rel=1e-9, abs=0), name
-    assert presets.find("Production").settings == presets.validate({})
+    assert preset_discovery.find("Production").settings == preset_schema.validate({})
 
 
 def test_the_kernel_follows_the_scenes_pixel_filter():
-    production = presets.find("Production").settings
+    production = preset_discovery.find("Production").settings
     bh = inputs_of(production, filter_spec.PixelFilter("BLACKMAN_HARRIS", 2.0))
     assert (bh["kernel"], bh["radius"]) == (constants.KERNEL_BLACKMAN_HARRIS, 2.0)
     assert bh["kernel_sigma"] == pytest.approx(
@@ -84,12 +85,12 @@ def test_the_kernel_follows_the_scenes_pixel_filter():
     gaussian = inputs_of(production, filter_spec.PixelFilter("GAUSSIAN", 1.0))
     assert (gaussian["kernel"], gaussian["radius"]) == (constants.KERNEL_GAUSSIAN, 0.25 * 3.0)
     # the Gaussian pixel model ignores the scene's filter
-    model = inputs_of(presets.find("Gaussian Pixel").settings, filter_spec.PixelFilter("BOX", 1.0))
+    model = inputs_of(preset_discovery.find("Gaussian Pixel").settings, filter_spec.PixelFilter("BOX", 1.0))
     assert (model["kernel"], model["radius"]) == (constants.KERNEL_GAUSSIAN, 1.5)
 
 
 def test_sample_scale_follows_the_samples_and_its_override():
-    production = presets.find("Production").settings
+    production = preset_discovery.find("Production").settings
     scales = [inputs_of(production, samples=n)["kernel_scale"] for n in (1, 4, 64, 256, 100000)]
     # spp ** (-1/3) (measured best on the grazing plane, docs/math.md "Samples"), floor 1/16
     assert scales == pytest.approx([1.0, 0.629961, 0.25, 0.157490, 0.0625], rel=1e-5)
@@ -101,8 +102,8 @@ def test_sample_scale_follows_the_samples_and_its_override():
 
 def test_fast_is_the_benchmarks_fast_setting():
     gaussian = filter_spec.PixelFilter("GAUSSIAN", 2.0)
-    fast = inputs_of(presets.find("Fast").settings, gaussian)
-    production = inputs_of(presets.find("Production").settings, gaussian)
+    fast = inputs_of(preset_discovery.find("Fast").settings, gaussian)
+    production = inputs_of(preset_discovery.find("Production").settings, gaussian)
     expected = dict(production, **scenes.SETTINGS["Fast"])
     assert fast == pytest.approx(expected, rel=1e-12)
     assert fast["cutoff"] == constants.FAST_CUTOFF_SIGMAS
@@ -110,15 +111,15 @@ def test_fast_is_the_benchmarks_fast_setting():
 
 
 def test_reference_is_exact_and_slow():
-    settings = presets.find("Reference").settings
+    settings = preset_discovery.find("Reference").settings
     assert settings["fold"] == "pairs" and settings["weight_source"] == "analytic"
     assert 2.0 <= settings["min_minor_sigma"] <= 4.0 and settings["cutoff"] == 4.0
     assert settings["max_anisotropy"] == 64.0
-    assert settings["texel_budget"] > presets.find("Production").settings["texel_budget"]
+    assert settings["texel_budget"] > preset_discovery.find("Production").settings["texel_budget"]
 
 
 def test_paper_is_the_seed_papers_2d_gaussian_weight_map():
-    settings = presets.find("Paper").settings
+    settings = preset_discovery.find("Paper").settings
     resolved = filter_spec.resolve(settings, filter_spec.PixelFilter("BOX", 1.0))
     spec = resolved.weight_map_spec()
     assert spec == {"kernel": "gaussian", "params": {"sigma_px": 0.5, "cutoff": 3.0},
@@ -143,7 +144,7 @@ def test_reference_is_closer_to_the_exact_integral_than_production():
     pyramid = reference.Pyramid(mip.build_levels(texture.astype(np.float32)))
     errors = {}
     for name in ("Production", "Reference"):
-        resolved = filter_spec.resolve(dict(presets.find(name).settings, kernel_source="gaussian"))
+        resolved = filter_spec.resolve(dict(preset_discovery.find(name).settings, kernel_source="gaussian"))
         image = np.zeros(mask.shape)
         image[mask] = reference.mirror_filter(pyramid, view.t0[mask], view.J[mask],
                                               resolved.sample_kernel,
@@ -162,7 +163,7 @@ def test_reference_is_closer_to_the_exact_integral_than_production():
 
 def test_fields_have_the_shaders_ranges():
     params = shader_parameters()
-    for field in presets.FIELDS:
+    for field in preset_schema.FIELDS:
         if field.kind not in ("float", "int") or field.name not in params:
             continue
         meta = params[field.name][1]
@@ -170,15 +171,15 @@ def test_fields_have_the_shaders_ranges():
             theirs = bound(meta, which)
             if theirs is not None:
                 assert ours == theirs, (field.name, which)
-    assert presets.FIELD_BY_NAME["map_size"].min == bound(params["weight_map_size"][1], "min")
-    assert presets.MAX_MAP_SIZE == weightmap.MAX_SIZE
+    assert preset_schema.FIELD_BY_NAME["map_size"].min == bound(params["weight_map_size"][1], "min")
+    assert preset_schema.MAX_MAP_SIZE == weightmap.MAX_SIZE
 
 
 def test_fold_codes_are_the_shaders_options():
     options = re.search(r'options = "([^"]+)"', shader_parameters()["fold"][1]).group(1)
     codes = sorted(int(option.split(":")[1]) for option in options.split("|"))
-    assert sorted(presets.FOLD_CODES.values()) == codes
-    assert presets.FIELD_BY_NAME["fold"].identifiers() == tuple(presets.FOLD_CODES)
+    assert sorted(preset_schema.FOLD_CODES.values()) == codes
+    assert preset_schema.FIELD_BY_NAME["fold"].identifiers() == tuple(preset_schema.FOLD_CODES)
 
 
 def test_map_kernels_get_their_own_radius_reach_and_deviation():
@@ -189,7 +190,7 @@ def test_map_kernels_get_their_own_radius_reach_and_deviation():
              ("blackman_harris", {"width_px": 1.25}, "quarter"),
              ("elliptical_gaussian", {"sigma_x_px": 0.7, "sigma_y_px": 0.4, "angle_deg": 30.0},
               "2d")]
-    assert sorted(name for name, _, _ in cases) == sorted(presets.SHADER_KERNELS)
+    assert sorted(name for name, _, _ in cases) == sorted(preset_schema.SHADER_KERNELS)
     for name, params, layout in cases:
         settings = dict(kernel_source="gaussian", weight_source="map", map_kernel=name,
                         map_params=params, map_layout=layout, sigma=0.6, cutoff=3.5)
@@ -242,8 +243,8 @@ def test_analytic_kernel_sigma_follows_sigma_and_cutoff():
     ({"texel_budget": 3}, "out of range"),
 ])
 def test_combinations_the_shader_cannot_honour_are_refused(settings, fault):
-    with pytest.raises(presets.PresetError, match=re.escape(fault)):
-        presets.validate(settings)
+    with pytest.raises(preset_schema.PresetError, match=re.escape(fault)):
+        preset_schema.validate(settings)
 
 
 def test_table_is_accepted_with_its_own_cutoff():
@@ -255,9 +256,9 @@ def test_table_is_accepted_with_its_own_cutoff():
 
 # -- malformed and hostile files ----------------------------------------------------------------
 
-GOOD = f'format = {presets.FORMAT}\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
+GOOD = f'format = {preset_files.FORMAT}\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
 MALFORMED = {
-    "bad toml": (f'format = {presets.FORMAT}\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
+    "bad toml": (f'format = {preset_files.FORMAT}\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
     "python code": ('import os\nos.system("touch {marker}")\n', "never run"),
     "python def": ('def evil():\n    pass\nevil()\n', "not valid TOML"),
     "unknown key": (GOOD + "colour = 1\n", "unknown key 'colour' in [filter]"),
@@ -268,12 +269,12 @@ MALFORMED = {
     "out of range": (GOOD + "cutoff = 9.0\n", "cutoff = 9.0 is out of range 1.0 .. 8.0"),
     "not finite": (GOOD.replace("0.5", "nan"), "sigma must be finite"),
     "bad enum": (GOOD + 'weight_source = "exec"\n', "weight_source must be one of"),
-    "newer version": (GOOD.replace(f"format = {presets.FORMAT}", f"format = {presets.FORMAT + 1}"),
-                      f"format {presets.FORMAT + 1} is newer than this version of EWA Texture "
-                      f"Filter reads (formats 1 to {presets.FORMAT}): update the add-on"),
-    "version zero": (GOOD.replace(f"format = {presets.FORMAT}", "format = 0"),
+    "newer version": (GOOD.replace(f"format = {preset_files.FORMAT}", f"format = {preset_files.FORMAT + 1}"),
+                      f"format {preset_files.FORMAT + 1} is newer than this version of EWA Texture "
+                      f"Filter reads (formats 1 to {preset_files.FORMAT}): update the add-on"),
+    "version zero": (GOOD.replace(f"format = {preset_files.FORMAT}", "format = 0"),
                      "format 0 is not a preset format"),
-    "no version": (GOOD.replace(f"format = {presets.FORMAT}\n", ""), "missing 'format'"),
+    "no version": (GOOD.replace(f"format = {preset_files.FORMAT}\n", ""), "missing 'format'"),
     "path in name": (GOOD.replace('"Bad"', '"../Bad"'), "path separator"),
     "odd name": (GOOD.replace('"Bad"', '"Bad;rm"'), "letters, digits"),
     "name not file": (GOOD.replace('"Bad"', '"Other"'), "whose file name is other.toml"),
@@ -295,8 +296,8 @@ def test_malformed_files_are_refused_naming_file_and_fault(tmp_path, case):
     path = tmp_path / "bad.toml"
     path.write_text(text.replace("{marker}", str(marker)), encoding="utf-8")
     before = sorted(os.listdir(tmp_path))
-    with pytest.raises(presets.PresetError) as caught:
-        presets.load(path)
+    with pytest.raises(preset_schema.PresetError) as caught:
+        preset_files.load(path)
     message = str(caught.value)
     assert message.startswith(f"{path}: ") and fault in message, message
     assert "\n" not in message
@@ -305,17 +306,17 @@ def test_malformed_files_are_refused_naming_file_and_fault(tmp_path, case):
 
 def test_too_big_non_utf8_and_special_files_are_refused_unparsed(tmp_path):
     big = tmp_path / "big.toml"
-    big.write_text(GOOD.replace("Bad", "Big") + "#" * presets.MAX_FILE_BYTES, encoding="utf-8")
+    big.write_text(GOOD.replace("Bad", "Big") + "#" * preset_files.MAX_FILE_BYTES, encoding="utf-8")
     binary = tmp_path / "bin.toml"
     binary.write_bytes(b'format = 1\nname = "Bin"\n\xff\xfe')
     fifo = tmp_path / "fifo.toml"
     os.mkfifo(fifo)  # opening it would block: it must be refused before any read
-    for path, fault in ((big, f"a preset is at most {presets.MAX_FILE_BYTES}"),
+    for path, fault in ((big, f"a preset is at most {preset_files.MAX_FILE_BYTES}"),
                         (binary, "not UTF-8 text (byte 0xff at offset 24)"),
                         (fifo, "not a regular file"), (tmp_path / "none.toml", "cannot read")):
         expected = re.escape(f"{path}: ") + ".*" + re.escape(fault)
-        with pytest.raises(presets.PresetError, match=expected):
-            presets.load(path)
+        with pytest.raises(preset_schema.PresetError, match=expected):
+            preset_files.load(path)
 
 
 def test_code_in_a_string_stays_text(tmp_path):
@@ -324,98 +325,98 @@ def test_code_in_a_string_stays_text(tmp_path):
     code = f"__import__('os').system('touch {marker}')"
     path.write_text(f'format = 2\nname = "Inert"\ndescription = "{code}"\n[filter]\n',
                     encoding="utf-8")
-    preset = presets.load(path)
+    preset = preset_files.load(path)
     assert preset.description == code and not marker.exists()
-    assert preset.settings == presets.validate({}) and not preset.shipped
+    assert preset.settings == preset_schema.validate({}) and not preset.shipped
 
 
 def test_a_bad_user_file_is_listed_as_a_fault_and_the_rest_still_load(tmp_path):
-    presets.save({"cutoff": 3.5}, "Mine", tmp_path)
+    preset_library.save({"cutoff": 3.5}, "Mine", tmp_path)
     (tmp_path / "evil.toml").write_text('import os\n', encoding="utf-8")
-    with open(os.path.join(presets.shipped_folder(), "fast.toml"), encoding="utf-8") as handle:
+    with open(os.path.join(preset_discovery.shipped_folder(), "fast.toml"), encoding="utf-8") as handle:
         (tmp_path / "fast.toml").write_text(handle.read(), encoding="utf-8")
     faults = []
-    found = presets.load_all(tmp_path, errors=faults)
-    assert set(found) == set(presets.load_all()) | {"Mine"}
+    found = preset_discovery.load_all(tmp_path, errors=faults)
+    assert set(found) == set(preset_discovery.load_all()) | {"Mine"}
     assert not found["Mine"].shipped and found["Fast"].shipped
     assert len(faults) == 2
     assert faults[0].startswith(f"{tmp_path / 'evil.toml'}: not valid TOML")
     assert faults[1] == f"{tmp_path / 'fast.toml'}: the name 'Fast' belongs to a shipped preset"
-    with pytest.raises(presets.PresetError, match="evil.toml: not valid TOML"):
-        presets.load_all(tmp_path)
-    with pytest.raises(presets.PresetError, match="evil.toml: not valid TOML"):
-        presets.find("evil", tmp_path)
-    with pytest.raises(presets.PresetError, match="no preset named 'Nothing'"):
-        presets.find("Nothing", tmp_path)
+    with pytest.raises(preset_schema.PresetError, match="evil.toml: not valid TOML"):
+        preset_discovery.load_all(tmp_path)
+    with pytest.raises(preset_schema.PresetError, match="evil.toml: not valid TOML"):
+        preset_discovery.find("evil", tmp_path)
+    with pytest.raises(preset_schema.PresetError, match="no preset named 'Nothing'"):
+        preset_discovery.find("Nothing", tmp_path)
 
 
 # -- saving, round trip, removing ------------------------------------------------------------
 
 def test_save_then_load_round_trips(tmp_path):
-    settings = presets.validate({
+    settings = preset_schema.validate({
         "sigma": 0.3, "cutoff": 2.75, "min_minor_sigma": 1.5, "max_anisotropy": 24.0,
         "texel_budget": 4096, "max_subsamples": 4, "fold": "pairs", "weight_source": "map",
         "kernel_source": "gaussian", "sample_scale": 0.25, "map_kernel": "paper",
         "map_layout": "1d", "map_indexing": "r", "map_size": 128})
     description = 'Quotes " and \\ backslashes,\nnew lines, tabs\t and ünïcödé'
-    path = presets.save(settings, "My Grazing (v2)", tmp_path, description=description)
+    path = preset_library.save(settings, "My Grazing (v2)", tmp_path, description=description)
     assert os.path.basename(path) == "my_grazing_(v2).toml"
     assert sorted(os.listdir(tmp_path)) == ["my_grazing_(v2).toml"]
-    preset = presets.load(path)
+    preset = preset_files.load(path)
     assert (preset.name, preset.description, preset.settings) == (
         "My Grazing (v2)", description, settings)
-    assert presets.find("My Grazing (v2)", tmp_path).settings == settings
+    assert preset_discovery.find("My Grazing (v2)", tmp_path).settings == settings
     # saving again replaces the file
-    presets.save(dict(settings, texel_budget=64), "My Grazing (v2)", tmp_path)
-    assert presets.load(path).settings["texel_budget"] == 64
+    preset_library.save(dict(settings, texel_budget=64), "My Grazing (v2)", tmp_path)
+    assert preset_files.load(path).settings["texel_budget"] == 64
 
 
 def test_refused_saves_write_nothing(tmp_path):
-    path = presets.save({}, "Kept", tmp_path)
+    path = preset_library.save({}, "Kept", tmp_path)
     original = open(path, "rb").read()
     for settings, name, fault in (({}, "Fast", "shipped preset"),
                                   ({}, "a/b", "path separator"),
                                   ({}, "", "empty"),
                                   ({"cutoff": 0.5}, "Kept", "out of range"),
                                   ({"weight_source": "table", "cutoff": 2.0}, "Kept", "table")):
-        with pytest.raises(presets.PresetError, match=re.escape(fault)):
-            presets.save(settings, name, tmp_path)
+        with pytest.raises(preset_schema.PresetError, match=re.escape(fault)):
+            preset_library.save(settings, name, tmp_path)
     assert sorted(os.listdir(tmp_path)) == ["kept.toml"]
     assert open(path, "rb").read() == original
 
 
 def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
-    path = presets.save({"cutoff": 3.5}, "Kept", tmp_path)
+    path = preset_library.save({"cutoff": 3.5}, "Kept", tmp_path)
     original = open(path, "rb").read()
 
     def refuse(*args):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(os, "replace", refuse)
-    with pytest.raises(presets.PresetError, match=r"kept\.toml: cannot write \(No space left"):
-        presets.save({"cutoff": 2.0}, "Kept", tmp_path)
+    with pytest.raises(preset_schema.PresetError, match=r"kept\.toml: cannot write \(No space left"):
+        preset_library.save({"cutoff": 2.0}, "Kept", tmp_path)
     assert sorted(os.listdir(tmp_path)) == ["kept.toml"]
     assert open(path, "rb").read() == original
 
 
 def test_remove_deletes_user_presets_only(tmp_path):
-    path = presets.save({}, "Gone", tmp_path)
-    presets.remove("Gone", tmp_path)
+    path = preset_library.save({}, "Gone", tmp_path)
+    preset_library.remove("Gone", tmp_path)
     assert not os.path.exists(path)
-    with pytest.raises(presets.PresetError, match="no such user preset"):
-        presets.remove("Gone", tmp_path)
-    with pytest.raises(presets.PresetError, match="shipped preset and cannot be removed"):
-        presets.remove("Production", presets.shipped_folder())
-    assert os.path.isfile(os.path.join(presets.shipped_folder(), "production.toml"))
-    with pytest.raises(presets.PresetError, match="path separator"):
-        presets.remove("../production", tmp_path)
+    with pytest.raises(preset_schema.PresetError, match="no such user preset"):
+        preset_library.remove("Gone", tmp_path)
+    with pytest.raises(preset_schema.PresetError, match="shipped preset and cannot be removed"):
+        preset_library.remove("Production", preset_discovery.shipped_folder())
+    assert os.path.isfile(os.path.join(preset_discovery.shipped_folder(), "production.toml"))
+    with pytest.raises(preset_schema.PresetError, match="path separator"):
+        preset_library.remove("../production", tmp_path)
 
 
 def test_kernel_parameters_text_round_trips_and_is_never_evaluated():
     params = {"sigma_x_px": 0.7, "sigma_y_px": 0.25, "angle_deg": 30}
-    assert presets.parse_params(presets.format_params(params)) == params
-    assert presets.parse_params("") == {}
+    assert preset_schema.parse_params(preset_schema.format_params(params)) == params
+    assert preset_schema.parse_params("") == {}
     for text, fault in (("x = __import__('os')", "is not a number"), ("x", "not name = number"),
                         ("1x = 2", "not name = number"), ("x = inf", "finite")):
-        with pytest.raises(presets.PresetError, match=re.escape(fault)):
-            presets.parse_params(text)
+        with pytest.raises(preset_schema.PresetError, match=re.escape(fault)):
+            preset_schema.parse_params(text)

@@ -12,8 +12,8 @@ import pytest
 from skimage import data
 
 from ewa_texture_filter.core import footprint as fp
-from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets, probe,
-                                     reference, shader, udim, weightmap)
+from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip,
+                                     preset_discovery, probe, reference, shader, udim, weightmap)
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -96,7 +96,7 @@ def test_the_scenes_pixel_filter_and_samples_match_the_reference(tmp_path, name)
     one of many samples (scaled kernel, its budget, point samples finer than a texel),
     resolved once by filter_spec for both the shader and the NumPy reference."""
     kind, width, samples, changes, tiles = RENDERS[name]
-    settings = dict(presets.find("Production").settings, **changes)
+    settings = dict(preset_discovery.find("Production").settings, **changes)
     spec = filter_spec.resolve(settings, filter_spec.PixelFilter(kind, width), samples)
     atlas, levels = brick_atlas(tmp_path, "repeat")
     inputs = dict(spec.shader_inputs(), atlas=atlas, width=512, height=512)
@@ -140,7 +140,7 @@ def test_magnified_smooth_reconstructions_match_the_reference(tmp_path, name):
     the reconstruction at the centre for one of many samples, moment-matched weights far
     off (the plane runs from 8 pixels per texel to minification)."""
     kind, samples, fold, encoded = SMOOTH_RENDERS[name]
-    settings = dict(presets.find("Production").settings, fold=fold)
+    settings = dict(preset_discovery.find("Production").settings, fold=fold)
     spec = filter_spec.resolve(settings, filter_spec.PixelFilter("BLACKMAN_HARRIS", 1.5), samples)
     atlas, levels = brick_atlas(tmp_path, "repeat")
     inputs = dict(spec.shader_inputs(), atlas=atlas, width=512, height=512,

@@ -11,7 +11,7 @@ import json
 import os
 from dataclasses import dataclass, field
 
-from ..core import constants, filter_spec, kernels, presets, weightmap
+from ..core import constants, filter_spec, kernels, preset_discovery, preset_schema, weightmap
 
 #: The baseline every time is divided by (BENCHMARK.md: OIIO's filter on CPU).
 BASELINE = "Image Texture, OSL shading"
@@ -65,16 +65,16 @@ WEIGHT_SOURCES = {
 
 def ewa_presets():
     """One EWA method per shipped preset, cheapest first."""
-    loaded = presets.load_all()
+    loaded = preset_discovery.load_all()
     names = [n for n in PRESET_ORDER if n in loaded] + sorted(set(loaded) - set(PRESET_ORDER))
     return tuple(Method(f"EWA {name}", {"kind": "ewa"}, loaded[name].settings) for name in names)
 
 
 def weight_source_methods():
     """Production's settings with each weight source (test 3); analytic is Production."""
-    production = presets.load_all()["Production"].settings
+    production = preset_discovery.load_all()["Production"].settings
     return tuple(Method(f"EWA weights: {name}", {"kind": "ewa"},
-                        presets.validate(dict(production, **changes)))
+                        preset_schema.validate(dict(production, **changes)))
                  for name, changes in WEIGHT_SOURCES.items())
 
 

@@ -117,14 +117,14 @@ frame is written."""
 
 def _library(text):
     """``--library NAME=FOLDER`` -> (name, folder); the name is checked as the list's are."""
-    from ..core import presets
+    from ..core import preset_discovery, preset_schema
 
     name, sep, folder = text.partition("=")
     if not sep or not folder.strip():
         raise argparse.ArgumentTypeError(f"expected NAME=FOLDER, got {text!r}")
     try:
-        presets.check_library_name(name)
-    except presets.PresetError as error:
+        preset_discovery.check_library_name(name)
+    except preset_schema.PresetError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
     return name, folder
 

@@ -100,14 +100,14 @@ def bench_renders(argv):
 def _preset_sources(args):
     """The sources ``presets list`` and ``show`` search; the library list's fault, if
     any, is printed once as a warning."""
-    from ..core import preset_library, presets
+    from ..core import preset_discovery, preset_library, preset_schema
 
     config = args.config or preset_library.blender_config_folder()
-    extra = tuple(presets.Source(name, os.path.abspath(folder), "library")
+    extra = tuple(preset_discovery.Source(name, os.path.abspath(folder), "library")
                   for name, folder in args.library)
     try:
         sources, faults = preset_library.configured_sources(config, extra)
-    except presets.PresetError as error:
+    except preset_schema.PresetError as error:
         raise CliError(str(error)) from None
     if config is None:
         faults.insert(0, "no Blender user config folder found (set BLENDER_USER_CONFIG or "
@@ -141,12 +141,12 @@ def presets_list(args):
 
 
 def presets_show(args):
-    from ..core import presets, preset_library
+    from ..core import preset_library, preset_schema
 
     sources, faults = _preset_sources(args)
     try:
         shown = preset_library.show(sources, args.name)
-    except presets.PresetError as error:
+    except preset_schema.PresetError as error:
         _warn(faults)
         raise CliError(str(error)) from None
     if args.json:

@@ -396,7 +396,7 @@ def weight_map_key(spec):
 
 def ensure_weight_map(folder, spec, progress=None):
     """The cached weight map of ``spec`` (kernel, params, layout, size, indexing, as
-    ``presets.weight_map_spec`` gives it), baked into ``folder`` first if need be."""
+    ``FilterSpec.weight_map_spec`` gives it), baked into ``folder`` first if need be."""
     started = time.perf_counter()
     key, kernel, layout, size, indexing = weight_map_key(spec)
     name = f"weights-{kernel.name}-{layout}{'-' + indexing if indexing else ''}-{size}"

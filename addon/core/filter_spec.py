@@ -19,7 +19,7 @@ import functools
 import math
 from dataclasses import dataclass, replace
 
-from . import constants, footprint, kernels, presets
+from . import constants, footprint, kernels, preset_schema
 
 #: Cycles' pixel filters by Blender's names (``scene.cycles.pixel_filter_type``).
 PIXEL_FILTERS = ("BLACKMAN_HARRIS", "GAUSSIAN", "BOX")
@@ -37,10 +37,11 @@ class PixelFilter:
 
     def __post_init__(self):
         if self.type not in PIXEL_FILTERS:
-            raise presets.PresetError(f"pixel filter {self.type!r} is not one of "
-                                      f"{', '.join(PIXEL_FILTERS)}")
+            raise preset_schema.PresetError(f"pixel filter {self.type!r} is not one of "
+                                            f"{', '.join(PIXEL_FILTERS)}")
         if not (math.isfinite(self.width) and self.width > 0):
-            raise presets.PresetError(f"pixel filter width must be positive, got {self.width!r}")
+            raise preset_schema.PresetError(f"pixel filter width must be positive, "
+                                            f"got {self.width!r}")
 
     def kernel(self, cutoff):
         """The filter as a kernel; Cycles' Gaussian of width w has sigma w / 4."""
@@ -120,7 +121,7 @@ class FilterSpec:
             "min_minor_sigma": settings["min_minor_sigma"],
             "texel_budget": settings["texel_budget"],
             "max_subsamples": settings["max_subsamples"],
-            "fold": presets.FOLD_CODES[settings["fold"]],
+            "fold": preset_schema.FOLD_CODES[settings["fold"]],
             "weight_source": constants.SOURCE_CODES[self.weight_source],
             "weight_layout": layout,
             "weight_map_size": settings["map_size"] if spec else constants.DEFAULT_TABLE_SIZE,
@@ -138,7 +139,7 @@ class FilterSpec:
                                     if many else quality),
             texel_budget=sample_budget(settings["texel_budget"], self.scale),
             max_subsamples=settings["max_subsamples"],
-            fold=presets.FOLD_CODES[settings["fold"]],
+            fold=preset_schema.FOLD_CODES[settings["fold"]],
             point_below=0.5 * quality if many else 0.0)
 
 
@@ -159,10 +160,10 @@ def _kernel_sigma(name, params):
 def resolve(settings, pixel_filter=DEFAULT_PIXEL_FILTER, samples=1):
     """The FilterSpec of preset ``settings`` for a render with ``pixel_filter`` at
     ``samples`` per pixel; PresetError for settings that cannot be used."""
-    settings = presets.validate(settings)
+    settings = preset_schema.validate(settings)
     source = settings["weight_source"]
     if settings["kernel_source"] == "gaussian":
-        kernel = presets.map_kernel(settings) if source == "map" else kernels.gaussian(
+        kernel = preset_schema.map_kernel(settings) if source == "map" else kernels.gaussian(
             sigma_px=settings["sigma"], cutoff=settings["cutoff"])
     else:
         kernel = pixel_filter.kernel(settings["cutoff"])

@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""A preset library a studio can share: the list of library folders, importing and
-exporting preset files, checking a whole folder, and what every name resolves to.
+"""Preset folders as a user and a studio manage them: the list of library folders,
+saving and removing user presets, importing and exporting preset files, checking a whole
+folder, and what every name resolves to as plain data.
 
 Pure Python, no bpy: the add-on (menu, preferences, ``api``) and the ``presets`` command
 line read the same files, so they agree on every preset and its source. Where presets
-are looked up, and in which order, is ``presets.sources`` / ``presets.scan``.
+are looked up, and in which order, is ``preset_discovery``; one file's format is
+``preset_files``.
 
 The library list is a TOML data file, ``libraries.toml``, beside the user presets in
 Blender's user config folder (``<config>/ewa_texture_filter/``); the add-on's preferences
@@ -22,8 +24,8 @@ import re
 import sys
 import tomllib
 
-from . import presets
-from .presets import PresetError
+from . import preset_discovery, preset_files
+from .preset_schema import PresetError
 
 #: Inside Blender's user config folder: the user presets and the library list.
 CONFIG_SUBFOLDER = "ewa_texture_filter"
@@ -79,16 +81,16 @@ def blender_config_folder(environ=None, platform=None):
 # -- the library list ----------------------------------------------------------------------
 
 def read_libraries(path):
-    """The libraries listed in ``path`` as ``presets.Source``s; () if there is no such
-    file; PresetError("<path>: <fault>") for one that is not a valid list."""
+    """The libraries listed in ``path`` as ``preset_discovery.Source``s; () if there is no
+    such file; PresetError("<path>: <fault>") for one that is not a valid list."""
     path = os.fspath(path)
     if not os.path.exists(path):
         return ()
     try:
         with open(path, "rb") as handle:
-            data = handle.read(presets.MAX_FILE_BYTES + 1)
-        if len(data) > presets.MAX_FILE_BYTES:
-            raise PresetError(f"more than {presets.MAX_FILE_BYTES} bytes")
+            data = handle.read(preset_files.MAX_FILE_BYTES + 1)
+        if len(data) > preset_files.MAX_FILE_BYTES:
+            raise PresetError(f"more than {preset_files.MAX_FILE_BYTES} bytes")
         document = tomllib.loads(data.decode("utf-8-sig"))
         return _libraries_from(document)
     except OSError as error:
@@ -116,7 +118,7 @@ def _libraries_from(document):
             libraries.append(_library_from(table))
         except PresetError as error:
             raise PresetError(f"library {number}: {error}") from None
-    presets.sources(None, libraries)  # unique names
+    preset_discovery.sources(None, libraries)  # unique names
     return tuple(libraries)
 
 
@@ -124,29 +126,30 @@ def _library_from(table):
     unknown = sorted(set(table) - set(_LIBRARY_KEYS))
     if unknown:
         raise PresetError(f"unknown key {unknown[0]!r} (name, folder, read_only)")
-    name = presets.check_library_name(table.get("name"))
+    name = preset_discovery.check_library_name(table.get("name"))
     folder = table.get("folder")
     if not isinstance(folder, str) or not folder.strip():
         raise PresetError(f"{name}: folder must be a path, got {folder!r}")
     read_only = table.get("read_only", False)
     if not isinstance(read_only, bool):
         raise PresetError(f"{name}: read_only must be true or false, got {read_only!r}")
-    return presets.Source(name, os.path.expanduser(folder), "library", read_only)
+    return preset_discovery.Source(name, os.path.expanduser(folder), "library", read_only)
 
 
 def write_libraries(path, libraries):
-    """Write the list (``presets.Source``s of kind "library") to ``path``, atomically."""
-    presets.sources(None, libraries)
+    """Write the list (``preset_discovery.Source``s of kind "library") to ``path``,
+    atomically."""
+    preset_discovery.sources(None, libraries)
     lines = ["# EWA Texture Filter preset libraries: data only, read as TOML and never run.",
              f"format = {LIBRARIES_FORMAT}"]
     for library in libraries:
-        lines += ["", "[[library]]", f"name = {presets.toml_value(library.label)}",
-                  f"folder = {presets.toml_value(library.folder)}",
+        lines += ["", "[[library]]", f"name = {preset_files.toml_value(library.label)}",
+                  f"folder = {preset_files.toml_value(library.folder)}",
                   f"read_only = {'true' if library.read_only else 'false'}"]
     text = "\n".join(lines) + "\n"
     if _libraries_from(tomllib.loads(text)) != tuple(libraries):
         raise PresetError(f"{path}: the library list does not read back as written")
-    presets.write_text(path, text)
+    preset_files.write_text(path, text)
     return path
 
 
@@ -155,8 +158,9 @@ def add_library(path, name, folder, read_only=False):
     folder = os.path.expanduser(folder.strip()) if isinstance(folder, str) else folder
     if not folder:
         raise PresetError(f"library {name!r}: no folder given")
-    libraries = read_libraries(path) + (presets.Source(
-        presets.check_library_name(name), os.path.abspath(folder), "library", read_only),)
+    libraries = read_libraries(path)
+    libraries += (preset_discovery.Source(preset_discovery.check_library_name(name),
+                                          os.path.abspath(folder), "library", read_only),)
     write_libraries(path, libraries)
     return libraries
 
@@ -182,7 +186,32 @@ def configured_sources(config_folder, extra_libraries=()):
             libraries = read_libraries(libraries_file(config_folder))
         except PresetError as error:
             faults.append(f"{error}; its libraries are skipped")
-    return presets.sources(user, tuple(libraries) + tuple(extra_libraries)), faults
+    return preset_discovery.sources(user, tuple(libraries) + tuple(extra_libraries)), faults
+
+
+# -- user presets -----------------------------------------------------------------------------
+
+def save(settings, name, folder, description=""):
+    """Write ``settings`` as the user preset ``name`` in ``folder``, atomically; returns
+    the path."""
+    if preset_discovery.is_shipped(name):
+        raise PresetError(f"{name!r} is a shipped preset; save under another name")
+    return preset_files.write(settings, name,
+                              os.path.join(os.fspath(folder), preset_files.file_name(name)),
+                              description)
+
+
+def remove(name, folder):
+    """Delete the user preset ``name`` from ``folder``; shipped presets stay."""
+    if preset_discovery.is_shipped(name):
+        raise PresetError(f"{name!r} is a shipped preset and cannot be removed")
+    path = os.path.join(os.fspath(folder), preset_files.file_name(name))
+    if not os.path.isfile(path):
+        raise PresetError(f"{path}: no such user preset")
+    try:
+        os.remove(path)
+    except OSError as error:
+        raise PresetError(f"{path}: cannot remove ({error.strerror or error})") from None
 
 
 # -- import, export, check -------------------------------------------------------------------
@@ -211,26 +240,26 @@ def import_preset(path, destination, replace=False):
     refusal = writable(destination)
     if refusal is not None:
         raise PresetError(f"cannot import into {destination.label}: {refusal}")
-    preset = presets.read(path)
-    if presets.is_shipped(preset.name):
+    preset = preset_files.read(path)
+    if preset_discovery.is_shipped(preset.name):
         raise PresetError(f"{os.fspath(path)}: the name {preset.name!r} belongs to a shipped "
                           f"preset; change its name = line to import it")
-    target = os.path.join(destination.folder, presets.file_name(preset.name))
+    target = os.path.join(destination.folder, preset_files.file_name(preset.name))
     if os.path.exists(target) and not replace:
         raise PresetError(f"{target}: a preset named {preset.name!r} is already there; "
                           f"import with replace to overwrite it")
-    return presets.write(preset.settings, preset.name, target, preset.description)
+    return preset_files.write(preset.settings, preset.name, target, preset.description)
 
 
 def export_preset(settings, path, name, description=""):
     """Write ``settings`` to the ``.toml`` file ``path`` as the preset ``name``, to mail
     or import elsewhere; returns the path."""
     path = os.fspath(path)
-    if not path.endswith(presets.SUFFIX):
-        raise PresetError(f"{path}: a preset file's name ends in {presets.SUFFIX}")
-    if presets.is_shipped(name):
+    if not path.endswith(preset_files.SUFFIX):
+        raise PresetError(f"{path}: a preset file's name ends in {preset_files.SUFFIX}")
+    if preset_discovery.is_shipped(name):
         raise PresetError(f"{name!r} is a shipped preset; export under another name")
-    return presets.write(settings, name, path, description)
+    return preset_files.write(settings, name, path, description)
 
 
 def check_folder(folder, time_limit=CHECK_TIME_LIMIT_S):
@@ -238,12 +267,13 @@ def check_folder(folder, time_limit=CHECK_TIME_LIMIT_S):
     must load, and none may take a shipped preset's name. A folder that cannot be read
     is one fault."""
     folder = os.fspath(folder)
-    if _same_folder(folder, presets.shipped_folder()):
-        checked = presets.Source(presets.SHIPPED, folder, "shipped")
-        catalogue = presets.scan([checked], time_limit)
+    if _same_folder(folder, preset_discovery.shipped_folder()):
+        checked = preset_discovery.Source(preset_discovery.SHIPPED, folder, "shipped")
+        catalogue = preset_discovery.scan([checked], time_limit)
     else:
-        checked = presets.Source("Checked", folder, "library")
-        catalogue = presets.scan(presets.sources(None, [checked]), time_limit)
+        checked = preset_discovery.Source("Checked", folder, "library")
+        catalogue = preset_discovery.scan(preset_discovery.sources(None, [checked]),
+                                          time_limit)
     mine = [item for item in catalogue.found if item.source == checked]
     of_files = {item.fault for item in catalogue.found if item.fault}
     faults = [fault for fault in catalogue.faults if fault not in of_files]  # the folder's
@@ -261,9 +291,9 @@ def _same_folder(first, second):
 # -- listing ---------------------------------------------------------------------------------
 
 def records(catalogue):
-    """Every preset file of a ``presets.Catalogue`` as plain data (``presets list --json``,
-    ``api.list_presets``, the menu): in resolution order, each with its source, its path
-    and its state: "active" (the name resolves to it), "shadowed" (an earlier source's
+    """Every preset file of a ``preset_discovery.Catalogue`` as plain data (``presets list
+    --json``, ``api.list_presets``, the menu): in resolution order, each with its source,
+    its path and its state: "active" (the name resolves to it), "shadowed" (an earlier source's
     file of that name wins) or "refused" (it does not load; ``fault`` says why)."""
     result = []
     for item in catalogue.found:
@@ -281,23 +311,24 @@ def records(catalogue):
 
 def _name_in_path(path):
     """A refused file's best name: its file name without the suffix."""
-    return os.path.basename(path)[:-len(presets.SUFFIX)]
+    return os.path.basename(path)[:-len(preset_files.SUFFIX)]
 
 
-def listing(folder_sources, faults=(), time_limit=presets.FOLDER_TIME_LIMIT_S):
+def listing(folder_sources, faults=(), time_limit=preset_discovery.FOLDER_TIME_LIMIT_S):
     """What ``presets list --json`` prints and ``api.list_presets`` returns: the sources,
     every preset file (``records``) and every fault (``faults`` first: a skipped list)."""
-    catalogue = presets.scan(folder_sources, time_limit)
+    catalogue = preset_discovery.scan(folder_sources, time_limit)
     return {"sources": source_records(catalogue), "presets": records(catalogue),
             "faults": list(faults) + list(catalogue.faults)}
 
 
-def show(folder_sources, name, time_limit=presets.FOLDER_TIME_LIMIT_S):
+def show(folder_sources, name, time_limit=preset_discovery.FOLDER_TIME_LIMIT_S):
     """The preset ``name`` resolves to as its record plus ``settings``, and ``others``:
-    the records of the files of that name it shadows. PresetError as ``presets.find``."""
-    catalogue = presets.scan(folder_sources, time_limit)
+    the records of the files of that name it shadows. PresetError as
+    ``preset_discovery.find``."""
+    catalogue = preset_discovery.scan(folder_sources, time_limit)
     preset = catalogue.preset(name)
-    entry = presets.file_name(name)
+    entry = preset_files.file_name(name)
     same = [record for record in records(catalogue)
             if os.path.basename(record["path"]) == entry]
     return dict(same[0], settings=preset.settings, others=same[1:])

@@ -32,9 +32,9 @@ if os.environ.get("EWA_EXTENSION_ZIP"):
     PACKAGE.unregister()
 else:
     PACKAGE = importlib.import_module("ewa_texture_filter")
-api, preset_ui, properties, preset_library, presets = (
+api, preset_ui, properties, preset_library, preset_schema = (
     importlib.import_module(f"{PACKAGE.__name__}.{name}")
-    for name in ("api", "preset_ui", "properties", "core.preset_library", "core.presets"))
+    for name in ("api", "preset_ui", "properties", "core.preset_library", "core.preset_schema"))
 
 MODULES = (properties, preset_ui)
 HOSTILE = 'import os\nos.system("touch {marker}")\n'
@@ -227,10 +227,10 @@ def libraries(record, scene, folder):
     ops = bpy.ops.ewa_texture_filter
     base = os.path.dirname(os.path.dirname(folder))
     studio, show = os.path.join(base, "studio"), os.path.join(base, "show")
-    presets.save({"cutoff": 3.5}, "Hero Closeup", folder)
-    presets.save({"cutoff": 2.0, "kernel_source": "gaussian"}, "Hero Closeup", studio)
-    presets.save({"texel_budget": 4096}, "Ground at 4K", studio)
-    presets.save({"fold": "pairs"}, "Ground at 4K", show)
+    preset_library.save({"cutoff": 3.5}, "Hero Closeup", folder)
+    preset_library.save({"cutoff": 2.0, "kernel_source": "gaussian"}, "Hero Closeup", studio)
+    preset_library.save({"texel_budget": 4096}, "Ground at 4K", studio)
+    preset_library.save({"fold": "pairs"}, "Ground at 4K", show)
     done = {"add_studio": call(ops.preset_library_add, name="Studio", directory=studio,
                                read_only=True),
             "add_show": call(ops.preset_library_add, name="Show", directory=show),
@@ -263,7 +263,7 @@ def libraries(record, scene, folder):
     done["import_again"] = call(ops.preset_import, filepath=exported, destination="Show")
     try:
         preset_ui.import_preset_file(exported, "Studio")
-    except presets.PresetError as error:
+    except preset_schema.PresetError as error:
         done["import_read_only"] = str(error)
     bad = os.path.join(base, "mail", "bad.toml")
     with open(bad, "w", encoding="utf-8") as handle:
