@@ -141,7 +141,7 @@ def test_presets_show_resolves_a_library_name(tmp_path):
     result = run("presets", "show", "Ground at 4K", "--config", str(config))
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0] == f"Ground at 4K (Studio, format 2): {tmp_path / 'studio' / 'ground_at_4k.toml'}"
+    assert lines[0] == f"Ground at 4K (Studio, format 3): {tmp_path / 'studio' / 'ground_at_4k.toml'}"
     assert "  texel_budget = 4096" in lines
     assert lines[-1] == f"shadows Show: {tmp_path / 'show' / 'ground_at_4k.toml'}"
     shown = json.loads(run("presets", "show", "Hero Closeup", "--json", "--config",

@@ -24,7 +24,7 @@ BH = kernels.blackman_harris(1.5)
 #: The default preset's probe count, as the renders below get it.
 with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "presets",
                        "production.toml"), "rb") as _handle:
-    PROBES = tomllib.load(_handle)["filter"]["node_probes"]
+    PROBES = tomllib.load(_handle)["nodes"]["node_probes"]
 
 #: Blender shader nodes Cycles' Blender sync turns into Cycles nodes, every one compiled
 #: for SVM, which is what CUDA, HIP, Metal and oneAPI run (intern/cycles/blender/shader.cpp,

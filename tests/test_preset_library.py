@@ -11,7 +11,7 @@ import time
 import pytest
 
 from ewa_texture_filter.core import preset_discovery, preset_files, preset_library, preset_schema
-from test_presets import GOOD, MALFORMED
+from test_presets import FORMAT_2_SHIPPED, GOOD, MALFORMED
 
 #: The shipped Production preset of format 1, before kernel_source and sample_scale.
 FORMAT_1_PRODUCTION = '''format = 1
@@ -66,10 +66,15 @@ def test_a_format_1_weight_map_of_a_named_kernel_still_loads(tmp_path):
                     '[weight_map]\nkernel = "paper"\nlayout = "1d"\n', encoding="utf-8")
     settings = preset_files.load(path).settings
     assert (settings["kernel_source"], settings["map_kernel"]) == ("gaussian", "paper")
-    # the same file in today's format means the scene's filter, which a named kernel contradicts
-    path.write_text(path.read_text().replace("format = 1", f"format = {preset_files.FORMAT}"))
-    with pytest.raises(preset_schema.PresetError, match="apply to kernel_source 'gaussian'"):
-        preset_files.load(path)
+    # the same file in a later format means the scene's filter, which a named kernel
+    # contradicts: format 2 (all in [filter]) and today's (weight_source in [osl])
+    old = path.read_text()
+    for text in (old.replace("format = 1", "format = 2"),
+                 old.replace("format = 1", f"format = {preset_files.FORMAT}")
+                 .replace("[filter]", "[osl]")):
+        path.write_text(text)
+        with pytest.raises(preset_schema.PresetError, match="apply to kernel_source 'gaussian'"):
+            preset_files.load(path)
 
 
 def test_format_1_fields_it_names_win_over_its_defaults(tmp_path):
@@ -83,7 +88,7 @@ def test_format_1_fields_it_names_win_over_its_defaults(tmp_path):
 def test_presets_are_written_in_the_current_format(tmp_path):
     path = preset_library.save({}, "New", tmp_path)
     assert f"\nformat = {preset_files.FORMAT}\n" in open(path, encoding="utf-8").read()
-    assert preset_files.load(path).format == preset_files.FORMAT == 2
+    assert preset_files.load(path).format == preset_files.FORMAT == 3
     for preset in preset_discovery.load_all().values():
         assert preset.format == preset_files.FORMAT, preset.path
 
@@ -370,3 +375,18 @@ def test_records_list_every_file_with_source_path_and_state(studio, tmp_path):
     shown = preset_library.show(studio, "Hero Closeup")
     assert shown["source"] == "User" and shown["settings"]["cutoff"] == 3.5
     assert [other["source"] for other in shown["others"]] == ["Studio"]
+
+
+def test_a_format_2_file_imports_in_todays_format(tmp_path):
+    """The shipped Reference as format 2 wrote it, renamed: imported, it is written in
+    today's tables and means what the shipped Reference means."""
+    with open(os.path.join(FORMAT_2_SHIPPED, "reference.toml"), encoding="utf-8") as handle:
+        text = handle.read().replace('name = "Reference"', 'name = "Old Reference"')
+    source = tmp_path / "old.toml"
+    source.write_text(text, encoding="utf-8")
+    written = preset_library.import_preset(source, preset_discovery.Source(
+        "User", str(tmp_path / "u"), "user"))
+    assert "\n[osl]\nmin_minor_sigma = 2.0\n" in open(written, encoding="utf-8").read()
+    assert preset_files.read(source).format == 2
+    assert preset_files.load(written).format == preset_files.FORMAT
+    assert preset_files.load(written).settings == preset_discovery.find("Reference").settings

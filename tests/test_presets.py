@@ -6,6 +6,7 @@ import math
 import os
 import re
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -257,19 +258,23 @@ def test_table_is_accepted_with_its_own_cutoff():
 # -- malformed and hostile files ----------------------------------------------------------------
 
 GOOD = f'format = {preset_files.FORMAT}\nname = "Bad"\n\n[filter]\nsigma = 0.5\n'
+#: GOOD and the OSL script's table, which the lines added after it go into.
+OSL = GOOD + "[osl]\n"
 MALFORMED = {
-    "bad toml": (f'format = {preset_files.FORMAT}\nname = "Bad"\n[filter\nsigma = 0.5\n', "not valid TOML"),
+    "bad toml": (f'format = {preset_files.FORMAT}\nname = "Bad"\n[filter\nsigma = 0.5\n',
+                 "not valid TOML"),
     "python code": ('import os\nos.system("touch {marker}")\n', "never run"),
     "python def": ('def evil():\n    pass\nevil()\n', "not valid TOML"),
     "unknown key": (GOOD + "colour = 1\n", "unknown key 'colour' in [filter]"),
     "unknown table": (GOOD + "[extra]\nx = 1\n", "unknown key 'extra'"),
     "wrong type": (GOOD.replace("0.5", '"0.5"'), "sigma must be a number, got str"),
-    "float for int": (GOOD + "texel_budget = 10.5\n", "texel_budget must be an integer"),
-    "bool for int": (GOOD + "max_subsamples = true\n", "max_subsamples must be an integer"),
+    "float for int": (OSL + "texel_budget = 10.5\n", "texel_budget must be an integer"),
+    "bool for int": (OSL + "max_subsamples = true\n", "max_subsamples must be an integer"),
     "out of range": (GOOD + "cutoff = 9.0\n", "cutoff = 9.0 is out of range 1.0 .. 8.0"),
     "not finite": (GOOD.replace("0.5", "nan"), "sigma must be finite"),
-    "bad enum": (GOOD + 'weight_source = "exec"\n', "weight_source must be one of"),
-    "newer version": (GOOD.replace(f"format = {preset_files.FORMAT}", f"format = {preset_files.FORMAT + 1}"),
+    "bad enum": (OSL + 'weight_source = "exec"\n', "weight_source must be one of"),
+    "newer version": (GOOD.replace(f"format = {preset_files.FORMAT}",
+                                   f"format = {preset_files.FORMAT + 1}"),
                       f"format {preset_files.FORMAT + 1} is newer than this version of EWA Texture "
                       f"Filter reads (formats 1 to {preset_files.FORMAT}): update the add-on"),
     "version zero": (GOOD.replace(f"format = {preset_files.FORMAT}", "format = 0"),
@@ -278,21 +283,47 @@ MALFORMED = {
     "path in name": (GOOD.replace('"Bad"', '"../Bad"'), "path separator"),
     "odd name": (GOOD.replace('"Bad"', '"Bad;rm"'), "letters, digits"),
     "name not file": (GOOD.replace('"Bad"', '"Other"'), "whose file name is other.toml"),
-    "map without table": (GOOD + 'weight_source = "map"\n', "needs a [weight_map] table"),
+    "map without table": (OSL + 'weight_source = "map"\n', "needs a [weight_map] table"),
     "table without map": (GOOD + '[weight_map]\nsize = 64\n', "weight_source is 'analytic'"),
-    "indexing on 2d": (GOOD + 'weight_source = "map"\n[weight_map]\nlayout = "2d"\n'
+    "indexing on 2d": (OSL + 'weight_source = "map"\n[weight_map]\nlayout = "2d"\n'
                        'indexing = "r"\n', "indexing applies to the 1d layout only"),
-    "param code": (GOOD + 'kernel_source = "gaussian"\nweight_source = "map"\n'
-                   '[weight_map]\nkernel = "paper"\nparams = { sigma = "__import__(\'os\')" }\n', "must be a finite number"),
-    "kernel with the scene's filter": (GOOD + 'weight_source = "map"\n[weight_map]\n'
+    "param code": (GOOD + 'kernel_source = "gaussian"\n[osl]\nweight_source = "map"\n'
+                   '[weight_map]\nkernel = "paper"\nparams = { sigma = "__import__(\'os\')" }\n',
+                   "must be a finite number"),
+    "kernel with the scene's filter": (OSL + 'weight_source = "map"\n[weight_map]\n'
                                        'kernel = "paper"\n', "apply to kernel_source 'gaussian'"),
+    "wrong table": (GOOD + "node_probes = 12\n", "'node_probes' belongs in [nodes], not [filter]"),
 }
+
+
+def as_format_2(text):
+    """A MALFORMED file as format 2 wrote it: every field but the weight map's in [filter]
+    (the [osl] lines above follow [filter] directly, so dropping the header moves them)."""
+    return text.replace(f"format = {preset_files.FORMAT}", "format = 2").replace("[osl]\n", "")
+
+
+#: The same faults in format-2 files, which must be refused as they always were; there a
+#: node or OSL field in [filter] is in its place, and [osl] is no table.
+MALFORMED_FORMAT_2 = dict(
+    {case: (as_format_2(text), fault) for case, (text, fault) in MALFORMED.items()
+     if case != "wrong table"},
+    **{"format-3 table": ('format = 2\nname = "Bad"\n[filter]\n[osl]\nfold = "pairs"\n',
+                          "unknown key 'osl' (a preset holds format, name, description, "
+                          "[filter] and [weight_map])")})
 
 
 @pytest.mark.parametrize("case", sorted(MALFORMED))
 def test_malformed_files_are_refused_naming_file_and_fault(tmp_path, case):
+    check_refused(tmp_path, *MALFORMED[case])
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED_FORMAT_2))
+def test_malformed_format_2_files_are_refused_as_before(tmp_path, case):
+    check_refused(tmp_path, *MALFORMED_FORMAT_2[case])
+
+
+def check_refused(tmp_path, text, fault):
     marker = tmp_path / "ran"
-    text, fault = MALFORMED[case]
     path = tmp_path / "bad.toml"
     path.write_text(text.replace("{marker}", str(marker)), encoding="utf-8")
     before = sorted(os.listdir(tmp_path))
@@ -348,6 +379,76 @@ def test_a_bad_user_file_is_listed_as_a_fault_and_the_rest_still_load(tmp_path):
         preset_discovery.find("evil", tmp_path)
     with pytest.raises(preset_schema.PresetError, match="no preset named 'Nothing'"):
         preset_discovery.find("Nothing", tmp_path)
+
+
+# -- tables and format versions -----------------------------------------------------------------
+
+#: The shipped presets as format 2 wrote them (every field but the weight map's in
+#: [filter]), copied unchanged from presets/ before it moved to format 3.
+FORMAT_2_SHIPPED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "presets_format_2")
+
+
+def test_the_shipped_presets_of_format_2_read_as_their_format_3_files():
+    shipped = preset_discovery.load_all()
+    by_file = {preset_files.file_name(name): preset for name, preset in shipped.items()}
+    entries = sorted(os.listdir(FORMAT_2_SHIPPED))
+    assert len(entries) == len(SHIPPED) and set(entries) <= set(by_file)
+    for entry in entries:
+        path = os.path.join(FORMAT_2_SHIPPED, entry)
+        with open(path, "rb") as handle:
+            document = tomllib.load(handle)
+        assert document["format"] == 2 and set(document) <= {"format", "name", "description",
+                                                             "filter", "weight_map"}
+        old, new = preset_files.load(path), by_file[entry]
+        assert (old.format, new.format) == (2, preset_files.FORMAT) and new.format == 3
+        assert (old.name, old.description, old.settings) == (new.name, new.description,
+                                                             new.settings), entry
+
+
+@pytest.mark.parametrize("weight_map", [
+    {"map_kernel": "paper", "map_layout": "1d", "map_indexing": "r", "map_size": 128},
+    {"map_kernel": "blackman_harris", "map_params": {"width_px": 1.25}, "map_layout": "quarter",
+     "map_size": 64}])
+def test_every_field_is_written_in_its_table_and_reads_back(tmp_path, weight_map):
+    """Every field off its default, a weight map's too: the file puts each in its section's
+    table ([filter], [nodes], [osl], [weight_map]) and reads back the same flat settings."""
+    settings = preset_schema.validate(dict({
+        "path": "osl", "node_probes": 7, "kernel_source": "gaussian", "sample_scale": 0.25,
+        "sigma": 0.3, "cutoff": 2.75, "min_minor_sigma": 1.5, "max_anisotropy": 24.0,
+        "texel_budget": 4096, "max_subsamples": 4, "fold": "pairs", "weight_source": "map"},
+        **weight_map))
+    assert all(settings[name] != default for name, default in preset_schema.DEFAULTS.items()
+               if not name.startswith("map_"))
+    path = preset_library.save(settings, "Every Table", tmp_path)
+    with open(path, "rb") as handle:
+        document = tomllib.load(handle)
+    assert [key for key in document if isinstance(document[key], dict)] == list(
+        preset_schema.SECTIONS)
+    written = [field for field in preset_schema.FIELDS
+               if field.name != "map_indexing" or settings["map_layout"] == "1d"]
+    for field in written:
+        assert document[field.section][field.key] == settings[field.name], field.name
+    assert sum(len(document[section]) for section in preset_schema.SECTIONS) == len(written)
+    preset = preset_files.load(path)
+    assert (preset.format, preset.settings) == (preset_files.FORMAT, settings)
+
+
+def test_a_field_in_another_table_is_refused_naming_its_own(tmp_path):
+    path = tmp_path / "bad.toml"
+    for field in preset_schema.FIELDS:
+        wrong = "filter" if field.section == "osl" else "osl"
+        value = preset_files.toml_value(field.default)
+        path.write_text(f'format = {preset_files.FORMAT}\nname = "Bad"\n\n[{wrong}]\n'
+                        f"{field.key} = {value}\n", encoding="utf-8")
+        with pytest.raises(preset_schema.PresetError) as caught:
+            preset_files.load(path)
+        assert str(caught.value) == (f"{path}: {field.key!r} belongs in [{field.section}], "
+                                     f"not [{wrong}]"), field.name
+    # format 2 had every field but the weight map's in [filter]: there they are in place
+    path.write_text('format = 2\nname = "Bad"\n[filter]\nnode_probes = 12\nfold = "pairs"\n',
+                    encoding="utf-8")
+    assert preset_files.load(path).settings == preset_schema.validate({"node_probes": 12,
+                                                                      "fold": "pairs"})
 
 
 # -- saving, round trip, removing ------------------------------------------------------------

@@ -6,17 +6,28 @@ field by field against ``preset_schema.FIELDS``; nothing in it is executed, impo
 evaluated, and a file that is not plain TOML (Python code, binary junk) is refused with a
 message naming the file and the fault.
 
-File format (``format = 2``)::
+File format (``format = 3``): each field in the table of the path that reads it
+(``preset_schema``'s docstring says which and why)::
 
-    format = 2
+    format = 3
     name = "Fast"
     description = "..."
 
-    [filter]            # any field below may be left out: it takes its default
+    [filter]            # both paths; any field of any table may be left out: it takes its default
+    path = "nodes"      # "nodes" | "osl"
     kernel_source = "pixel_filter"   # "pixel_filter" (the scene's) | "gaussian" (sigma, cutoff)
     sample_scale = 0.0  # 0: automatic from the sample count
     sigma = 0.5
     cutoff = 2.5
+    max_anisotropy = 16.0
+
+    [nodes]             # the node path only
+    node_probes = 12
+
+    [osl]               # the OSL script only
+    min_minor_sigma = 0.5
+    texel_budget = 1024
+    max_subsamples = 8
     fold = "blocks"     # "pairs" | "blocks"
     weight_source = "analytic"   # "analytic" | "table" | "map"
 
@@ -27,17 +38,18 @@ File format (``format = 2``)::
     indexing = "r2"     # 1d only: "r2" | "r"
     size = 256
 
-The kernel, its shader inputs and its weight map are resolved with the scene's pixel
-filter and sample count by ``filter_spec.resolve``.
+A field in another table than its own is refused, naming the table it belongs in.
 
 A preset named ``name`` lives in the file ``file_name(name)`` (lower case, spaces as
 underscores), so a name finds its file without reading any other file.
 
-Format versions: 2 is written. 1 is read too: format-1 files were written before
-``kernel_source`` existed, when the kernel was always the Gaussian pixel model of their
-``sigma`` and ``cutoff``, so a format-1 file that does not name a kernel source reads as
-``"gaussian"`` (``FORMAT_1_DEFAULTS``); what else it leaves out takes today's default.
-A newer format is refused: its fields may mean what this version cannot know.
+Format versions: 3 is written; 1 and 2 are read as they always were. Both hold every
+field but the weight map's under [filter] (and need that table). Format-1 files were
+written before ``kernel_source`` existed, when the kernel was always the Gaussian pixel
+model of their ``sigma`` and ``cutoff``, so a format-1 file that does not name a kernel
+source reads as ``"gaussian"`` (``FORMAT_1_DEFAULTS``); what else it leaves out takes
+today's default. A newer format is refused: its fields may mean what this version
+cannot know.
 """
 
 import os
@@ -46,10 +58,12 @@ import tempfile
 import tomllib
 from dataclasses import dataclass
 
-from .preset_schema import DEFAULTS, FIELDS, PresetError, validate
+from .preset_schema import DEFAULTS, FIELDS, SECTIONS, PresetError, validate
 
 #: Version of the preset file format this module writes; it reads 1 to FORMAT.
-FORMAT = 2
+FORMAT = 3
+#: The first format whose fields sit in their path's table (``SECTIONS``), not all in [filter].
+SECTIONED_FORMAT = 3
 #: What a format-1 file meant by leaving a field out (it predates the field).
 FORMAT_1_DEFAULTS = {"kernel_source": "gaussian", "path": "osl"}
 SUFFIX = ".toml"
@@ -59,7 +73,6 @@ MAX_NAME_LENGTH = 64
 MAX_DESCRIPTION_LENGTH = 1000
 #: What a preset's or a library's name may hold besides letters and digits.
 NAME_PUNCTUATION = frozenset(" _-.()+")
-_TOP_KEYS = ("format", "name", "description", "filter", "weight_map")
 
 
 @dataclass(frozen=True)
@@ -159,14 +172,20 @@ def _read_text(path):
                           f"{error.start})") from None
 
 
-def _from_document(document, path, check_file_name=True):
-    unknown = [key for key in document if key not in _TOP_KEYS]
-    if unknown:
-        raise PresetError(f"unknown key {unknown[0]!r} (a preset holds format, name, "
-                          f"description, [filter] and [weight_map])")
-    for key in ("format", "name", "filter"):
-        if key not in document:
-            raise PresetError(f"missing {key!r}")
+def _tables(version):
+    """Table name -> {key: Field} of a preset file of format ``version``: from
+    ``SECTIONED_FORMAT`` on, each field's own section; before it, all but the weight map's
+    under [filter]."""
+    result = {section: {} for section in
+              (SECTIONS if version >= SECTIONED_FORMAT else ("filter", "weight_map"))}
+    for field in FIELDS:
+        result[field.section if field.section in result else "filter"][field.key] = field
+    return result
+
+
+def _check_version(document):
+    if "format" not in document:
+        raise PresetError("missing 'format'")
     version = document["format"]
     if isinstance(version, bool) or not isinstance(version, int):
         raise PresetError(f"format must be an integer, got {version!r}")
@@ -175,22 +194,35 @@ def _from_document(document, path, check_file_name=True):
                           f"reads (formats 1 to {FORMAT}): update the add-on to use it")
     if version < 1:
         raise PresetError(f"format {version} is not a preset format (1 to {FORMAT})")
+    return version
+
+
+def _from_document(document, path, check_file_name=True):
+    version = _check_version(document)
+    known = _tables(version)
+    unknown = [key for key in document if key not in ("format", "name", "description", *known)]
+    if unknown:
+        listed = [f"[{table}]" for table in known]
+        raise PresetError(f"unknown key {unknown[0]!r} (a preset holds format, name, "
+                          f"description, {', '.join(listed[:-1])} and {listed[-1]})")
+    for key in ("name", "filter") if version < SECTIONED_FORMAT else ("name",):
+        if key not in document:
+            raise PresetError(f"missing {key!r}")
     name = check_name(document["name"])
     description = _check_description(document.get("description", ""))
     expected = file_name(name)
     if check_file_name and os.path.basename(path) != expected:
         raise PresetError(f"holds the preset {name!r}, whose file name is {expected}")
     settings = dict(FORMAT_1_DEFAULTS) if version == 1 else {}
-    for section in ("filter", "weight_map"):
-        table = document.get(section)
-        if table is None:
+    for table, fields in known.items():
+        values = document.get(table)
+        if values is None:
             continue
-        if not isinstance(table, dict):
-            raise PresetError(f"{section} must be a table ([{section}])")
-        fields = {field.key: field for field in FIELDS if field.section == section}
-        for key, value in table.items():
+        if not isinstance(values, dict):
+            raise PresetError(f"{table} must be a table ([{table}])")
+        for key, value in values.items():
             if key not in fields:
-                raise PresetError(f"unknown key {key!r} in [{section}]")
+                raise PresetError(_misplaced(key, table, known))
             settings[fields[key].name] = value
     source = settings.get("weight_source", DEFAULTS["weight_source"])
     if source == "map" and "weight_map" not in document:
@@ -205,6 +237,14 @@ def _from_document(document, path, check_file_name=True):
                           "'pixel_filter' the map holds the scene's pixel filter")
     settings = validate(settings)
     return Preset(name, description, settings, path, format=version)
+
+
+def _misplaced(key, table, known):
+    """Why ``key`` may not stand in [``table``]: it belongs in another table, or nowhere."""
+    owners = [other for other, fields in known.items() if key in fields]
+    if owners:
+        return f"{key!r} belongs in [{owners[0]}], not [{table}]"
+    return f"unknown key {key!r} in [{table}]"
 
 
 # -- writing -------------------------------------------------------------------------------
@@ -247,16 +287,18 @@ def write_text(path, text):
 
 
 def _to_toml(settings, name, description):
-    """The preset file's text: flat tables, written here (tomllib only reads)."""
+    """The text of a preset file (format ``FORMAT``) of validated ``settings``: one flat
+    table per section, written here (tomllib only reads). [weight_map] only when the
+    weights come from a map, and in it only the keys its layout and kernel source use."""
     lines = ["# EWA Texture Filter preset: data only, read as TOML and never run.",
              f"format = {FORMAT}", f"name = {toml_value(check_name(name))}",
-             f"description = {toml_value(description)}", "", "[filter]"]
-    lines += [f"{field.key} = {toml_value(settings[field.name])}"
-              for field in FIELDS if field.section == "filter"]
-    if settings["weight_source"] == "map":
-        lines += ["", "[weight_map]"]
+             f"description = {toml_value(description)}"]
+    for section in SECTIONS:
+        if section == "weight_map" and settings["weight_source"] != "map":
+            continue
+        lines += ["", f"[{section}]"]
         lines += [f"{field.key} = {toml_value(settings[field.name])}" for field in FIELDS
-                  if field.section == "weight_map"
+                  if field.section == section
                   and (field.name != "map_indexing" or settings["map_layout"] == "1d")
                   and (field.name not in ("map_kernel", "map_params")
                        or settings["kernel_source"] == "gaussian")]

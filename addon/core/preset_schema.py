@@ -5,7 +5,24 @@ shader can honour, and the kernel parameters derived from other fields.
 Settings are a flat {field name: value} mapping everywhere in Python; ``FIELDS`` is the
 single schema: validation here, the preset file's tables (``preset_files``) and the
 Blender properties (addon/properties.py) are all built from it. Nothing here touches a
-file or a folder.
+file or a folder; the kernel, its shader inputs and its weight map are resolved with the
+scene's pixel filter and sample count by ``filter_spec.resolve``.
+
+Each field's ``section`` is the table of a preset file (format 3) that holds it, chosen
+by which of the two paths reads it (``path``):
+
+- ``[filter]``, both paths: ``path`` picks one of them; ``kernel_source``, ``sigma`` and
+  ``cutoff`` make the kernel (``filter_spec.resolve``), which the OSL script weighs
+  texels with and the node path's probes sample (``node_filter.probes``), so they are
+  not the script's alone; ``sample_scale`` shrinks that kernel per sample on both;
+  ``max_anisotropy`` clamps the footprint in the script and in the node graph.
+- ``[nodes]``, the node path only: ``node_probes`` (``node_path.probe_count``).
+- ``[osl]``, the OSL script only: ``min_minor_sigma`` (its mip level), ``texel_budget``,
+  ``max_subsamples``, ``fold`` and ``weight_source`` are shader inputs the node graph never
+  reads; the bake makes a weight map for the script only.
+- ``[weight_map]``, the script's weight map (``map_*`` fields, keyed without the prefix),
+  read with ``weight_source = "map"`` only. With ``kernel_source = "gaussian"`` its
+  ``kernel`` and ``params`` name the kernel itself, which both paths then follow.
 """
 
 import math
@@ -19,6 +36,8 @@ from . import constants, kernels
 MAX_MAP_SIZE = 8192
 #: Fold names -> the shader's fold input.
 FOLD_CODES = {"pairs": 1, "blocks": 2}
+#: A preset file's tables of settings (format 3), in the order they are written.
+SECTIONS = ("filter", "nodes", "osl", "weight_map")
 _PARAM_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -28,12 +47,12 @@ class PresetError(ValueError):
 
 @dataclass(frozen=True)
 class Field:
-    """One filter setting: its type, default, range or choices, and UI text.
+    """One filter setting: its type, default, range or choices, UI text and file table.
 
     ``kind`` is "float", "int", "enum" (``choices`` = (identifier, label,
-    description) triples) or "params" (a table of kernel parameters). Fields named
-    ``map_*`` live in a preset's [weight_map] table under the name without the
-    prefix; the others in [filter].
+    description) triples) or "params" (a table of kernel parameters). ``section`` is one
+    of ``SECTIONS`` (the module's docstring says why each field sits where it does);
+    fields of [weight_map] are named ``map_*`` and keyed there without the prefix.
     """
 
     name: str
@@ -44,10 +63,7 @@ class Field:
     choices: tuple = ()
     label: str = ""
     description: str = ""
-
-    @property
-    def section(self):
-        return "weight_map" if self.name.startswith("map_") else "filter"
+    section: str = "filter"
 
     @property
     def key(self):
@@ -78,7 +94,7 @@ FIELDS = (
           label="Path", description="How the filter runs: Cycles' own nodes, or the exact OSL script"),
     Field("node_probes", "int", 20, 1, 64, label="Probes",
           description="Node path: probes along the footprint's major axis at 1 sample per pixel "
-                      "(more: sharper at grazing angles, slower)"),
+                      "(more: sharper at grazing angles, slower)", section="nodes"),
     Field("kernel_source", "enum", "pixel_filter",
           choices=(("pixel_filter", "Scene's Pixel Filter",
                     "The render's own pixel filter (Blackman-Harris, Gaussian or Box, and its "
@@ -99,45 +115,49 @@ FIELDS = (
     Field("min_minor_sigma", "float", constants.DEFAULT_MIN_MINOR_SIGMA_TEXELS, 0.25, 4.0,
           label="Quality",
           description="Texels the kernel's minor sigma spans on the chosen mip level: "
-                      "higher is finer and slower"),
+                      "higher is finer and slower", section="osl"),
     Field("max_anisotropy", "float", constants.DEFAULT_MAX_ANISOTROPY, 1.0, 64.0,
           label="Max Anisotropy",
           description="Longest over shortest footprint axis honoured; beyond it the short "
                       "axis is widened (blur, never alias)"),
     Field("texel_budget", "int", constants.DEFAULT_TEXEL_BUDGET, 4, 1 << 20,
           label="Texel Budget",
-          description="Texels one lookup may weight at most; coarser mip levels beyond it"),
+          description="Texels one lookup may weight at most; coarser mip levels beyond it",
+          section="osl"),
     Field("max_subsamples", "int", constants.MAX_SUBSAMPLES, 1, 16, label="Cell Sub-samples",
-          description="Sub-samples per axis per texel for kernels finer than a texel"),
+          description="Sub-samples per axis per texel for kernels finer than a texel",
+          section="osl"),
     Field("fold", "enum", "pairs" if constants.DEFAULT_FOLD == 1 else "blocks",
           choices=(("pairs", "Pairs (exact)", "Two texels of a row per bilinear fetch: exact"),
                    ("blocks", "2x2 Blocks",
                     "Four texels per bilinear fetch: a third fewer fetches, within 1e-6 NMSE")),
-          label="Fetch Folding", description="How many texels one bilinear fetch weights"),
+          label="Fetch Folding", description="How many texels one bilinear fetch weights",
+          section="osl"),
     Field("weight_source", "enum", "analytic",
           choices=(("analytic", "Analytic", "Evaluate the Gaussian per texel"),
                    ("table", "Table in Shader",
                     "The default Gaussian's 1D table compiled into the shader (cut-off 3 only)"),
                    ("map", "Weight Map File", "A kernel baked into a weight-map EXR")),
-          label="Weights", description="Where the kernel weights come from"),
+          label="Weights", description="Where the kernel weights come from", section="osl"),
     Field("map_kernel", "enum", "gaussian",
           choices=tuple((name, name.replace("_", " ").title(), f"kernels.{name}")
                         for name in SHADER_KERNELS),
-          label="Map Kernel", description="Kernel baked into the weight map"),
+          label="Map Kernel", description="Kernel baked into the weight map", section="weight_map"),
     Field("map_params", "params", {}, label="Kernel Parameters",
           description="The kernel's own parameters as name = value, comma separated "
-                      "(sigma_px and cutoff are Pixel Sigma and Cut-off)"),
+                      "(sigma_px and cutoff are Pixel Sigma and Cut-off)", section="weight_map"),
     Field("map_layout", "enum", "1d",
           choices=(("1d", "1D", "Radial kernels: one row read at the radius"),
                    ("2d", "2D", "Any kernel: the square [-1, 1]^2"),
                    ("quarter", "Quarter", "Kernels even in both axes: [0, 1]^2")),
-          label="Map Layout", description="How the weight map covers the kernel"),
+          label="Map Layout", description="How the weight map covers the kernel",
+          section="weight_map"),
     Field("map_indexing", "enum", "r2",
           choices=(("r2", "r^2", "Read at the squared radius (no square root)"),
                    ("r", "r", "Read at the radius")),
-          label="Map Indexing", description="What a 1D map is indexed by"),
+          label="Map Indexing", description="What a 1D map is indexed by", section="weight_map"),
     Field("map_size", "int", constants.DEFAULT_TABLE_SIZE, 2, MAX_MAP_SIZE, label="Map Size",
-          description="Weight-map texels per axis"),
+          description="Weight-map texels per axis", section="weight_map"),
 )
 FIELD_BY_NAME = {field.name: field for field in FIELDS}
 DEFAULTS = {field.name: field.default for field in FIELDS}
