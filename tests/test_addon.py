@@ -14,6 +14,7 @@ import skimage.data
 
 from conftest import bpy42_python, bpy52_python
 from ewa_texture_filter.core import exact, frames, mip
+from ewa_texture_filter.core.metrics import nmse
 
 CASE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "addon_case.py")
 
@@ -312,10 +313,7 @@ def check_udim_render(result, tiles, out):
                in note for note in result["notes"]), result["notes"]
     ewa = read_exr(out / "osl-ewa.exr")[..., :3].astype(np.float64)
     truth, quads = udim_truth(tiles, ewa.shape[:2])
-    errors = {}
-    for k in (0, 1):
-        sel = quads[k]
-        errors[k] = float(((ewa[sel] - truth[sel]) ** 2).sum() / (truth[sel] ** 2).sum())
+    errors = {k: nmse(ewa, truth, quads[k]) for k in (0, 1)}
     assert all(error <= 1e-4 for error in errors.values()), errors
     assert np.array_equal(ewa[quads[2]], truth[quads[2]])  # magenta, as Blender's node
     return errors

@@ -3,6 +3,7 @@
 mode end to end (Blender in subprocesses, a few minutes on 2 cores)."""
 
 import copy
+import glob
 import json
 import math
 import os
@@ -12,8 +13,12 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.bench import config, methods, metrics, report, scenes, user_render
+from ewa_texture_filter.bench import (config, methods, metrics, plots, renders_report, report,
+                                      scenes)
 from ewa_texture_filter.core import filter_spec
+from ewa_texture_filter.core.metrics import nmse
+
+DOCS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs")
 
 
 def test_nmse_and_psnr_over_the_mask_only():
@@ -23,9 +28,19 @@ def test_nmse_and_psnr_over_the_mask_only():
     image[3, 3] = 0.6
     mask = np.zeros((4, 4), bool)
     mask[2:, 2:] = True
-    assert metrics.nmse(image, truth, mask) == pytest.approx(0.1**2 / (4 * 0.25))
+    assert nmse(image, truth, mask) == pytest.approx(0.1**2 / (4 * 0.25))
     assert metrics.psnr(image, truth, mask) == pytest.approx(10 * math.log10(1 / (0.01 / 4)))
     assert metrics.psnr(truth, truth, mask) == math.inf
+
+
+def test_nmse_is_normalised_by_its_second_argument_the_reference():
+    reference = np.array([[1.0, 2.0], [2.0, 9.0]], dtype=np.float32)
+    image = np.array([[1.0, 2.0], [3.0, 0.0]], dtype=np.float32)
+    mask = np.array([[True, True], [True, False]])
+    assert nmse(image, reference, mask) == pytest.approx(1 / 9)
+    assert nmse(reference, image, mask) == pytest.approx(1 / 14)
+    assert nmse(image, reference) == pytest.approx(82 / 90)  # no mask: every pixel
+    assert isinstance(nmse(image, reference), float)
 
 
 def test_flicker_ignores_a_constant_bias_and_sees_alternation():
@@ -64,7 +79,7 @@ def test_first_reaching_and_the_sample_policy():
 
 
 def test_zone_plate_sweeps_up_to_the_nyquist_limit():
-    plate = scenes.zone_plate(512)
+    plate = scenes.float_zone_plate(512)
     assert plate.shape == (512, 512) and plate.min() >= 0.0 and plate.max() <= 1.0
     assert plate[256, 256] == pytest.approx(1.0, abs=1e-3)
     # the local frequency |x| / 512 cycles per texel: flat at the centre, about half a
@@ -123,10 +138,12 @@ def test_quick_mode_end_to_end(tmp_path):
     results = json.loads((work / "results.json").read_text(encoding="utf-8"))
     for scene in config.QUICK.claim_scenes:
         for texture in scenes.TEXTURES:
-            nmse = {name: report._nmse(results, scene, name, texture)
-                    for name in (report.PRODUCTION, report.BASELINE, report.FAST, report.REFERENCE)}
-            assert nmse[report.PRODUCTION] * 30 < nmse[report.BASELINE], (scene, texture, nmse)
-            assert nmse[report.REFERENCE] <= nmse[report.PRODUCTION] <= nmse[report.FAST]
+            errors = {name: report._nmse(results, scene, name, texture)
+                      for name in (report.PRODUCTION, report.BASELINE, report.FAST,
+                                   report.REFERENCE)}
+            assert errors[report.PRODUCTION] * 30 < errors[report.BASELINE], (scene, texture,
+                                                                              errors)
+            assert errors[report.REFERENCE] <= errors[report.PRODUCTION] <= errors[report.FAST]
     assert all(counts[c] == 0 for counts in results["stress"]["shader"]["cases"].values()
                for c in report.STRESS_COUNTS)
     os.remove(out / "benchmarks.md")
@@ -177,7 +194,7 @@ def _renders_case(best, ours):
         summary["time_to"]["EWA Production"][key] = {"seconds": ours[0], "how": ours[1]}
         summary["best_built_in"][key] = {"method": "SVM Linear" if best[0] else None,
                                          "seconds": best[0], "how": best[1]}
-        summary["ratio_to_best"]["EWA Production"][key] = user_render.ratio_to(ours, best)
+        summary["ratio_to_best"]["EWA Production"][key] = metrics.ratio_to(ours, best)
     spp = {1: {False: {"nmse": 2e-5}}}
     return {"summary": summary, "results": {"EWA Production": {"spp": spp},
                                             "SVM Linear": {"spp": {1: {False: {"nmse": 0.2}}}}}}
@@ -192,7 +209,7 @@ def test_test2_is_the_renders_bench_summarised_beside_the_report(tmp_path):
              "test2": {"grazing/brick": _renders_case((0.2, "interpolated"), (0.1, "at most")),
                        "grazing/zoneplate": _renders_case((None, "not reached"),
                                                           (0.1, "at most"))}}
-    (tmp_path / "user-renders.json").write_text(json.dumps(user_render.jsonable(found)),
+    (tmp_path / "user-renders.json").write_text(json.dumps(renders_report.jsonable(found)),
                                                encoding="utf-8")
     renders = report.load_renders(str(tmp_path))
     text = report._test2(renders)
@@ -203,3 +220,52 @@ def test_test2_is_the_renders_bench_summarised_beside_the_report(tmp_path):
     assert "at 0.50× the best built-in's time where a built-in reaches it (1 of 2 cases), " \
            "reached by it alone in 1 more" in line
     assert "bench renders --json" in report._test2(report.load_renders(str(tmp_path / "none")))
+
+
+@pytest.mark.parametrize("run", sorted(os.path.basename(path)[:-len(".json")] for path in
+                                       glob.glob(os.path.join(DOCS, "user-renders*.json"))))
+def test_committed_renders_pages_are_what_their_json_makes(tmp_path, run):
+    """docs/user-renders*.md is ``bench renders --from-json`` of the JSON beside it, byte for
+    byte (the plots' links named as ``--markdown`` names them; the plots are not drawn)."""
+    with open(os.path.join(DOCS, f"{run}.json"), encoding="utf-8") as handle:
+        found = renders_report.restored(json.load(handle))
+    page = tmp_path / f"{run}.md"
+    renders_report.write_markdown(str(page), found, plots.ladder_plot_paths(
+        found, str(tmp_path / "images"), run))
+    with open(os.path.join(DOCS, f"{run}.md"), encoding="utf-8") as handle:
+        assert page.read_text(encoding="utf-8") == handle.read()
+
+
+def test_committed_benchmarks_page_summarises_the_committed_renders_runs():
+    """docs/benchmarks.md's test 2 and its conclusions are what the JSON beside it makes."""
+    renders = report.load_renders(DOCS)
+    assert len(renders) == len(report.RENDERS_RUNS)
+    with open(os.path.join(DOCS, "benchmarks.md"), encoding="utf-8") as handle:
+        committed = handle.read()
+    assert report._test2(renders) in committed
+    for line in report._test2_conclusions(renders):
+        assert line in committed
+
+
+#: What ``texture_cache_job.py`` imports of the package, in a bpy 5.2 process whose
+#: environment may hold bpy and NumPy alone.
+BLOCK_ALL_BUT_NUMPY = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("bpy", "OpenEXR", "OpenImageIO", "skimage", "matplotlib",
+                                  "scipy"):
+            raise ImportError(f"{name} is unavailable in this test")
+sys.meta_path.insert(0, Block())
+from ewa_texture_filter.bench import config, progress, renders_measure, scenes
+print("ok")
+"""
+
+
+def test_what_the_texture_cache_job_imports_needs_only_numpy():
+    """The bpy 5.2 process of ``bench renders --bpy52`` imports the scenes and the render
+    loop and nothing that needs a package bpy 5.2 lacks (bpy itself comes later, lazily)."""
+    result = subprocess.run([sys.executable, "-c", BLOCK_ALL_BUT_NUMPY], capture_output=True,
+                            text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"

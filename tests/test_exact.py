@@ -18,15 +18,11 @@ from ewa_texture_filter.core.exact import (
     gaussian_cell_weights,
     supersampled_filter,
 )
-
+from ewa_texture_filter.core.metrics import nmse
 from ewa_texture_filter.core.wrap import WRAPS
 
 #: Samples per axis of the supersampled cross-check: NMSE ~1.3e-7..2.5e-7 here, 4x margin.
 SUPERSAMPLES = 256
-
-
-def nmse(estimate, reference):
-    return float(np.sum((estimate - reference) ** 2) / np.sum(reference**2))
 
 
 @pytest.fixture(scope="module")

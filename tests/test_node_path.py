@@ -18,6 +18,7 @@ from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures, srgb_to_linear
 from ewa_texture_filter.core import (constants, exr, kernels, mip, node_filter, reconstruction,
                                      synthetic, udim)
+from ewa_texture_filter.core.metrics import nmse
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
 BH = kernels.blackman_harris(1.5)
@@ -58,10 +59,6 @@ SVM_NODES = {
 }
 #: Nodes Cycles skips on every device; the path uses one to pick Blender's node in EEVEE.
 SKIPPED_BY_CYCLES = {"ShaderNodeShaderToRGB"}
-
-
-def nmse(a, b):
-    return float(np.sum((a - b) ** 2) / np.sum(b ** 2))
 
 
 # -- the math --------------------------------------------------------------------------

@@ -13,6 +13,7 @@ import pytest
 from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets,
                                      reference, shader)
 from ewa_texture_filter.core import osl_header, weightmap
+from ewa_texture_filter.core.metrics import nmse
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
@@ -152,8 +153,7 @@ def test_reference_is_closer_to_the_exact_integral_than_production():
         for band in bands.values():
             inside = band[mask]
             assert inside.sum() > 300
-            diff = image[mask][inside] - truth[inside]
-            errors[name].append((diff**2).sum() / (truth[inside] ** 2).sum())
+            errors[name].append(nmse(image[mask][inside], truth[inside]))
     for production, ref in zip(errors["Production"], errors["Reference"]):
         assert ref * 5 <= production, errors
 

@@ -8,14 +8,11 @@ from footprints import random_footprints, real_textures
 
 from ewa_texture_filter.core import constants, exact, kernels, mip, reference, synthetic, weightmap
 from ewa_texture_filter.core import footprint as fp
+from ewa_texture_filter.core.metrics import nmse
 from ewa_texture_filter.core.wrap import WRAPS
 
 TEXTURES = real_textures()
 GAUSS = kernels.gaussian()
-
-
-def nmse(image, ref):
-    return float(((image - ref) ** 2).sum() / (ref**2).sum())
 
 
 @pytest.mark.parametrize("name", sorted(TEXTURES))

@@ -14,6 +14,7 @@ from skimage import data
 from ewa_texture_filter.core import footprint as fp
 from ewa_texture_filter.core import (constants, exact, filter_spec, kernels, mip, presets, probe,
                                      reference, shader, udim, weightmap)
+from ewa_texture_filter.core.metrics import nmse
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender"))
 import jobs  # noqa: E402
@@ -67,7 +68,7 @@ def test_rendered_plane_matches_the_reference_fed_the_same_footprints(tmp_path, 
     got = images["Color"][mask][:, :1]
     assert mask.sum() > 1500
     assert stats["level"].max() >= 2 and stats["anisotropy"].max() > 4
-    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+    assert nmse(got, expected) <= 1e-6
     assert np.abs(got - expected).max() <= 2e-3
     assert np.array_equal(images["level"][mask][:, 0], stats["level"])
     # neighbours share bilinear fetches: about 1/2 (pairs) or 1/4 (blocks) a fetch per texel
@@ -115,7 +116,7 @@ def test_the_scenes_pixel_filter_and_samples_match_the_reference(tmp_path, name)
                                               settings=spec.filter_settings(), return_stats=True)
     got = images["Color"][mask][:, :1]
     assert mask.sum() > 1500
-    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, name
+    assert nmse(got, expected) <= 1e-6, name
     assert np.abs(got - expected).max() <= 2e-3
     assert np.array_equal(images["level"][mask][:, 0], stats["level"])
     # magnified, one of many samples reads the texel under it with one fetch
@@ -155,7 +156,7 @@ def test_magnified_smooth_reconstructions_match_the_reference(tmp_path, name):
                                               settings=settings, return_stats=True)
     got = images["Color"][mask][:, :1]
     assert mask.sum() > 1500
-    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, name
+    assert nmse(got, expected) <= 1e-6, name
     assert np.abs(got - expected).max() <= 2e-3
     assert np.array_equal(images["level"][mask][:, 0], stats["level"])
     texels = images["texels"][mask][:, 0]
@@ -224,8 +225,8 @@ def test_panoramic_cameras_take_the_ray_cone_and_beat_the_image_node(tmp_path, p
                                         "interpolation": "Closest"}, outputs=["Color"],
                         samples=512, filter_width=2.0), tmp_path / "truth")
     mask = truth["Color"][:, :, 0] > 0
-    errors = {name: ((image["Color"][:, :, 0] - truth["Color"][:, :, 0])[mask] ** 2).sum()
-              / (truth["Color"][:, :, 0][mask] ** 2).sum() for name, image in (("ewa", ewa), ("node", node))}
+    errors = {name: nmse(image["Color"][:, :, 0], truth["Color"][:, :, 0], mask)
+              for name, image in (("ewa", ewa), ("node", node))}
     assert np.isfinite(ewa["Color"]).all() and ewa["anisotropy"][:, :, 0].max() > 4
     assert errors["ewa"] < 0.75 * errors["node"], errors
 
@@ -278,7 +279,7 @@ def test_texture_seen_in_a_flat_mirror_matches_the_direct_view(tmp_path):
     covered[: rows[0] + 4] = False  # leave out the horizon line
     assert covered.sum() > 3000 and a["level"][covered].max() >= 3
     x, y = a["Color"][covered][:, 0], b["Color"][covered][:, 0]
-    assert ((x - y) ** 2).sum() / (x**2).sum() <= 1e-3
+    assert nmse(y, x) <= 1e-3
 
 
 def assert_alike(other, current):
@@ -330,8 +331,8 @@ def test_filter_accuracy_against_the_exact_gaussian_pixel(tmp_path, scene):
         inside = band & mask
         assert inside.sum() > 300, name
         ref = truth[inside]
-        ours = ((ewa["Color"][:, :, 0][inside] - ref) ** 2).sum() / (ref**2).sum()
-        theirs = ((builtin["Color"][:, :, 0][inside] - ref) ** 2).sum() / (ref**2).sum()
+        ours = nmse(ewa["Color"][:, :, 0][inside], ref)
+        theirs = nmse(builtin["Color"][:, :, 0][inside], ref)
         assert ours <= 1e-4, (name, ours)
         assert theirs >= 30 * ours, (name, ours, theirs)
 
@@ -361,9 +362,9 @@ def test_weight_sources_match_analytic_weights_and_the_reference(tmp_path, name)
                     tmp_path / "mapped")
     mask, t0, J = footprints(mapped)
     a, b = analytic["Color"][mask][:, 0], mapped["Color"][mask][:, 0]
-    assert ((a - b) ** 2).sum() / (a**2).sum() <= 1e-6
+    assert nmse(b, a) <= 1e-6
     expected = reference.mirror_filter(levels, t0, J, kernels.gaussian(), weights=table)[:, 0]
-    assert ((b - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+    assert nmse(b, expected) <= 1e-6
 
 
 @pytest.mark.parametrize("wrap", ["repeat", "clip"])
@@ -403,7 +404,7 @@ def test_rgba_texture_filters_colour_and_alpha_like_the_reference(tmp_path):
     mask, t0, J = footprints(images)
     expected = reference.mirror_filter(levels, t0, J, kernels.gaussian())
     got = np.concatenate([images["Color"][mask][:, :3], images["Alpha"][mask][:, :1]], axis=1)
-    assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6
+    assert nmse(got, expected) <= 1e-6
     assert expected[:, 3].std() > 0.01  # alpha really varies
 
 
@@ -481,7 +482,7 @@ def test_udim_tiles_render_as_the_reference_of_the_tile_under_each_point(tmp_pat
         expected, stats = reference.mirror_filter(levels[number], center[sel], J[sel],
                                                   kernels.gaussian(), wrap=wrap, return_stats=True)
         got = color[sel][:, :3]
-        assert ((got - expected) ** 2).sum() / (expected**2).sum() <= 1e-6, number
+        assert nmse(got, expected) <= 1e-6, number
         assert np.abs(got - expected).max() <= 2e-3, number
         assert np.array_equal(images["level"][mask][sel][:, 0], stats["level"]), number
         assert stats["level"].max() >= 1, number  # coarser levels of each tile are read
@@ -509,14 +510,13 @@ def test_udim_filter_accuracy_against_the_exact_per_tile_integral(tmp_path):
     reach = 1.5 * np.abs(view.J[mask]).sum(axis=2).max(axis=1)
     seam = (np.abs(uv - 1.0) < reach[:, None]).any(axis=1)
 
-    def nmse(a, sel):
-        return float(((a[sel] - truth[sel]) ** 2).sum() / (truth[sel] ** 2).sum())
-
     for number in (1001, 1002, 1011):
-        assert nmse(ours, numbers == number) <= 1e-4, (number, nmse(ours, numbers == number))
-    assert nmse(ours, np.ones_like(seam)) <= 1e-4
-    assert seam.sum() > 200 and nmse(ours, seam) <= 1e-4, nmse(ours, seam)
-    assert nmse(theirs, seam) > 10 * nmse(ours, seam), (nmse(ours, seam), nmse(theirs, seam))
+        sel = numbers == number
+        assert nmse(ours, truth, sel) <= 1e-4, (number, nmse(ours, truth, sel))
+    assert nmse(ours, truth) <= 1e-4
+    assert seam.sum() > 200 and nmse(ours, truth, seam) <= 1e-4, nmse(ours, truth, seam)
+    assert nmse(theirs, truth, seam) > 10 * nmse(ours, truth, seam), (
+        nmse(ours, truth, seam), nmse(theirs, truth, seam))
     assert np.array_equal(magenta(ours), numbers == 1012)
 
 

@@ -10,8 +10,11 @@ a ``BenchError`` (the command exits non-zero), timings are reported and never ch
 
 Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods``,
 ``measure`` (the tests), ``metrics``, ``render``/``jobs``/``render_job`` (Blender),
-``report``, ``plots``, ``machine``; ``user_render``: ``bench renders``, the same tests
-as a user renders them (through the public API, against every built-in).
+``report``, ``plots``, ``tables``, ``machine``. ``bench renders``, the same tests as a
+user renders them (through the public API, against every built-in), is
+``renders_command`` (its command line), ``renders_measure`` (in this Blender;
+``texture_cache_job`` in a bpy 5.2 one), ``renders_report`` and ``progress``, with its
+scenes, metrics and plots in the modules above.
 """
 
 import json
@@ -24,10 +27,10 @@ from .errors import BenchError
 
 
 def renders(argv):
-    """``bench renders``: tests 2 and 5 as a user renders (``user_render``, its own
+    """``bench renders``: tests 2 and 5 as a user renders (``renders_command``, its own
     command-line options); returns the exit code."""
-    from . import user_render
-    return user_render.main(argv)
+    from . import renders_command
+    return renders_command.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

@@ -1,7 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""What each mode measures and at what size: quick (CI, minutes) and full (the docs)."""
+"""What each mode measures and at what size: quick (CI, minutes) and full (the docs), for
+``bench`` (``Config``) and for ``bench renders`` (``RENDERS_*``, its command-line defaults)."""
 
 from dataclasses import asdict, dataclass
+
+from .scenes import LIT_MATERIALS
 
 
 @dataclass(frozen=True)
@@ -14,7 +17,7 @@ class Config:
     texture_sets: tuple
     #: Test 3: scenes rendered with every weight source.
     weight_scenes: tuple
-    #: Test 2 is ``bench renders``'s (``user_render``); the report reads its JSON files.
+    #: Test 2 is ``bench renders``' (``RENDERS_*``); the report reads its JSON files.
     #: Test 4 on the grazing plane: renders at 1 spp and at these spp (EWA; Blender's
     #: methods, whose lookups cost far less).
     cost_resolution: int
@@ -60,3 +63,21 @@ FULL = Config(
 )
 
 MODES = {"quick": QUICK, "full": FULL}
+
+#: ``bench renders``: the whole run's settings and ``--quick``'s (its options' defaults).
+RENDERS_DEFAULTS = {"res": 128, "spp": "1,4,16,64,256", "ref_spp": 4096, "repeats": 3,
+                    "scenes": "grazing,tilted,tunnel", "textures": "brick,zoneplate",
+                    "lit_spp": "1,16,64,256", "lit_materials": ",".join(LIT_MATERIALS)}
+RENDERS_QUICK = {"res": 48, "spp": "1,4,16", "ref_spp": 256, "repeats": 1,
+                 "scenes": "grazing", "textures": "brick", "lit_spp": "1,16",
+                 "lit_materials": "pbr"}
+#: The test renders' seed and the references' (another: their noise is independent).
+TEST_SEED, REFERENCE_SEED = 0, 12345
+#: Test 2 times each method to these NMSE.
+THRESHOLDS = (1e-3, 1e-4)
+#: Test 2's plateau: each preset's NMSE over SVM Linear's at these spp.
+PLATEAU_SPP = (64, 256)
+#: Alpha above which a reference pixel counts as covered by the geometry.
+COVERED_ALPHA = 0.999
+#: The pixel filter every ``bench renders`` scene leaves at Cycles' default, as a user does.
+PIXEL_FILTER = "Blackman-Harris 1.5"

@@ -16,6 +16,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..core import exact, filter_spec, mip
+from ..core.metrics import nmse
 from . import methods, metrics, scenes
 from .errors import BenchError
 from .methods import BASELINE, BUILTIN, CONSTANTS
@@ -135,7 +136,7 @@ def accuracy(ctx):
                     got, want = image[:, :, c], truth[:, :, t]
                     frames[(method.name, texture)] = got
                     row["textures"][texture] = {
-                        "bands": {band: metrics.nmse(got, want, mask)
+                        "bands": {band: nmse(got, want, mask)
                                   for band, mask in masks.items()},
                         "psnr": metrics.psnr(got, want, masks["all"]),
                         "ssim": metrics.ssim(got, want, masks["all"]),
@@ -184,8 +185,8 @@ def weight_sources(ctx):
         for method in sources:
             image = rendered[method.name].image()
             rows[method.name] = {
-                texture: {"vs_analytic": metrics.nmse(image[:, :, c], analytic[:, :, c], mask),
-                          "vs_exact": metrics.nmse(image[:, :, c], truth[:, :, t], mask)}
+                texture: {"vs_analytic": nmse(image[:, :, c], analytic[:, :, c], mask),
+                          "vs_exact": nmse(image[:, :, c], truth[:, :, t], mask)}
                 for texture in scenes.TEXTURE_SETS["photos"]
                 for _, c, t in [channel(texture)]}
         found[scene] = rows
@@ -304,7 +305,7 @@ def temporal(ctx):
             want = [truth[:, :, t] for truth in truths]
             rows[name][texture] = {
                 "flicker": metrics.flicker(got, want, mask),
-                "nmse": statistics.mean(metrics.nmse(g, w, mask) for g, w in zip(got, want)),
+                "nmse": statistics.mean(nmse(g, w, mask) for g, w in zip(got, want)),
             }
     return {"frames": frames, "resolution": res, "spp": config.dolly_spp,
             "distance": scenes.DOLLY_DISTANCE, "pixels": int(mask.sum()), "methods": rows}

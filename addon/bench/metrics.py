@@ -1,18 +1,19 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Error measures of BENCHMARK.md, over a mask of pixels (NumPy only)."""
+"""Error measures of BENCHMARK.md over a mask of pixels beside NMSE (``core.metrics``),
+and ``bench renders``' measures of a method's ladder of sample counts: the time it takes to
+reach an NMSE, its NMSE at a given time (NumPy only)."""
 
 import math
 
 import numpy as np
 
+from .config import PLATEAU_SPP, THRESHOLDS
+from .scenes import SVM_LINEAR, USER_BUILT_INS
+
 #: PSNR peak: every texture here is linear in [0, 1].
 PEAK = 1.0
-
-
-def nmse(image, truth, mask):
-    """Sum (I - R)^2 / sum R^2 over ``mask`` (the paper's figure)."""
-    difference = (image[mask] - truth[mask]).astype(np.float64)
-    return float((difference**2).sum() / (truth[mask].astype(np.float64) ** 2).sum())
+#: How tables and the JSON name the denoiser setting.
+DENOISE_KEY = {False: "off", True: "on"}
 
 
 def psnr(image, truth, mask, peak=PEAK):
@@ -67,3 +68,108 @@ def hardest_window(error, mask, size):
     energy = np.where(inside, energy, -np.inf)
     row, col = np.unravel_index(int(np.argmax(energy)), energy.shape)
     return int(row), int(col)
+
+
+# -- bench renders: a method's ladder of sample counts ------------------------------------
+# results: {label: {"spp": {spp: {denoise: {"nmse", "seconds", ...}}}, ...}}, as measured.
+
+def denoise_settings_of(denoiser_available):
+    return (False, True) if denoiser_available else (False,)
+
+
+def result_of(results, label, spp, denoise=False):
+    return results[label]["spp"][spp][denoise]
+
+
+def ladder(results, label, spps, denoise=False):
+    """The method's (seconds, nmse) points along the spp ladder."""
+    return [(result_of(results, label, spp, denoise)["seconds"],
+             result_of(results, label, spp, denoise)["nmse"]) for spp in spps]
+
+
+def time_to(points, threshold):
+    """Seconds to reach the NMSE threshold along the spp ladder [(seconds, nmse), ...]:
+    log NMSE interpolated linearly in log time between the points around its first
+    crossing. Returns (seconds, how) with how "interpolated", "at most" (met at the first
+    point already: its time bounds it) or "not reached" (seconds None)."""
+    for index, (seconds, error) in enumerate(points):
+        if error <= threshold:
+            if index == 0:
+                return seconds, "at most"
+            before_s, before_e = points[index - 1]
+            fraction = math.log(threshold / before_e) / math.log(error / before_e)
+            return before_s * (seconds / before_s) ** fraction, "interpolated"
+    return None, "not reached"
+
+
+def nmse_at(points, seconds, labels):
+    """A method's NMSE at a given time, from its ladder [(seconds, nmse), ...] (labels: the
+    ladder's spp): log-log interpolation between the points around it, or, outside the
+    ladder, NMSE proportional to 1/time from the nearest end. Returns (nmse, how)."""
+    if seconds <= points[0][0]:
+        return points[0][1] * points[0][0] / seconds, f"extrapolated 1/t below {labels[0]} spp"
+    for (s0, e0), (s1, e1), l0, l1 in zip(points, points[1:], labels, labels[1:]):
+        if min(s0, s1) <= seconds <= max(s0, s1) and s0 != s1:
+            fraction = math.log(seconds / s0) / math.log(s1 / s0)
+            return e0 * (e1 / e0) ** fraction, f"interpolated {l0}-{l1} spp"
+    return points[-1][1] * points[-1][0] / seconds, f"extrapolated 1/t above {labels[-1]} spp"
+
+
+def ratio_to(ewa, best):
+    """EWA's time to a threshold over the best built-in's, and the bound that makes it
+    ("≤", "≥", "~" when either time is only an "at most"); None if either never got there."""
+    (ewa_s, ewa_how), (best_s, best_how) = ewa, best
+    if ewa_s is None or best_s is None:
+        return {"ratio": None, "bound": ""}
+    bound = {(True, False): "≤", (False, True): "≥", (True, True): "~"}.get(
+        (ewa_how == "at most", best_how == "at most"), "")
+    return {"ratio": ewa_s / best_s, "bound": bound}
+
+
+def summarise_test2(results, methods, spps):
+    """Time to each threshold, the best built-in's, each preset's ratio, the plateau."""
+    built_in_labels = [method.label for method in methods if not method.is_ewa]
+    summary = {"time_to": {}, "best_built_in": {}, "ratio_to_best": {}, "plateau": {}}
+    for threshold in THRESHOLDS:
+        key = f"{threshold:.0e}"
+        reached = {method.label: time_to(ladder(results, method.label, spps), threshold)
+                   for method in methods}
+        for label, (seconds, how) in reached.items():
+            summary["time_to"].setdefault(label, {})[key] = {"seconds": seconds, "how": how}
+        best_label = min((label for label in built_in_labels if reached[label][0] is not None),
+                         key=lambda label: reached[label][0], default=None)
+        best = reached[best_label] if best_label else (None, "not reached")
+        summary["best_built_in"][key] = {"method": best_label, "seconds": best[0], "how": best[1]}
+        for method in methods:
+            if method.is_ewa:
+                summary["ratio_to_best"].setdefault(method.label, {})[key] = ratio_to(
+                    reached[method.label], best)
+    plateau_spps = [spp for spp in PLATEAU_SPP if spp in spps] or [max(spps)]
+    for method in methods:
+        if method.is_ewa:
+            for spp in plateau_spps:
+                summary["plateau"].setdefault(method.label, {})[spp] = (
+                    result_of(results, method.label, spp)["nmse"]
+                    / result_of(results, SVM_LINEAR.label, spp)["nmse"])
+    return summary
+
+
+def summarise_lit(results, methods, spps, denoise_settings):
+    """Each method's time at each spp over SVM Linear's, and each built-in's NMSE at the
+    time each preset takes at each spp."""
+    ratios = {method.label: {spp: {
+        DENOISE_KEY[d]: result_of(results, method.label, spp, d)["seconds"]
+        / result_of(results, SVM_LINEAR.label, spp, d)["seconds"] for d in denoise_settings}
+        for spp in spps} for method in methods}
+    equal_time = {}
+    for method in (m for m in methods if m.is_ewa):
+        for spp in spps:
+            for d in denoise_settings:
+                mine = result_of(results, method.label, spp, d)
+                entry = {"seconds": mine["seconds"], "nmse": mine["nmse"], "built_ins": {}}
+                for built_in in USER_BUILT_INS:
+                    value, how = nmse_at(ladder(results, built_in.label, spps, d),
+                                         mine["seconds"], spps)
+                    entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
+                equal_time.setdefault(method.label, {}).setdefault(spp, {})[DENOISE_KEY[d]] = entry
+    return {"time_ratio_to_svm_linear": ratios, "nmse_at_equal_time": equal_time}

@@ -1,9 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The report's figures (matplotlib, headless), each written atomically as a PNG."""
+"""The reports' figures (matplotlib, headless), each written atomically as a PNG: those of
+docs/benchmarks.md, and ``bench renders``' NMSE against render time."""
 
 import os
 
 import numpy as np
+
+from .config import PIXEL_FILTER, THRESHOLDS
+from .metrics import denoise_settings_of, ladder
+from .progress import progress
+from .renders_report import config_of, report_methods
 
 #: One colour and marker per method, in the order the report lists them.
 STYLE = {
@@ -26,6 +32,14 @@ SHORT = {"Image Texture, Closest, SVM": "SVM\nClosest",
          "OSL texture() defaults": "OSL\ntexture()",
          "exact integral": "exact\nintegral"}
 TEXTURE_MARKERS = {"brick": "o", "grass": "^", "gravel": "v", "zone plate": "*"}
+#: ``bench renders``: one colour per method in every plot, the presets strong, the
+#: built-ins muted.
+LADDER_COLOURS = {"SVM Closest": "#a3a3a3", "SVM Linear": "#8c9fb8", "SVM Cubic": "#b9ad85",
+                  "OSL Linear": "#c29a9a", "5.2 texture cache": "#7fa87f",
+                  "EWA Production": "#1346d1", "EWA Fast": "#e0157f",
+                  "EWA default": "#6a1b9a", "EWA Paper": "#00897b", "EWA Reference": "#e65100"}
+#: presets LADDER_COLOURS does not name take these, in the order --presets gave them
+SPARE_COLOURS = ("#2e7d32", "#c62828", "#283593", "#f9a825")
 
 
 def _pyplot():
@@ -123,3 +137,98 @@ def flicker(path, rows, textures):
     axis.legend(fontsize=7)
     _save(figure, path)
     plt.close(figure)
+
+
+# -- bench renders: NMSE against render time ----------------------------------------------
+
+def colour_of(method, presets):
+    """The method's colour, the same in every plot of every run."""
+    if method.label in LADDER_COLOURS:
+        return LADDER_COLOURS[method.label]
+    unnamed = [preset for preset in presets if f"EWA {preset}" not in LADDER_COLOURS]
+    return SPARE_COLOURS[unnamed.index(method.preset) % len(SPARE_COLOURS)]
+
+
+def plot_ladder(axis, points, spps, colour, **style):
+    """One method's (seconds, NMSE) points as a line with markers, each labelled with its spp."""
+    seconds, errors = zip(*points)
+    axis.plot(seconds, errors, color=colour, markersize=4, linewidth=1.3, **style)
+    for spp, x, y in zip(spps, seconds, errors):
+        axis.annotate(str(spp), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6,
+                      color=colour)
+
+
+def finish_ladder_plot(plt, figure, axis, title, args, path):
+    """Log axes (seconds labelled plainly at 1, 2, 5 x 10^n, which stay legible over a
+    narrow range too), title and legend, then the PNG."""
+    from matplotlib import ticker
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.xaxis.set_major_formatter(ticker.FuncFormatter(lambda seconds, _: f"{seconds:g}"))
+    axis.xaxis.set_minor_formatter(ticker.NullFormatter())
+    axis.set_xlabel(f"render seconds (median of {args.repeats})")
+    axis.set_ylabel("NMSE")
+    axis.set_title(title, fontsize=9)
+    axis.grid(True, which="major", linewidth=0.4, alpha=0.5)
+    axis.legend(fontsize=7)
+    _save(figure, path)
+    plt.close(figure)
+
+
+def plot_test2(plt, path, args, key, case, methods):
+    scene_name, texture_name = key.split("/")
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    for method in methods:
+        plot_ladder(axis, ladder(case["results"], method.label, args.spp), args.spp,
+                    colour_of(method, args.presets), marker="o" if method.is_ewa else "s",
+                    label=method.label)
+    for threshold in THRESHOLDS:
+        axis.axhline(threshold, color="black", linestyle="--", linewidth=0.8)
+    finish_ladder_plot(plt, figure, axis, f"Test 2, {scene_name}, {texture_name}: {args.res}², "
+                       f"{PIXEL_FILTER}, reference {args.ref_spp} spp", args, path)
+
+
+def plot_lit(plt, path, args, material, lit, methods):
+    """Denoiser off solid, on dashed; the legend names the methods once, by their solid line."""
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    settings = denoise_settings_of(lit["denoiser_available"])
+    for method in methods:
+        for denoise in settings:
+            plot_ladder(axis, ladder(lit["results"], method.label, args.lit_spp, denoise),
+                        args.lit_spp, colour_of(method, args.presets),
+                        marker="o" if method.is_ewa else "s", linestyle="--" if denoise else "-",
+                        label="_" if denoise else method.label)
+    if True in settings:
+        axis.plot([], [], color="black", linestyle="-", label="denoiser off")
+        axis.plot([], [], color="black", linestyle="--", label="denoiser on (OIDN)")
+    finish_ladder_plot(plt, figure, axis, f"Test 5, lit grazing plane, {material}: {args.res}², "
+                       f"{PIXEL_FILTER}, "
+                       f"4 bounces, adaptive sampling, reference {args.ref_spp} spp", args, path)
+
+
+def ladder_plot_paths(report, directory, prefix):
+    """{key: PNG path} of a ``bench renders`` report's plots: one per test-2 scene and
+    texture, one per lit material ("lit/<material>") if test 5 ran. ``prefix`` starts the
+    file names (the page's name: several pages share one images folder)."""
+    paths = {key: os.path.join(directory, f"{prefix}-{key.replace('/', '-')}.png")
+             for key in report.get("test2", {})}
+    paths.update({f"lit/{material}": os.path.join(directory, f"{prefix}-{material}.png")
+                  for material in report.get("lit", {})})
+    return paths
+
+
+def ladder_plots(report, directory, prefix="user-render"):
+    """Draw a ``bench renders`` report's plots (``ladder_plot_paths``); returns the paths."""
+    plt = _pyplot()
+    os.makedirs(directory, exist_ok=True)
+    args = config_of(report)
+    methods = report_methods(report)
+    paths = ladder_plot_paths(report, directory, prefix)
+    for key, case in report.get("test2", {}).items():
+        plot_test2(plt, paths[key], args, key, case, methods)
+    for material, lit in report.get("lit", {}).items():
+        plot_lit(plt, paths[f"lit/{material}"], args, material, lit,
+                 [method for method in methods if method.label in lit["results"]])
+    progress(f"{len(paths)} plots in {directory}")
+    return paths

@@ -5,7 +5,6 @@ quick mode checks."""
 
 import datetime
 import json
-import math
 import os
 
 import numpy as np
@@ -13,8 +12,8 @@ import numpy as np
 from . import plots, scenes
 from .measure import UNSCALED
 from .methods import BASELINE, PRESET_ORDER, WEIGHT_SOURCES
-
-BANDS = ("near-horizon", "middle", "near")
+from .renders_report import ratio_text, restored, seconds_text
+from .tables import sci, table
 PRODUCTION, FAST, REFERENCE = "EWA Production", "EWA Fast", "EWA Reference"
 #: The baseline in a sentence.
 BASELINE_TEXT = "the Image Texture node with OSL shading"
@@ -24,20 +23,12 @@ CLAIM_FACTOR = 30.0
 STRESS_COUNTS = ("non_finite", "out_of_range", "magenta", "over_budget")
 
 
-def sci(value):
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "—"
-    return f"{value:.2e}"
-
-
 def times(value):
     return "—" if value is None else f"{value:.3g}×" if value < 100 else f"{value:.0f}×"
 
 
 def _table(header, rows):
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(str(cell) for cell in row) + " |" for row in rows]
-    return "\n".join(lines) + "\n"
+    return table(header, rows) + "\n"
 
 
 def _nmse(results, scene, method, texture, band="all"):
@@ -359,9 +350,9 @@ def _accuracy(results, names):
         for name, row in found["methods"].items():
             band_rows.append([name] + [sci(row["textures"][t]["bands"][b])
                                        for t in ("brick", "zone plate") if t in textures
-                                       for b in BANDS])
+                                       for b in scenes.BAND_NAMES])
         header = ["method"] + [f"{t}, {b}" for t in ("brick", "zone plate") if t in textures
-                               for b in BANDS]
+                               for b in scenes.BAND_NAMES]
         out.append("NMSE by band\n\n" + _table(header, band_rows))
         out.append(f"![{scene}: run time against error]"
                    f"(images/{names[('error', scene)]})\n\n"
@@ -379,7 +370,6 @@ TEST2_PRESET, TEST2_THRESHOLDS = "EWA Production", ("1e-03", "1e-04")
 
 def load_renders(folder):
     """[(page, report)] of the ``bench renders`` runs in ``folder`` that measured test 2."""
-    from .user_render import restored
     runs = []
     for name, page in RENDERS_RUNS:
         path = os.path.join(folder, name)
@@ -393,7 +383,6 @@ def load_renders(folder):
 
 def _test2_cells(case, threshold):
     """The best built-in's time (and name), the preset's, its ratio, at a threshold."""
-    from .user_render import ratio_text, seconds_text
     summary = case["summary"]
     best = summary["best_built_in"][threshold]
     reached = summary["time_to"][TEST2_PRESET][threshold]
@@ -406,7 +395,7 @@ def _test2_cells(case, threshold):
 def _test2(renders):
     out = ["## Test 2: time to quality\n\n"
            "Measured as a user renders by `python -m ewa_texture_filter bench renders` "
-           "(`addon/bench/user_render.py`), the one benchmark of renders: each scene converted "
+           "(`addon/bench/renders_command.py`), the one benchmark of renders: each scene converted "
            "and baked through the public API with each preset on its own path, Cycles' default "
            "pixel filter (Blackman–Harris 1.5) and jittered samples, against every built-in "
            "(SVM Closest, Linear, Cubic, the node with OSL, Blender 5.2's texture cache with "

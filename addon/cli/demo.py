@@ -41,6 +41,7 @@ import OpenImageIO as oiio
 
 from .. import api
 from ..core import synthetic
+from ..core.metrics import nmse
 from .atomic import replacing
 from .blender import render_frame, write_frame
 from .console import blender_output_hidden, progress_bar, say
@@ -206,12 +207,6 @@ def equal_time(renders, seconds):
 def as_close(render, target):
     """True when ``render`` is as close to the reference as ``target`` in REACH_BAND."""
     return render.errors[REACH_BAND] <= target.errors[REACH_BAND]
-
-
-def nmse(image, reference, mask):
-    if not mask.any():
-        return None
-    return float(((image - reference)[mask] ** 2).sum() / (reference[mask] ** 2).sum())
 
 
 def srgb(linear):
@@ -390,7 +385,8 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
         truth = reference_render(scene, work, verbose)
 
         def measure(pixels):
-            return {band: nmse(pixels, truth, mask) for band, mask in bands.items()}
+            return {band: nmse(pixels, truth, mask) if mask.any() else None
+                    for band, mask in bands.items()}
 
         bar(0.4, "convert")
         try:

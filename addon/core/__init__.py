@@ -7,7 +7,8 @@ Image Texture node's interpolations), ``mip``, ``exr``, ``wrap``, ``reference`` 
 ``exact`` (the filter the shader mirrors and its ground truth: test oracles, which the
 extension zip leaves out), ``synthetic`` (analytic test scenes), ``shader`` (the OSL
 source as Cycles compiles it), ``udim`` (UDIM tiles and their table), ``frames`` (which
-file of an image sequence a frame shows).
+file of an image sequence a frame shows), ``metrics`` (NMSE, the error every comparison
+reports).
 
 ``mip`` imports OpenImageIO: inside Blender 5.x call
 ``bpy.utils.expose_bundled_modules()`` first, so that Blender's own build is the one

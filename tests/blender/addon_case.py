@@ -32,6 +32,7 @@ convert = importlib.import_module(".convert", ewa_texture_filter.__name__)
 nodes = importlib.import_module(".nodes", ewa_texture_filter.__name__)
 scan = importlib.import_module(".scan", ewa_texture_filter.__name__)
 node_path = importlib.import_module(".node_path", ewa_texture_filter.__name__)
+nmse = importlib.import_module(".core.metrics", ewa_texture_filter.__name__).nmse
 
 
 def choose_path(scene, args):
@@ -355,14 +356,14 @@ def case_fallback(args):
     render_where_osl_does_not_run(scene, out)
     reference = pixels(f"{out}/svm-node.exr")
 
-    def nmse(name, against):
-        image = pixels(f"{out}/{name}.exr")
-        return float(((image - against) ** 2).sum() / (against**2).sum())
+    def error(name, against):
+        """The NMSE of the render ``name`` against ``against``."""
+        return nmse(pixels(f"{out}/{name}.exr"), against)
 
     eevee = pixels(f"{out}/eevee-node.exr")
-    return {"svm": nmse("svm-ewa", reference), "eevee": nmse("eevee-ewa", eevee),
-            "osl": nmse("osl-ewa", reference), "eevee_seconds": eevee_seconds,
-            "without_add_on": nmse("svm-ewa", pixels(f"{out}/osl-ewa.exr")),
+    return {"svm": error("svm-ewa", reference), "eevee": error("eevee-ewa", eevee),
+            "osl": error("osl-ewa", reference), "eevee_seconds": eevee_seconds,
+            "without_add_on": error("svm-ewa", pixels(f"{out}/osl-ewa.exr")),
             "groups": len([g for g in bpy.data.node_groups if nodes.is_ewa_tree(g)])}
 
 
@@ -394,7 +395,7 @@ def case_magnified(args):
     for interpolation in args["interpolations"]:
         ewa = pixels(f"{out}/ewa-{interpolation}.exr")
         result[interpolation]["nmse"] = {
-            other: float(((ewa - node) ** 2).sum() / (node**2).sum())
+            other: nmse(ewa, node)
             for other in args["interpolations"]
             for node in [pixels(f"{out}/node-{other}.exr")]}
     return result
@@ -472,8 +473,9 @@ def case_udim(args):
     def pixels(name):
         return oiio.ImageBuf(f"{out}/{name}.exr").get_pixels(oiio.FLOAT)[..., :3].astype(np.float64)
 
-    def nmse(name, against):
-        return float(((pixels(name) - against) ** 2).sum() / (against**2).sum())
+    def error(name, against):
+        """The NMSE of the render ``name`` against ``against``."""
+        return nmse(pixels(name), against)
 
     scene = udim_scene(args)
     out = args["out"]
@@ -501,9 +503,9 @@ def case_udim(args):
     render_to(scene, f"{out}/osl-ewa.exr")
     if args.get("fallback"):
         render_where_osl_does_not_run(scene, out)
-        result.update(svm=nmse("svm-ewa", pixels("svm-node")),
-                      eevee=nmse("eevee-ewa", pixels("eevee-node")),
-                      osl=nmse("osl-ewa", pixels("svm-node")))
+        result.update(svm=error("svm-ewa", pixels("svm-node")),
+                      eevee=error("eevee-ewa", pixels("eevee-node")),
+                      osl=error("osl-ewa", pixels("svm-node")))
     return result
 
 
