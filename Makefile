@@ -48,7 +48,7 @@ test: setup $(VENV42)/.installed $(if $(PYTHON313),$(VENV52)/.installed) extensi
 	$(BIN)/python -m pytest -n 2 -q
 
 extension: setup
-	$(BIN)/python scripts/build_extension.py $(if $(strip $(PLATFORMS)),--platforms $(PLATFORMS))
+	$(BIN)/python tools/build_extension.py $(if $(strip $(PLATFORMS)),--platforms $(PLATFORMS))
 
 osl-header: setup
 	$(BIN)/python -m ewa_texture_filter gen-osl-header

@@ -36,7 +36,7 @@ def package(tmp_path_factory):
     """The zip, built once per session (per worker) with the shared wheel cache in build/."""
     folder = tmp_path_factory.mktemp("extension")
     result = subprocess.run(
-        [sys.executable, os.path.join(ROOT, "scripts", "build_extension.py"),
+        [sys.executable, os.path.join(ROOT, "tools", "build_extension.py"),
          "--dist", str(folder / "dist"), "--work", str(folder / "work"),
          "--wheel-cache", os.path.join(ROOT, "build", "wheels")],
         capture_output=True, text=True)

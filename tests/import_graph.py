@@ -6,8 +6,7 @@ Blender's) count too.
 A node is a module; ``from . import x`` is an edge to the submodule ``x`` when there
 is one (else to the package), ``from .m import name`` an edge to ``m``, ``import
 ewa_texture_filter.m`` an edge to ``m``. An import by a computed name
-(``importlib.import_module``) is not seen: the package's one such import loads a
-script of scripts/ (``bench.numpy_stress``), no module of its own.
+(``importlib.import_module``) would not be seen: the package has none.
 """
 
 import ast

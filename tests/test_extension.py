@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The extension zip as users get it: built by scripts/build_extension.py, checked by
+"""The extension zip as users get it: built by tools/build_extension.py, checked by
 Blender's own ``validate``, installed into a fresh bpy 5.0.1 and 4.2 LTS (temporary
 ``BLENDER_USER_RESOURCES``), enabled, used (node group, a tiny render), and disabled
 again, three times over, without leaving anything registered behind."""
@@ -15,7 +15,7 @@ import pytest
 import tomllib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "scripts"))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
 import build_extension  # noqa: E402
 import import_graph  # noqa: E402
 from conftest import bpy42_python, bpy52_python  # noqa: E402

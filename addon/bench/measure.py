@@ -353,41 +353,36 @@ def shader_stress(ctx):
 
 
 def stress(ctx):
-    """Numerical stress: random footprints through the NumPy path (scripts/stress.py,
-    when this checkout has it) and the shader's stress scenes."""
+    """Numerical stress: random footprints through the NumPy path (``numpy_stress``) and
+    the shader's stress scenes."""
     return {"numpy": numpy_stress(ctx), "shader": shader_stress(ctx)}
 
 
-#: The NumPy stress script of this checkout (not part of the installed package).
-STRESS_SCRIPT = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__)))), "scripts", "stress.py")
+#: The NumPy stress, run as a module of its own process.
+NUMPY_STRESS = "ewa_texture_filter.bench.numpy_stress"
 
 
 def numpy_stress(ctx):
-    """scripts/stress.py's counts for ``stress_footprints`` random footprints, or None
-    when the script is absent (an installed package has no scripts/). Run in its own
-    process (``numpy_stress.py``): its worker pool must not re-import this command."""
-    if not os.path.exists(STRESS_SCRIPT):
-        ctx.log(f"stress: {STRESS_SCRIPT} not found, NumPy stress skipped")
-        return None
+    """``numpy_stress``'s counts for ``stress_footprints`` random footprints, cached in the
+    work folder by the count and the module's source. Run in its own process: its worker
+    pool re-imports the main module, which must not be this command."""
     import json
     import subprocess
     import sys
 
-    runner = os.path.join(os.path.dirname(os.path.abspath(__file__)), "numpy_stress.py")
+    module = os.path.join(os.path.dirname(os.path.abspath(__file__)), "numpy_stress.py")
     digest = hashlib.sha256(str(ctx.config.stress_footprints).encode())
-    for path in (STRESS_SCRIPT, runner):
-        with open(path, "rb") as handle:
-            digest.update(handle.read())
+    with open(module, "rb") as handle:
+        digest.update(handle.read())
     cached = os.path.join(ctx.work, f"numpy-stress-{digest.hexdigest()[:16]}.json")
     if os.path.exists(cached):
         with open(cached, encoding="utf-8") as handle:
             return json.load(handle)
-    ctx.log(f"stress: {ctx.config.stress_footprints} random footprints (NumPy, scripts/stress.py)")
-    result = subprocess.run([sys.executable, runner, STRESS_SCRIPT,
+    ctx.log(f"stress: {ctx.config.stress_footprints} random footprints (NumPy, {NUMPY_STRESS})")
+    result = subprocess.run([sys.executable, "-m", NUMPY_STRESS,
                              str(ctx.config.stress_footprints)], capture_output=True, text=True)
     if result.returncode != 0 or "STRESS-COUNTS " not in result.stdout:
-        raise BenchError(f"NumPy stress ({runner}) failed (exit {result.returncode}): "
+        raise BenchError(f"NumPy stress ({NUMPY_STRESS}) failed (exit {result.returncode}): "
                          f"{result.stderr[-2000:]}")
     counts = json.loads(result.stdout.split("STRESS-COUNTS ")[1].splitlines()[0])
     with open(cached + ".tmp", "w", encoding="utf-8") as handle:

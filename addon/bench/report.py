@@ -273,7 +273,7 @@ def _stress_conclusion(results):
         text += (f"; {numpy_counts['footprints']:,} random footprints through the NumPy path "
                  f"give {sum(numpy_counts['counts'].values())} bad results")
     else:
-        text += "; the NumPy stress (scripts/stress.py) was not run"
+        text += "; the NumPy stress (`bench.numpy_stress`) was not run"
     return text + "."
 
 
@@ -559,14 +559,14 @@ def _stress(results):
         families, textures, sources, wraps = numpy_counts["combinations"]
         out.append(f"{numpy_counts['footprints']:,} random footprints through the NumPy path "
                    f"(`footprint.plan` and `reference.mirror_filter`, the shader's mirror; "
-                   f"scripts/stress.py's {families} footprint families × {textures} textures × "
-                   f"{sources} weight sources × {wraps} wrap modes, "
+                   f"`bench.numpy_stress`'s {families} footprint families × {textures} "
+                   f"textures × {sources} weight sources × {wraps} wrap modes, "
                    f"{numpy_counts['seconds']:.0f} s). Largest step outside the texture's "
                    f"range: {numpy_counts['largest_excursion']:.1e}.\n\n"
                    + _table(["footprint family", "lookups"] + names, rows)
                    + "".join(f"\n- error: {failure}" for failure in numpy_counts["failures"]))
     else:
-        out.append("The NumPy stress (scripts/stress.py) was not part of this run.\n")
+        out.append("The NumPy stress (`bench.numpy_stress`) was not part of this run.\n")
     shader = stress["shader"]
     rows = [[case] + [counts["pixels"]] + [counts[c] for c in STRESS_COUNTS]
             for case, counts in shader["cases"].items()]

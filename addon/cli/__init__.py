@@ -30,7 +30,7 @@ def _command_name(argv):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        if argv[:2] == ["bench", "renders"]:  # its own options (``bench.user_render``)
+        if argv[:2] == ["bench", "renders"]:  # its own options (``bench.renders_command``)
             from .commands import bench_renders
 
             return bench_renders(argv[2:])

@@ -86,7 +86,7 @@ def bench(args):
 
 
 def bench_renders(argv):
-    """``bench renders ARGS``: tests 2 and 5 as a user renders (``bench.user_render``, its
+    """``bench renders ARGS``: tests 2 and 5 as a user renders (``bench.renders_command``, its
     own options: ``bench renders --help``); returns the exit code."""
     try:
         from ..bench import renders

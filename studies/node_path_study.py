@@ -1,7 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Study: the node path on the grazing brick plane beside SVM Linear (docs/math.md section 8).
 
-    RES=128 K=24 SPP=1 SCALE=1 python scripts/node_path_study.py svm nodes
+No document names it; its parameters are those of docs/math.md section 8's figures in
+"Samples" (128², 4 spp, K = 8 probes with the kernel scaled 0.63, against 1 spp) and
+"Cost (open)" (512², 1 spp, render seconds at K = 1, 12 and 24 beside SVM Linear). Rerun:
+
+    RES=128 K=8 SPP=4 SCALE=0.63 python studies/node_path_study.py svm nodes
+    RES=512 K=24 SPP=1 SCALE=1 python studies/node_path_study.py svm nodes
 
 Prints NMSE against a 2048-spp SVM Linear reference and render seconds, and the render
 against the NumPy mirror fed the plane's exact footprints. Outputs in a temporary folder.
@@ -14,6 +19,7 @@ from PIL import Image
 import skimage.data
 from ewa_texture_filter.core import node_filter as nf, mip, kernels, synthetic, reconstruction
 from ewa_texture_filter import node_path
+from ewa_texture_filter.core.metrics import nmse
 import tempfile
 D = os.path.join(tempfile.gettempdir(), "node-path-study"); os.makedirs(D, exist_ok=True)
 RES = int(os.environ.get("RES", 128)); K = int(os.environ.get("K", 16)); SPP = int(os.environ.get("SPP", 1))
@@ -67,10 +73,6 @@ def build(res, spp, interp, mode):
 def render(sc, path):
     sc.render.filepath = path; t = time.perf_counter(); bpy.ops.render.render(write_still=True); return time.perf_counter() - t
 def load(path): return oiio.ImageBuf(path).get_pixels(oiio.FLOAT)
-def nmse(ref, img, m=None):
-    cov = ref[:, :, 3] > 0.999 if m is None else m
-    r, x = ref[:, :, :3][cov], img[:, :, :3][cov]
-    return float(np.sum((x - r) ** 2) / np.sum(r ** 2))
 ref_path = os.path.join(D, f"ref_{RES}.exr")
 if not os.path.exists(ref_path):
     render(build(RES, 2048, "Linear", "svm"), ref_path)
@@ -80,7 +82,7 @@ for mode in sys.argv[1:]:
     p = os.path.join(D, f"{mode}_{RES}_{SPP}.exr")
     render(sc, p); t = render(sc, p)
     img = load(p)
-    print(mode, "spp", SPP, "K", K, "nmse", f"{nmse(ref, img):.3e}", "time", f"{t:.3f}", "nodes", len(sc.world.node_tree.nodes) if sc.world else "", len(bpy.data.materials['m'].node_tree.nodes),
+    print(mode, "spp", SPP, "K", K, "nmse", f"{nmse(img[:, :, :3], ref[:, :, :3], ref[:, :, 3] > 0.999):.3e}", "time", f"{t:.3f}", "nodes", len(sc.world.node_tree.nodes) if sc.world else "", len(bpy.data.materials['m'].node_tree.nodes),
           "nan", int(np.isnan(img).sum()), "neg", int((img[:, :, :3] < 0).sum()))
     if mode == "nodes":
         view = synthetic.plane_view((RES, RES), (W, H))
@@ -92,4 +94,4 @@ for mode in sys.argv[1:]:
         img_flip = img[:, :, :3]
         m = cov & (ref[:, :, 3] > 0.999)
         np.save(os.path.join(D, "mirror.npy"), full)
-        print("render vs mirror nmse", f"{np.sum((img_flip[m]-full[m])**2)/np.sum(full[m]**2):.3e}", "mirror vs ref", f"{nmse(ref, np.dstack([full, ref[:,:,3:]]), m):.3e}")
+        print("render vs mirror nmse", f"{nmse(img_flip, full, m):.3e}", "mirror vs ref", f"{nmse(full, ref[:, :, :3], m):.3e}")

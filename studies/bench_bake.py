@@ -1,6 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bake speed acceptance: our mip atlas bake against OIIO's make_texture, side by side.
 
+Produced docs/mip-layout.md's table in "Bake speed". Rerun:
+``python studies/bench_bake.py --size 2048`` and
+``python studies/bench_bake.py --size 4096 --repeats 1 --compressions zips,none``.
+
 Makes a 4096 x 4096 8-bit sRGB RGB PNG (skimage's astronaut upscaled, plus noise so
 that it does not compress to nothing), then times, in this one process, the median of
 ``--repeats`` runs of:
@@ -15,7 +19,7 @@ that it does not compress to nothing), then times, in this one process, the medi
   content hash included).
 
 Acceptance: our time at most 1.5 x make_texture's. Run:
-``python scripts/bench_bake.py [--size 4096] [--compressions zip,zips,none]``.
+``python studies/bench_bake.py [--size 4096] [--compressions zip,zips,none]``.
 """
 
 import argparse

@@ -3,7 +3,10 @@
 where OSL does not run) costs a Cycles OSL render: the same converted scene rendered with
 the groups as built and with the fallback bypassed, alternating, median of the rounds.
 
-    python scripts/bench_fallback.py [--textures 4] [--samples 64] [--rounds 5]
+No document cites it or quotes its numbers: it checks that docs/addon.md's "EWA
+Fallback" costs an OSL render at most 5 %. Rerun: ``.venv/bin/python studies/bench_fallback.py``.
+
+    python studies/bench_fallback.py [--textures 4] [--samples 64] [--rounds 5]
 """
 
 import argparse

@@ -1,6 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """How far the shader-mirroring filter is from the exact integral, per setting.
 
+Produced docs/math.md's settings table in "7. The exact mode" (the first table printed)
+and docs/shader.md's NumPy table in "Fast and Production" (the second). Rerun:
+``python studies/mirror_study.py``.
+
 Prints NMSE against ``exact.exact_filter`` on 1000 random realistic footprints per
 real texture (the footprints of tests/test_reference.py) for the cut-off, the
 level threshold s_min and the sub-sample cap, one varied at a time from the
@@ -8,7 +12,7 @@ defaults, with the mean texels per lookup (what the shader pays); then the
 Production and Fast settings per band on the analytic benchmark scenes (the shader
 equals this filter within NMSE 1e-6, tests/test_shader.py).
 
-    python scripts/mirror_study.py
+    python studies/mirror_study.py
 """
 
 import os
@@ -23,6 +27,7 @@ from scenes import SCENES, interior, scene_view  # noqa: E402
 
 from ewa_texture_filter.core import constants, exact, kernels, mip, reference  # noqa: E402
 from ewa_texture_filter.core import footprint as fp  # noqa: E402
+from ewa_texture_filter.core.metrics import nmse  # noqa: E402
 
 
 def main():
@@ -46,7 +51,7 @@ def main():
         for _, t0, J, truth, pyramid in data:
             out, stats = reference.mirror_filter(pyramid, t0, J, kernel, settings=settings,
                                                  return_stats=True)
-            cells.append(f"{((out - truth) ** 2).sum() / (truth ** 2).sum():.2e}")
+            cells.append(f"{nmse(out, truth):.2e}")
             texels.append(stats["texels"].mean())
         print(f"| {label} | " + " | ".join(cells) + f" | {np.mean(texels):.0f} |")
     settings_table(real_textures())
@@ -75,8 +80,7 @@ def settings_table(textures, res=128):
                                                         kernel, settings=settings,
                                                         return_stats=True)
                 image[mask] = values[:, 0]
-                errors = [((image - truth)[b & mask] ** 2).sum() / (truth[b & mask] ** 2).sum()
-                          for b in bands.values()]
+                errors = [nmse(image, truth, b & mask) for b in bands.values()]
                 print(f"| {scene} | {name} | {label} | " + " | ".join(f"{e:.2e}" for e in errors)
                       + f" | {stats['texels'].mean():.0f} |")
 

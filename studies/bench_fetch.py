@@ -1,11 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """What one OSL texture() call costs in Cycles: N fetches per lookup, timed.
 
+Produced the cost of one ``texture()`` call in docs/shader.md, "Cost: BENCHMARK test 4"
+(64 fetches per lookup against one, closest and bilinear). Rerun:
+``python studies/bench_fetch.py``.
+
 A shader reads N texel centres of the brick atlas around the lookup (zero
 derivatives, closest or bilinear) on the grazing plane; the slope of render time
 over N is the cost of one call, the number every shader design here is judged by.
 
-    python scripts/bench_fetch.py [--resolution 512] [--spp 4] [--repeats 3]
+    python studies/bench_fetch.py [--resolution 512] [--spp 4] [--repeats 3]
 """
 
 import argparse

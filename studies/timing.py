@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Median wall time of repeated calls: how every benchmark here reports a time."""
+"""Not a study: the median wall time of repeated calls, how bench_bake.py and
+bench_mip_layout.py report a time (each imports it from this folder)."""
 
 import statistics
 import time

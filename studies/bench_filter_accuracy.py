@@ -1,6 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """BENCHMARK.md test 1 (filter accuracy) rendered by Cycles, every method side by side.
 
+Produced docs/shader.md's tables in "Accuracy: BENCHMARK test 1" and the Fast table of
+"Fast and Production" (the OSL script's accuracy; the ``bench`` command's test 1,
+docs/benchmarks.md, is the one CI runs). Rerun:
+``python studies/bench_filter_accuracy.py --resolution 256 --reference-spp 1024``
+(``--setting Fast`` for the Fast table).
+
 For each scene and real texture: the EWA shader (1 spp, rays through pixel centres),
 the Image Texture node (Linear, SVM), the Image Texture node with OSL shading (OIIO's
 filter), OSL ``texture()`` with default options, and a supersampled Cycles reference
@@ -9,7 +15,7 @@ compared per band with the exact Gaussian-pixel integral of the same analytic sc
 (``core.exact`` on ``core.synthetic`` footprints, which match the rendered ones; the
 Cycles reference's own error shows how far sampling noise reaches).
 
-    python scripts/bench_filter_accuracy.py [--resolution 256] [--reference-spp 1024]
+    python studies/bench_filter_accuracy.py [--resolution 256] [--reference-spp 1024]
 """
 
 import argparse
@@ -20,6 +26,7 @@ import tempfile
 import numpy as np
 
 from ewa_texture_filter.core import exact, mip
+from ewa_texture_filter.core.metrics import nmse
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "tests", "blender"))
@@ -77,9 +84,7 @@ def main():
                 }
                 for name, job in methods.items():
                     image, seconds = render(job, os.path.join(work, f"{texture}-{scene}-{len(rows)}"))
-                    errors = {band: float(((image - truth)[m & mask] ** 2).sum()
-                                          / (truth[m & mask] ** 2).sum())
-                              for band, m in bands.items()}
+                    errors = {band: nmse(image, truth, m & mask) for band, m in bands.items()}
                     rows.append((scene, texture, name, errors, seconds))
                     print(f"{scene} {texture} {name}: {errors} {seconds:.2f} s", file=sys.stderr)
     bands = ["near-horizon", "middle", "near"]

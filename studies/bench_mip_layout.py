@@ -1,12 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Which mip storage layout: one atlas EXR, one EXR per level, or a multi-part EXR?
 
+Produced docs/mip-layout.md's table in "Measured". Rerun:
+``python studies/bench_mip_layout.py --size 2048``.
+
 For one texture's levels (``mip.build_levels``) this times, per layout and
 compression: writing (OpenEXR, half, all threads), reading every level back
 (OpenEXR), the bytes on disk, and OIIO TextureSystem point lookups (bilinear, zero
 derivatives, as the shader fetches) at random texel centres of random levels,
 checking that each lookup returns the stored texel. Prints a table for
-docs/mip-layout.md. Run: ``python scripts/bench_mip_layout.py [--size 2048]``.
+docs/mip-layout.md. Run: ``python studies/bench_mip_layout.py [--size 2048]``.
 """
 
 import argparse

@@ -1,6 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """BENCHMARK.md test 4 (cost): per-lookup cost and fetches per lookup, side by side.
 
+Produced docs/shader.md's table in "Cost: BENCHMARK test 4" (the OSL script's cost; the
+``bench`` command's test 4, docs/benchmarks.md, is the one CI runs). Rerun:
+``python studies/bench_cost.py --weight-sources``.
+
 Renders the grazing plane at ``--resolution`` x ``--spp`` with a constant-colour
 shader (the baseline), the Image Texture node (SVM and OSL shading), and the EWA
 shader at several quality settings; each render time is Cycles' own (bpy's
@@ -8,7 +12,7 @@ render call, not process start-up), the median of ``--repeats``. Per-lookup cost
 (time - constant time) / shading points. Fetches per lookup come from the shader's
 ``fetches`` output rendered at 1 spp.
 
-    python scripts/bench_cost.py [--resolution 512] [--spp 4] [--repeats 3] [--weight-sources]
+    python studies/bench_cost.py [--resolution 512] [--spp 4] [--repeats 3] [--weight-sources]
 """
 
 import argparse

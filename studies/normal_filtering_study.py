@@ -1,7 +1,11 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Study (issue 16): data textures at one sample per pixel, read or filtered.
 
-    .venv/bin/python scripts/normal_filtering_study.py [--seeds 4] [--res 128]
+Produced docs/addon.md's table "Data at one sample, read or filtered" (4 seeds; the
+jittered and the metallic rows over 16). Rerun:
+
+    .venv/bin/python studies/normal_filtering_study.py --seeds 4 --res 128
+    .venv/bin/python studies/normal_filtering_study.py --seeds 16 --variants "jittered,filtered metallic"
 
 Test 5's lit pbr material (brick base colour, gravel roughness, a metallic mask, the
 brick's normal map), converted with Production, rendered at 1 spp with each way of
@@ -98,27 +102,25 @@ def main(argv):
     bpy.utils.expose_bundled_modules()
     import ewa_texture_filter
     from ewa_texture_filter import api
-    from ewa_texture_filter.bench import user_render as ur
+    from ewa_texture_filter.bench import renders_measure, scenes
+    from ewa_texture_filter.bench.config import COVERED_ALPHA, TEST_SEED
+    from ewa_texture_filter.core.metrics import nmse
     ewa_texture_filter.register()
-    textures = ur.make_textures()
-    reference = ur.cached_render(
-        f"ref_lit_pbr_{args.res}_{args.ref_spp}",
-        lambda: ur.build_lit(textures, ur.REFERENCE_METHOD, args.res, args.ref_spp,
-                             ur.REFERENCE_SEED, adaptive=False, material="pbr",
-                             reference=True)[0])
-    mask = ur.test2_reference("grazing", "brick", textures, args.res,
-                              args.ref_spp)[..., 3] > ur.COVERED_ALPHA
-    bands = ur.plane_bands(mask, args.res)
-    production = next(m for m in ur.methods_of(["Production"]) if m.is_ewa)
-    svm_linear = ur.SVM_LINEAR
-    workdir = os.path.join(ur.CACHE, "normal_study")
+    textures = scenes.make_textures()
+    reference = renders_measure.lit_reference("pbr", textures, args.res, args.ref_spp)
+    mask = renders_measure.test2_reference("grazing", "brick", textures, args.res,
+                                           args.ref_spp)[..., 3] > COVERED_ALPHA
+    bands = scenes.plane_bands(mask, args.res)
+    production = next(m for m in scenes.user_methods(["Production"]) if m.is_ewa)
+    svm_linear = scenes.SVM_LINEAR
+    workdir = os.path.join(scenes.CACHE, "normal_study")
     os.makedirs(workdir, exist_ok=True)
     path = os.path.join(workdir, "frame.exr")
     rows = []
     for variant in args.variants.split(","):
         method = svm_linear if variant == "SVM Linear" else production
-        scene, _ = ur.build_lit(textures, method, args.res, 1, ur.TEST_SEED, adaptive=True,
-                                material="pbr")
+        scene, _ = scenes.build_lit(textures, method, args.res, 1, TEST_SEED, adaptive=True,
+                                    material="pbr")
         colour, toksvig = VARIANTS.get(variant, ((), False))
         if colour:
             groups = groups_by_use(api, bpy, scene)
@@ -132,16 +134,16 @@ def main(argv):
             scene.cycles.use_denoising = denoise
             errors, means = [], []
             for seed in range(args.seeds):
-                scene.cycles.seed = ur.TEST_SEED + seed
-                ur.render(scene, path)
-                image = ur.load(path)
-                errors.append(ur.nmse(reference, image, mask))
+                scene.cycles.seed = TEST_SEED + seed
+                renders_measure.render(scene, path)
+                image = renders_measure.load(path)
+                errors.append(nmse(image[..., :3], reference[..., :3], mask))
                 means.append([image[..., :3][band].mean() / reference[..., :3][band].mean() - 1.0
                               for band in bands.values()])
             result[denoise] = (float(np.mean(errors)), np.mean(means, axis=0))
             result["spread"].append(np.std(means, axis=0, ddof=1) / np.sqrt(len(means)))
         scene.cycles.use_denoising = False
-        scene.cycles.seed = ur.TEST_SEED
+        scene.cycles.seed = TEST_SEED
         seconds = []
         for _ in range(3):
             start = time.perf_counter()

@@ -1,5 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The add-on's own costs, as issue 4 states them:
+"""The add-on's own costs, as issue 4 states them.
+
+Cited by README.md's table of studies; no document quotes its numbers (it checks
+issue 4's targets, and exits 1 when the unchanged bake's is missed). Rerun:
+``.venv/bin/python studies/bench_addon.py``.
+
 
 1. render time of a scene without EWA nodes with the add-on registered and not
    (the render_pre handler must cost nothing measurable), median of 3 renders each,
@@ -7,7 +12,7 @@
 2. a first bake of a scene's textures, a second unchanged bake (target: at most 5 %
    of the first), and a bake after one image changed (re-bakes exactly that one).
 
-    python scripts/bench_addon.py [--textures 4] [--size 2048] [--samples 256]
+    python studies/bench_addon.py [--textures 4] [--size 2048] [--samples 256]
 """
 
 import argparse

@@ -9,7 +9,7 @@ wheels it ships, the package without what only a checkout runs, ``osl/``, ``pres
 does not bundle (OpenEXR everywhere, OpenImageIO on 4.2), fetched once with pip into a
 cache: the add-on itself never runs pip.
 
-    python scripts/build_extension.py [--platforms linux-x64 windows-x64 ...]
+    python tools/build_extension.py [--platforms linux-x64 windows-x64 ...]
 """
 
 import argparse

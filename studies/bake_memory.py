@@ -2,6 +2,9 @@
 """Memory and disk of the baked files, per path (issue 15's acceptance: an 8192² RGBA
 texture bakes and renders within 16 GB of RAM).
 
+Produced docs/addon.md's table in "Disk and memory". Rerun:
+``.venv/bin/python studies/bake_memory.py`` (8192², about 3 minutes on 2 cores).
+
 Writes a size x size 8-bit RGBA PNG (scikit-image's astronaut tiled, plus noise, alpha a
 gradient), then, each in its own process so that its peak resident memory is its own:
 
@@ -14,7 +17,7 @@ gradient), then, each in its own process so that its peak resident memory is its
 
 Prints one table; peak RSS from ``getrusage`` of each process.
 
-    .venv/bin/python scripts/bake_memory.py [--size 8192] [--skip-render]
+    .venv/bin/python studies/bake_memory.py [--size 8192] [--skip-render]
 """
 
 import argparse
