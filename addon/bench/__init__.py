@@ -10,11 +10,12 @@ a ``BenchError`` (the command exits non-zero), timings are reported and never ch
 
 Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods``,
 ``measure`` (the tests), ``metrics``, ``render``/``jobs``/``render_job`` (Blender),
-``report``, ``plots``, ``tables``, ``machine``. ``bench renders``, the same tests as a
-user renders them (through the public API, against every built-in), is
-``renders_command`` (its command line), ``renders_measure`` (in this Blender;
-``texture_cache_job`` in a bpy 5.2 one), ``renders_report`` and ``progress``, with its
-scenes, metrics and plots in the modules above.
+``numpy_stress`` (the NumPy path's stress, in a process of its own), ``report``,
+``plots``, ``tables``, ``machine``. ``bench renders``, the same tests as a user renders
+them (through the public API, against every built-in), is ``renders_command`` (its
+command line), ``renders_measure`` (in this Blender; ``texture_cache_job`` in a bpy 5.2
+one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in the
+modules above.
 """
 
 import json
