@@ -11,7 +11,7 @@ share), ``exr``, ``wrap``, ``reference`` and ``exact`` (the filter the shader mi
 and its ground truth: test oracles, which the extension zip leaves out), ``synthetic``
 (analytic test scenes), ``shader`` (the OSL source as Cycles compiles it), ``udim``
 (UDIM tiles and their table), ``frames`` (which file of an image sequence a frame
-shows).
+shows), ``metrics`` (NMSE, the error every comparison reports).
 
 ``source_image`` imports OpenImageIO (so ``osl_atlas``, ``node_atlas`` and ``cache``
 do): inside Blender 5.x call ``bpy.utils.expose_bundled_modules()`` first, so that

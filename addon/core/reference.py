@@ -53,7 +53,7 @@ def mirror_filter(levels, t0, J, kernel, weights=None, wrap="repeat",
                   settings=footprint.FilterSettings(), interp="linear", return_stats=False):
     """Filter N lookups exactly as the shader does; returns (N, C) float64.
 
-    ``levels``: mip levels (``mip.build_levels`` or read back from an atlas);
+    ``levels``: mip levels (``box_pyramid.build_levels`` or read back from an atlas);
     ``t0`` (N, 2) texel coordinates; ``J`` (N, 2, 2) texels per pixel;
     ``weights``: a ``WeightMap`` or None for analytic kernel evaluation.
     With ``return_stats`` also returns a dict of per-lookup level, texel count and
