@@ -83,6 +83,15 @@ SOURCE_ANALYTIC, SOURCE_TABLE, SOURCE_MAP = 0, 1, 2
 #: interpolated: texel cells (Closest), bilinear (Linear), Cycles' cubic B-spline (Cubic,
 #: Smart). Their kernels are 1, 2 and 4 texel boxes convolved (docs/math.md, "Magnification").
 RECON_CLOSEST, RECON_LINEAR, RECON_CUBIC = 0, 1, 2
+#: The sRGB transfer curve (IEC 61966-2-1, Cycles' color_srgb_to_linear): linear of slope
+#: SRGB_SLOPE up to SRGB_LINEAR_THRESHOLD (encoded: SRGB_ENCODED_THRESHOLD), above it
+#: SRGB_SCALE x^(1 / SRGB_GAMMA) - SRGB_OFFSET.
+SRGB_LINEAR_THRESHOLD = 0.0031308
+SRGB_ENCODED_THRESHOLD = 0.04045
+SRGB_SLOPE = 12.92
+SRGB_SCALE = 1.055
+SRGB_OFFSET = 0.055
+SRGB_GAMMA = 2.4
 #: Texels a magnified lookup of a smooth reconstruction may weight: the size of the
 #: shader's local weight array; larger footprints take moment-matched weights.
 RECON_MAX_TEXELS = 256

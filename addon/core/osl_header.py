@@ -2,14 +2,15 @@
 """``osl/ewa_constants.h``: the shared numbers of ``constants`` as the shader reads them.
 
 Apart from ``constants`` because the header also holds numbers derived from the
-default kernel (its radius and second moment, its baked 1D table), and ``kernels``
-and ``weightmap`` themselves read ``constants``: this module sits above all three.
+default kernel (its radius and second moment, its baked 1D table) and the
+reconstructions' boxes and reach (``reconstruction``), and ``kernels``, ``weightmap``
+and ``reconstruction`` themselves read ``constants``: this module sits above them.
 Written by ``python -m ewa_texture_filter gen-osl-header``, inlined by ``shader``.
 """
 
 import functools
 
-from . import constants
+from . import constants, reconstruction
 from .kernels import gaussian
 from .weightmap import bake
 
@@ -30,6 +31,9 @@ def text():
     values = dict(shared,
                   DEFAULT_KERNEL_RADIUS_PX=constants.DEFAULT_SIGMA_PX * constants.DEFAULT_CUTOFF_SIGMAS,
                   DEFAULT_KERNEL_SIGMA_PX=round(gaussian().second_moment_px2() ** 0.5, 9))
+    for kind in constants.RECON_CODES:
+        values[f"RECON_BOXES_{kind.upper()}"] = reconstruction.BOXES[kind]
+        values[f"RECON_REACH_{kind.upper()}"] = reconstruction.REACH[kind]
     for name, value in values.items():
         literal = repr(float(value)) if isinstance(value, float) else str(value)
         lines.append(f"#define EWA_{name} {literal}")

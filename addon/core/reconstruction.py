@@ -51,12 +51,16 @@ def weights(position, reconstruction):
 
 
 def srgb_encode(linear):
-    """The sRGB transfer curve (IEC 61966-2-1), negative values as 0."""
+    """The sRGB transfer curve (``constants.SRGB_*``, shared with the shader), negative
+    values as 0."""
     linear = np.maximum(linear, 0.0)
-    return np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+    return np.where(linear <= constants.SRGB_LINEAR_THRESHOLD, constants.SRGB_SLOPE * linear,
+                    constants.SRGB_SCALE * linear ** (1 / constants.SRGB_GAMMA)
+                    - constants.SRGB_OFFSET)
 
 
 def srgb_decode(encoded):
     """Inverse of ``srgb_encode`` (Cycles' color_srgb_to_linear)."""
     encoded = np.maximum(encoded, 0.0)
-    return np.where(encoded < 0.04045, encoded / 12.92, ((encoded + 0.055) / 1.055) ** 2.4)
+    return np.where(encoded < constants.SRGB_ENCODED_THRESHOLD, encoded / constants.SRGB_SLOPE,
+                    ((encoded + constants.SRGB_OFFSET) / constants.SRGB_SCALE) ** constants.SRGB_GAMMA)
