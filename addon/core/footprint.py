@@ -160,6 +160,20 @@ def splat_box(extent, kind):
     return np.floor(2.0 * extent) + 2 + 2 * reconstruction.REACH[kind]
 
 
+def splat_cells(center, support):
+    """The level-0 cells a splat weights: the bounding box of the support ellipse around
+    ``center``, as (first, last) (..., 2) integer arrays of (column, row), inclusive."""
+    center = np.asarray(center, dtype=np.float64)
+    extent = np.sqrt(np.maximum(np.stack([support[..., 0, 0], support[..., 1, 1]], axis=-1), 0.0))
+    return np.floor(center - extent).astype(np.int64), np.floor(center + extent).astype(np.int64)
+
+
+def lookup_budget(settings, kernel):
+    """Texels one lookup may weight (eq. 13): the settings' budget counts the disc that
+    holds the support, reach^2 times the unit disc's for kernels filling the square."""
+    return int(settings.texel_budget * kernel.reach**2)
+
+
 def plan(J, kernel, width, height, settings=FilterSettings()):
     """Level, clamps, compensated kernel matrix and support ellipse for each lookup.
 
@@ -222,8 +236,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
         return (fine, np.sqrt(major**2 + box_var), np.sqrt(mnr**2 + box_var), mnr,
                 np.where(fine & ~smooth, math.sqrt(0.5), 0.0))
 
-    # the bound counts the disc that holds the support: reach^2 times the unit disc's
-    budget = int(settings.texel_budget * kernel.reach**2)
+    budget = lookup_budget(settings, kernel)
     for _ in range(top + 1):
         _, major_w, minor_w, _, grow = weighted_axes(level)
         count, _, _ = bound(level, major_w, minor_w, grow)
@@ -271,27 +284,38 @@ def _lattice_bound(p):
     return area + 0.5 * perimeter + 1.0
 
 
-def row_spans(center, support):
-    """Exact texel rows and column ranges of an ellipse (eq. 12), one footprint.
+def support_rows(cy, t):
+    """The texel rows ceil(first) .. floor(last) of an ellipse (eq. 12) whose support
+    matrix has P[1, 1] = ``t``, around row coordinate ``cy`` (level texels): (first, last)."""
+    half_y = np.sqrt(np.maximum(t, 0.0))
+    return cy - half_y - 0.5, cy + half_y - 0.5
 
-    ``center`` is in level texel coordinates, ``support`` the ellipse matrix
-    P = [[p, r], [r, t]]: row y holds x in (r/t) y +- sqrt((p - r^2/t)(1 - y^2/t)).
-    Returns arrays (rows, first, last) of texel indices (inclusive; may be
-    outside the level, wrapping is the caller's).
-    """
-    p, r, t = support[0, 0], support[0, 1], support[1, 1]
-    cx, cy = center
-    t_safe = max(t, 1e-300)
-    half_y = math.sqrt(max(t, 0.0))
-    j0 = math.ceil(cy - half_y - 0.5)
-    j1 = math.floor(cy + half_y - 0.5)
-    rows = np.arange(j0, j1 + 1)
+
+def row_span(center, support, rows):
+    """The texel columns ceil(first) .. floor(last) of texel row(s) ``rows`` of an ellipse
+    (eq. 12): P = [[p, r], [r, t]] centred on ``center`` holds, at y from the centre,
+    x in (r/t) y +- sqrt((p - r^2/t)(1 - y^2/t)). Broadcasts over lookups: (first, last)."""
+    p, r, t = support[..., 0, 0], support[..., 0, 1], support[..., 1, 1]
+    cx, cy = center[..., 0], center[..., 1]
+    t_safe = np.maximum(t, 1e-300)
     dy = rows + 0.5 - cy
     shift = r / t_safe * dy
     width = np.sqrt(np.maximum(p - r * r / t_safe, 0.0) * np.maximum(1.0 - dy * dy / t_safe, 0.0))
-    first = np.ceil(cx + shift - width - 0.5).astype(np.int64)
-    last = np.floor(cx + shift + width - 0.5).astype(np.int64)
-    return rows, first, last
+    return cx + shift - width - 0.5, cx + shift + width - 0.5
+
+
+def row_spans(center, support):
+    """Exact texel rows and column ranges of an ellipse (eq. 12), one footprint.
+
+    ``center`` is in level texel coordinates, ``support`` the ellipse matrix P.
+    Returns arrays (rows, first, last) of texel indices (inclusive; may be
+    outside the level, wrapping is the caller's).
+    """
+    center = np.asarray(center, dtype=np.float64)
+    first_row, last_row = support_rows(center[1], support[1, 1])
+    rows = np.arange(math.ceil(first_row), math.floor(last_row) + 1)
+    first, last = row_span(center, support, rows)
+    return rows, np.ceil(first).astype(np.int64), np.floor(last).astype(np.int64)
 
 
 def texel_count(center, support):

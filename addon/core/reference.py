@@ -158,8 +158,7 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
     blend is the look, the sum of the encoded texels, each read alone.
     Returns (weighted sum, total weight, texels weighted, whether the sum is encoded).
     """
-    ext = np.sqrt(np.maximum([support[0, 0], support[1, 1]], 0.0))
-    lo, hi = np.floor(t0 - ext).astype(np.int64), np.floor(t0 + ext).astype(np.int64)
+    lo, hi = footprint.splat_cells(t0, support)
     offsets, _ = cell_rule(sub)
     px = (np.arange(lo[0], hi[0] + 1)[:, None] + offsets).ravel()
     py = (np.arange(lo[1], hi[1] + 1)[:, None] + offsets).ravel()
@@ -196,6 +195,21 @@ def _splat(t0, support, to_kernel, sub, pyramid, wrap, weigh, settings):
 def cell_rule(sub):
     """Sub-sample offsets in [0, 1] and their weights for integrating over one texel cell."""
     return (np.arange(sub) + 0.5) / sub, np.full(sub, 1.0 / sub)
+
+
+def cell_weights(col, row, t0, texel_scale, to_kernel, sub, weigh):
+    """Kernel weights of texels (col, row) of a level (arrays of M): each the mean of
+    ``weigh`` at sub x sub points over the texel's cell (one at its centre for sub = 1).
+    ``t0`` (M, 2) level-0 centres, ``texel_scale`` (M, 2) level-0 texels per level texel,
+    ``to_kernel`` (M, 2, 2) footprint.Plan's kernel matrices (eq. 4')."""
+    offsets, rule = cell_rule(sub)
+    ox, oy = np.meshgrid(offsets, offsets, indexing="xy")
+    rule2 = np.outer(rule, rule).ravel()
+    px = (col[:, None] + ox.ravel()[None, :]) * texel_scale[:, 0, None] - t0[:, 0, None]
+    py = (row[:, None] + oy.ravel()[None, :]) * texel_scale[:, 1, None] - t0[:, 1, None]
+    x = to_kernel[:, 0, 0, None] * px + to_kernel[:, 0, 1, None] * py
+    y = to_kernel[:, 1, 0, None] * px + to_kernel[:, 1, 1, None] * py
+    return weigh(x, y) @ rule2
 
 
 def _spans(center, support, k):
@@ -268,15 +282,8 @@ def _accumulate(indices, spans, plan, t0, pyramid, wrap, weigh, out, totals, cou
     weight = np.zeros(owner.shape[0])
     for sub in np.unique(m):
         sel = m == sub
-        offsets, rule = cell_rule(sub)
-        ox, oy = np.meshgrid(offsets, offsets, indexing="xy")
-        rule2 = np.outer(rule, rule).ravel()
-        px = (col[sel, None] + ox.ravel()[None, :]) * scale[sel, 0, None] - t0[owner[sel], 0, None]
-        py = (row[sel, None] + oy.ravel()[None, :]) * scale[sel, 1, None] - t0[owner[sel], 1, None]
-        tk = plan.to_kernel[owner[sel]]
-        x = tk[:, 0, 0, None] * px + tk[:, 0, 1, None] * py
-        y = tk[:, 1, 0, None] * px + tk[:, 1, 1, None] * py
-        weight[sel] = weigh(x, y) @ rule2
+        weight[sel] = cell_weights(col[sel], row[sel], t0[owner[sel]], scale[sel],
+                                   plan.to_kernel[owner[sel]], sub, weigh)
     n = out.shape[0]
     totals += np.bincount(owner, weights=weight, minlength=n)
     counts += np.bincount(owner, minlength=n)
