@@ -138,6 +138,7 @@ class Plan:
     lookups read the reconstruction at the centre on ``level`` (one of many samples).
     ``splat`` lookups (magnified, smooth reconstruction) spread sub-sampled kernel
     weights over the texels of their reconstruction (docs/math.md, "Magnification").
+    ``fine`` lookups weight level 0 finer than its texels: sub-sampled cells or a splat.
     """
 
     level: np.ndarray
@@ -153,6 +154,7 @@ class Plan:
     coarsest: np.ndarray
     point: np.ndarray
     splat: np.ndarray
+    fine: np.ndarray
 
 
 def splat_box(extent, kind):
@@ -258,7 +260,7 @@ def plan(J, kernel, width, height, settings=FilterSettings()):
     return Plan(level=level, subsamples=subsamples, major=major, minor=minor,
                 anisotropy=major / minor, clamped=clamped, to_kernel=to_kernel,
                 support=support, texel_scale=texel_scale, texel_bound=count,
-                coarsest=coarsest, point=point, splat=fine & smooth & ~point)
+                coarsest=coarsest, point=point, splat=fine & smooth & ~point, fine=fine)
 
 
 def _inverse2(m):
