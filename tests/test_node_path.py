@@ -18,9 +18,11 @@ from conftest import bpy42_python, bpy52_python
 from footprints import random_footprints, real_textures, srgb_to_linear
 from ewa_texture_filter.core import (constants, exr, gaussian_pyramid, kernels, node_atlas,
                                      node_filter, reconstruction, source_image, synthetic, udim)
+from ewa_texture_filter.core import expr, netlist
 from ewa_texture_filter.core.metrics import nmse
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "node_path_job.py")
+GRAPH_JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "graph_job.py")
 BH = kernels.blackman_harris(1.5)
 #: The default preset's probe count, as the renders below get it.
 with open(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "presets",
@@ -334,6 +336,80 @@ def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, exte
         source=node_filter.source_read(texture, wrap, "linear"))
     assert inside.mean() > 0.3
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
+
+
+#: Filter shapes a built tree is checked for: the default, each other wrap branch, alpha
+#: and straight alpha, a UDIM set, the Cubic look (no magnified blend).
+GRAPH_SHAPES = [
+    {"count": PROBES, "wrap": "repeat", "recon": 1 / 6, "alpha": False, "straight": False,
+     "tiled": False},
+    {"count": 2, "wrap": "clip", "recon": 1 / 6, "alpha": True, "straight": True, "tiled": False},
+    {"count": 3, "wrap": "mirror", "recon": 1 / 3, "alpha": False, "straight": False,
+     "tiled": True},
+    {"count": 12, "wrap": "extend", "recon": 1 / 12, "alpha": True, "straight": False,
+     "tiled": False},
+]
+
+
+def _read_netlist(entries):
+    """The netlist ``graph_job`` read back from a Blender tree, as ``core.netlist`` data."""
+    specs = []
+    for entry in entries:
+        inputs = {}
+        for socket, value in entry["inputs"]:
+            if isinstance(value, dict):
+                value = netlist.Link(value["node"], value["key"])
+            inputs[socket] = tuple(value) if isinstance(value, list) else value
+        props = dict(entry["props"])
+        for key in ("sockets", "ramp"):
+            if key in props:
+                props[key] = tuple(tuple(item) for item in props[key])
+        specs.append(netlist.NodeSpec(entry["name"], entry["type"], props, inputs))
+    return specs
+
+
+def test_a_built_tree_computes_the_filters_expressions(tmp_path, blender):
+    """The filter's tree as the add-on builds it in Blender (and copies it per texture),
+    read back node by node and evaluated as Cycles evaluates each node, gives what the
+    expressions give (the mirror): on the grazing plane's footprints (its Geometry, Bump
+    and camera nodes modelled), random atlases, every branch of the graph."""
+    from test_expr import _atlas, _plane_model
+    folder = tmp_path / "graph"
+    folder.mkdir()
+    (folder / "job.json").write_text(json.dumps({"out_dir": str(folder), "shapes": GRAPH_SHAPES}))
+    env = dict(os.environ)
+    if blender.get("extension_zip"):
+        env.update(EWA_EXTENSION_ZIP=blender["extension_zip"],
+                   BLENDER_USER_RESOURCES=str(folder / "user-resources"))
+    done = subprocess.run([blender.get("python") or sys.executable, GRAPH_JOB,
+                           str(folder / "job.json")], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((folder / "result.json").read_text())
+    for case, result in zip(GRAPH_SHAPES, results):
+        texture, atlas, table = _atlas(case["wrap"], 4 if case["alpha"] else 1)
+        points, _, _ = _plane_model((24, 24))
+        rng = np.random.default_rng(1)
+        points.inputs.update({"Sequence": 0.0, "Source Color": rng.uniform(0, 1, (points.n, 3)),
+                              "Source Alpha": rng.uniform(0, 1, points.n)})
+        points.values.update({"EWA Kernel Variance": BH.second_moment_px2(),
+                              "EWA Width": texture.shape[1], "EWA Height": texture.shape[0],
+                              "EWA Atlas Width": atlas.shape[1],
+                              "EWA Atlas Height": atlas.shape[0], "EWA Levels": len(table)})
+        read = lambda pixels: (lambda c, i, e: reconstruction.read_image(pixels, c, i.lower(),
+                                                                           e.lower()))
+        points.images = {node_filter.ATLAS_SLOT: read(atlas),
+                         node_filter.TABLE_SLOT: read(table.reshape(1, -1, 4))}
+        shape = node_filter.Shape(node_filter.probes(BH, case["count"]), case["wrap"],
+                                  case["recon"], alpha=case["alpha"], straight=case["straight"],
+                                  tiled=case["tiled"])
+        outputs = node_filter.graph(shape)
+        want = dict(zip(outputs, expr.evaluate(list(outputs.values()), points)))
+        got = netlist.run_netlist(_read_netlist(result["read"]), points)
+        assert result["nodes"] == result["lowered"], case  # one node per netlist entry
+        for name in node_filter.OUTPUTS:
+            assert np.all(np.isfinite(want[name]))
+            # the tree's constants are float32, as Blender keeps socket values
+            assert np.allclose(got[name], want[name], rtol=1e-6, atol=1e-7), (case, name)
 
 
 def _udim_case(tmp_path, extension="REPEAT", **blender):

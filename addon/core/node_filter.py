@@ -233,7 +233,8 @@ def _level_places(level, tile):
     read from the level table (x, y, W_l, H_l per texel; Closest). Made of Math nodes:
     an Image Texture node leaves its outputs' derivatives unset where Blender 5.2
     differentiates the graph (an atlas read through its texture cache), and Math nodes
-    carry none, so the atlas reads' mip level stays 0."""
+    carry none, so the atlas reads' mip level stays 0 (the probes' running sum passes a
+    Mix node, which carries none either)."""
     values = _values(TEXTURE_VALUES)
     levels = values["EWA Levels"]
     across, down = 1.0 / values["EWA Atlas Width"], 1.0 / values["EWA Atlas Height"]
@@ -246,7 +247,7 @@ def _level_places(level, tile):
         if tile is not None:
             at = at + tile
         places.append({"at": at, "extent": E.combine(width * across, height * -down),
-                       "size": E.combine(width, E.detach(height)),
+                       "size": E.combine(E.detach(width), E.detach(height)),
                        "inverse": E.combine(across, -down)})
     return places
 

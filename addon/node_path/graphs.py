@@ -16,7 +16,7 @@ import inspect
 import bpy
 
 from .. import nodes
-from ..core import expr, jitter, node_filter, reconstruction
+from ..core import jitter, netlist, node_filter, reconstruction
 from . import binding, trees
 
 #: Group sockets shown as colours (expressions know vectors only).
@@ -83,7 +83,7 @@ def filter_tree(tree, spec, count, current=None):
     made_from = f"{key} {' '.join(files)}"
     if current is not None and current.get(trees.KEY_PROP) == made_from:
         return current
-    template = trees.template(key, lambda: expr.lower(node_filter.graph(shape_),
+    template = trees.template(key, lambda: netlist.lower(node_filter.graph(shape_),
                                                       node_filter.INPUTS),
                               f"filter {count} probes {shape_.wrap}", SOCKET_TYPES)
     tiles = binding.tiles(tree)
@@ -122,5 +122,5 @@ def jitter_tree(kernel):
         if tree.get(trees.KEY_PROP) == key and not tree.name.startswith(".EWA template"):
             return tree
     positions, offsets = ramp(kernel)
-    specs = expr.lower(jitter.graph((tuple(positions), tuple(offsets))), jitter.INPUTS)
+    specs = netlist.lower(jitter.graph((tuple(positions), tuple(offsets))), jitter.INPUTS)
     return trees.build(specs, f".EWA jitter {kernel.name}", key)

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Node trees from ``core.expr`` netlists, templates copied per texture, and trees read
+"""Node trees from ``core.netlist`` netlists, templates copied per texture, and trees read
 back into netlists.
 
 Every Python node operation costs in proportion to the tree it edits (Blender updates
@@ -12,7 +12,7 @@ a few dozen sockets.
 
 import bpy
 
-from ..core import expr
+from ..core import expr, netlist
 from ..nodes import as_float32
 
 #: Marks the add-on's generated trees; its value is what the tree was made from (a key).
@@ -34,7 +34,7 @@ _COLUMN = 14  # nodes per column of the layout
 
 
 def build(specs, name, key, socket_types=None):
-    """A new group tree holding the netlist ``specs`` (``expr.lower``), marked with
+    """A new group tree holding the netlist ``specs`` (``netlist.lower``), marked with
     ``key``. ``socket_types``: {group socket name: bpy socket type} where a socket is
     not typed by its kind (a Color)."""
     tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
@@ -48,7 +48,7 @@ def build(specs, name, key, socket_types=None):
         node = made[spec.name]
         for socket_key, source in spec.inputs.items():
             socket = _socket(node.inputs, socket_key, spec.type)
-            if isinstance(source, expr.Link):
+            if isinstance(source, netlist.Link):
                 tree.links.new(_socket(made[source.node].outputs, source.key,
                                        types[source.node]), socket)
             else:
@@ -156,7 +156,7 @@ def write_values(tree, values):
 
 def read(tree):
     """The netlist of a group tree as Cycles will compute it (every node, in topological
-    order), for ``expr.run_netlist``: what the built graph really is."""
+    order), for ``netlist.run_netlist``: what the built graph really is."""
     specs, edges = {}, {}
     for node in tree.nodes:
         props, inputs = _read_props(node), {}
@@ -167,12 +167,12 @@ def read(tree):
                 link = socket.links[0]
                 source = link.from_node
                 out_key = _output_key(source, link.from_socket)
-                inputs[key] = expr.Link(source.name, out_key)
+                inputs[key] = netlist.Link(source.name, out_key)
                 edges.setdefault(node.name, set()).add(source.name)
             elif hasattr(socket, "default_value") and socket.enabled:
                 value = socket.default_value
                 inputs[key] = tuple(value)[:3] if hasattr(value, "__len__") else float(value)
-        specs[node.name] = expr.NodeSpec(node.name, node.bl_idname, props, inputs)
+        specs[node.name] = netlist.NodeSpec(node.name, node.bl_idname, props, inputs)
     order, done = [], set()
 
     def visit(name):
