@@ -16,7 +16,7 @@ import inspect
 import bpy
 
 from .. import nodes
-from ..core import jitter, netlist, node_filter, reconstruction
+from ..core import cycles_math, expr, jitter, netlist, node_filter, reconstruction
 from . import binding, trees
 
 #: Group sockets shown as colours (expressions know vectors only).
@@ -27,7 +27,7 @@ SOCKET_TYPES = {"Source Color": "NodeSocketColor", "Color": "NodeSocketColor"}
 def description_digest():
     """A digest of the code the graphs are written in: a tree made by another version
     of the add-on (a saved file's) is not reused when the description changed."""
-    source = "".join(inspect.getsource(module) for module in (expr, node_filter, jitter))
+    source = "".join(inspect.getsource(module) for module in (cycles_math, expr, netlist, node_filter, jitter))
     return hashlib.sha1(source.encode()).hexdigest()[:12]
 
 
@@ -83,6 +83,11 @@ def filter_tree(tree, spec, count, current=None):
     made_from = f"{key} {' '.join(files)}"
     if current is not None and current.get(trees.KEY_PROP) == made_from:
         return current
+    name = f".EWA filter {tree.name}"
+    for kept in bpy.data.node_groups:  # this session's copy, unused since a render beyond 1 spp
+        if kept.users == 0 and kept.get(trees.KEY_PROP) == made_from and \
+                kept.name.startswith(name):
+            return kept
     template = trees.template(key, lambda: netlist.lower(node_filter.graph(shape_),
                                                       node_filter.INPUTS),
                               f"filter {count} probes {shape_.wrap}", SOCKET_TYPES)
@@ -96,7 +101,7 @@ def filter_tree(tree, spec, count, current=None):
     values = {"EWA Width": float(width), "EWA Height": float(height),
               "EWA Atlas Width": float(atlas_width), "EWA Atlas Height": float(atlas_height),
               "EWA Levels": float(tree[binding.LEVELS_PROP])}
-    made = trees.copy(template, f".EWA filter {tree.name}", images, values)
+    made = trees.copy(template, name, images, values)
     made[trees.KEY_PROP] = made_from
     made["ewa_probes"] = count
     if current is not None and current.users <= 1 and current.get(trees.KEY_PROP):
