@@ -63,6 +63,20 @@ def tunnel(radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
     return obj
 
 
+def sphere(settings):
+    """A smooth UV sphere (64 x 32) with Blender's UVs tiled ``uv_tiles`` (around, pole to
+    pole)."""
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=64, ring_count=32,
+                                         radius=settings.get("radius", 1.0))
+    obj = bpy.context.active_object
+    for face in obj.data.polygons:
+        face.use_smooth = True
+    tiles_u, tiles_v = settings.get("uv_tiles", (1.0, 1.0))
+    for loop in obj.data.uv_layers.active.data:
+        loop.uv = (loop.uv[0] * tiles_u, loop.uv[1] * tiles_v)
+    return obj
+
+
 def plane(settings):
     bpy.ops.mesh.primitive_plane_add(size=settings.get("size", 2.0))
     obj = bpy.context.active_object

@@ -63,7 +63,8 @@ def parse_args(argv):
     parser.add_argument("--spp", help="test 2 sample counts (1,4,16,64,256)")
     parser.add_argument("--ref-spp", type=int, help="samples of the references (4096)")
     parser.add_argument("--repeats", type=int, help="timed renders per point, after a warm-up (3)")
-    parser.add_argument("--scenes", help="comma list of grazing,tilted,tunnel (all)")
+    parser.add_argument("--scenes", help="comma list of grazing,tilted,tunnel,sphere,plane45 "
+                                         "(grazing,tilted,tunnel)")
     parser.add_argument("--textures", help="comma list of brick,zoneplate (both)")
     parser.add_argument("--presets", default="Production,Fast",
                         help="EWA presets to convert with; 'default' is the add-on's default")

@@ -41,7 +41,14 @@ SCENES = {
                "about": "inside a 256-facet tunnel (anisotropy in every direction)"},
     "closeup": {"camera": {"location": [0.3, -0.6, 0.45], "rotation_deg": [35.0, 0.0, 10.0]},
                 "about": "the plane close to the camera: magnified, 0.2-0.7 texels per pixel"},
+    "sphere": {"camera": {"location": [0.0, -3.2, 0.0], "rotation_deg": [90.0, 0.0, 0.0]},
+               "about": "a unit sphere filling most of the frame, its UVs tiled 4 x 2 (square "
+                        "texels): near-isotropic in the middle, grazing at the rim"},
+    "plane45": {"camera": {"location": [0.0, -4.5, 4.5], "rotation_deg": [45.0, 0.0, 0.0]},
+                "about": "the plane seen at 45 degrees, filling the frame (anisotropy 1 to 2.5)"},
 }
+#: The sphere's UV tiling: around (u) and from pole to pole (v), square texels.
+SPHERE = {"radius": 1.0, "uv_tiles": (4.0, 2.0)}
 #: Texture sets rendered together (one render each): name -> the textures, one per channel.
 TEXTURE_SETS = {"photos": ("brick", "grass", "gravel"), "zoneplate": ("zone plate",)}
 TEXTURES = tuple(name for names in TEXTURE_SETS.values() for name in names)
@@ -160,7 +167,7 @@ def write_exr(path, pixels):
 #: changing how they are made).
 CACHE = os.path.join(tempfile.gettempdir(), "bench_user_render")
 #: The scenes ``bench renders`` measures (test 5 lights the grazing plane).
-USER_SCENES = ("grazing", "tilted", "tunnel")
+USER_SCENES = ("grazing", "tilted", "tunnel", "sphere", "plane45")
 #: Test 2's textures, each a PNG file: scikit-image's brick, a zone plate.
 USER_TEXTURES = ("brick", "zoneplate")
 #: Test 5's materials: name -> what the Principled BSDF reads from textures.
@@ -310,11 +317,15 @@ def add_camera(scene, camera):
 
 def add_geometry(scene, scene_name):
     """The scene's camera and its mesh, the render jobs' own (``render_job``): BENCHMARK's
-    20 x 20 plane with its UVs tiled 8 times, or the tunnel."""
+    20 x 20 plane with its UVs tiled 8 times, the tunnel, or the sphere."""
     from . import render_job
 
     add_camera(scene, SCENES[scene_name]["camera"])
-    return render_job.tunnel() if scene_name == "tunnel" else render_job.plane(PLANE)
+    if scene_name == "tunnel":
+        return render_job.tunnel()
+    if scene_name == "sphere":
+        return render_job.sphere(SPHERE)
+    return render_job.plane(PLANE)
 
 
 def new_material(obj):
