@@ -34,6 +34,10 @@ def main(argv=None):
             from .commands import bench_renders
 
             return bench_renders(argv[2:])
+        if argv[:2] == ["bench", "switch"]:  # its own options (``bench.switch``)
+            from .commands import bench_switch
+
+            return bench_switch(argv[2:])
         if _command_name(argv) in BLENDER_COMMANDS:
             from . import blender
 
