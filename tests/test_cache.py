@@ -19,8 +19,8 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from ewa_texture_filter.core import (box_pyramid, cache, constants, exr, kernels, osl_atlas,
-                                     source_image, weightmap)
+from ewa_texture_filter.core import (asset_lock, box_pyramid, cache, constants, exr, kernels,
+                                     osl_atlas, source_image, weightmap)
 
 SPEC = {"kernel": "gaussian", "params": {"sigma_px": 0.5, "cutoff": 3.0}, "layout": "1d",
         "size": 256, "indexing": "r2"}
@@ -303,7 +303,7 @@ def test_clean_removes_only_the_caches_files_and_spares_what_is_kept_or_busy(tmp
     busy = folder / f".{busy_name}.tmp-runn1ng.exr"
     for path in leftovers + [busy]:
         path.write_bytes(b"partial")
-    with cache._locked(atlas.path):  # a bake of this asset is running
+    with asset_lock.locked(atlas.path):  # a bake of this asset is running
         removed = cache.clean(folder, keep=[table, "foreign.exr"])
     assert sorted(removed) == sorted([atlas.path, old.path] + [str(p) for p in leftovers])
     assert listing(folder) == sorted(["foreign.exr", "by-hand.exr", "notes.txt", "sub",
@@ -347,7 +347,7 @@ def test_a_file_system_without_locks_still_bakes(tmp_path, monkeypatch):
     """Some network file systems refuse locks: atomic writes alone then keep files whole."""
     def refuse(handle, operation):
         raise OSError(errno.ENOLCK, "No locks available")
-    monkeypatch.setattr(cache.fcntl, "flock", refuse)
+    monkeypatch.setattr(asset_lock.fcntl, "flock", refuse)
     source = write_png(tmp_path / "t.png", 17)
     asset = cache.ensure_atlas(source, tmp_path / "cache", "repeat")
     assert asset.baked and not cache.ensure_atlas(source, tmp_path / "cache", "repeat").baked
@@ -391,7 +391,7 @@ def test_a_held_lock_makes_others_wait_and_a_killed_holder_releases_it(tmp_path,
     folder = tmp_path / "cache"
     holder = start_holder(source, folder, tmp_path / "holding", tmp_path / "never")
     try:
-        monkeypatch.setattr(cache, "LOCK_TIMEOUT_SECONDS", 0.5)
+        monkeypatch.setattr(asset_lock, "LOCK_TIMEOUT_SECONDS", 0.5)
         with pytest.raises(cache.CacheError, match=r"another process has been baking it for "
                                                    r"over 0\.5 s \(lock .*\.lock\)"):
             cache.ensure_atlas(source, folder, "repeat")

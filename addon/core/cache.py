@@ -12,14 +12,12 @@ else under the name -- a truncated copy, a foreign or older file -- is baked ove
 A UDIM image's baked tiles share one atlas, keyed by each tile's number and content,
 with its tile table beside it (``<name>-tiles.exr``, same key).
 
-Bakes are atomic (temporary file + rename, ``exr.write``) and serialised per asset by
-an OS lock on ``.<name>.lock`` beside it: a second process wanting the same asset
-waits, then finds the first one's file. The OS drops the lock of a killed process, so
-a lock file left behind never blocks anyone.
+Bakes are atomic (temporary file + rename, ``exr.write``) and serialised per asset
+(``asset_lock``): a second process wanting the same asset waits, then finds the first
+one's file.
 """
 
 import contextlib
-import errno
 import hashlib
 import json
 import os
@@ -27,15 +25,9 @@ import re
 import time
 from dataclasses import dataclass
 
-from . import (constants, exr, gaussian_pyramid, kernels, node_atlas, osl_atlas, source_image,
-               weightmap)
+from . import (asset_lock, constants, exr, gaussian_pyramid, kernels, node_atlas, osl_atlas,
+               source_image, weightmap)
 from .wrap import check as check_wrap
-
-try:
-    import fcntl
-except ImportError:  # Windows
-    fcntl = None
-    import msvcrt
 
 #: Pixel type and compression of cached atlases (both are part of the key).
 ATLAS_DTYPE = "half"
@@ -44,15 +36,10 @@ ATLAS_COMPRESSION = osl_atlas.DEFAULT_COMPRESSION
 NODE_ATLAS_COMPRESSION = node_atlas.ATLAS_COMPRESSION
 #: Compression ``weightmap.save`` uses (part of a weight map's key).
 WEIGHT_MAP_COMPRESSION = "zip"
-#: Longest wait for another process's bake of the same asset.
-LOCK_TIMEOUT_SECONDS = 1800.0
-#: How often a waiting process retries the lock.
-LOCK_POLL_SECONDS = 0.05
 #: Metadata entry holding the key.
 KEY_FIELD = "cache_key"
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
-_LOCK_SUFFIX = ".lock"
 #: A UDIM atlas's tile table is named after it with this ending.
 TABLE_SUFFIX = "-tiles.exr"
 
@@ -429,15 +416,18 @@ def _ensure(folder, name, kind, key, bake, progress, started, complete=None):
     meta = cached()
     if meta is None:
         _make_folder(folder)
-        with _locked(target):
-            meta = cached()  # another process may have baked it
-            if meta is None:
-                try:
-                    meta = bake(target)
-                except OSError as error:
-                    raise CacheError(f"{target}: cannot write the baked file "
-                                     f"({error.strerror or error})") from None
-                return Asset(target, meta, True, time.perf_counter() - started)
+        try:
+            with asset_lock.locked(target):
+                meta = cached()  # another process may have baked it
+                if meta is None:
+                    try:
+                        meta = bake(target)
+                    except OSError as error:
+                        raise CacheError(f"{target}: cannot write the baked file "
+                                         f"({error.strerror or error})") from None
+                    return Asset(target, meta, True, time.perf_counter() - started)
+        except asset_lock.LockError as error:
+            raise CacheError(str(error)) from None
     report(1.0)
     return Asset(target, meta, False, time.perf_counter() - started)
 
@@ -463,91 +453,6 @@ def _make_folder(folder):
         os.makedirs(folder, exist_ok=True)
     except OSError as error:
         raise CacheError(f"{folder}: cannot create the cache folder ({error.strerror})") from None
-
-
-def _lock_path(target):
-    return os.path.join(os.path.dirname(target), f".{os.path.basename(target)}{_LOCK_SUFFIX}")
-
-
-#: What a file system without locks answers; there the lock is skipped (atomic writes
-#: still keep every file whole; two processes may then both bake the same asset).
-_NO_LOCKS = {errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS}
-
-
-def _try_lock(handle):
-    """Take the OS lock on an open file without waiting; True when taken."""
-    try:
-        if fcntl is not None:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        else:
-            msvcrt.locking(handle, msvcrt.LK_NBLCK, 1)
-    except (BlockingIOError, PermissionError):
-        return False
-    except OSError as error:
-        if fcntl is None:  # msvcrt reports a held lock as a plain OSError (EDEADLOCK)
-            return False
-        if error.errno in _NO_LOCKS:
-            return True
-        raise
-    return True
-
-
-def _unlock(handle):
-    with contextlib.suppress(OSError):  # a file system without locks has none to drop
-        if fcntl is not None:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-        else:
-            os.lseek(handle, 0, os.SEEK_SET)  # msvcrt locks bytes from the current position
-            msvcrt.locking(handle, msvcrt.LK_UNLCK, 1)
-
-
-def _open_lock(lock_path):
-    folder = os.path.dirname(lock_path)
-    try:
-        return os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as error:
-        raise CacheError(f"{folder}: cannot write in the cache folder ({error.strerror})") from None
-
-
-def _is_current(handle, lock_path):
-    """True when the locked file is still the one at ``lock_path`` (its holder removes
-    it when done, and a waiter may have locked the removed one)."""
-    try:
-        return os.path.samestat(os.fstat(handle), os.stat(lock_path))
-    except FileNotFoundError:
-        return False
-
-
-@contextlib.contextmanager
-def _locked(target, timeout=None):
-    """Hold the lock of ``target``'s asset: one baker at a time, across processes.
-
-    Waits up to ``timeout`` seconds (default ``LOCK_TIMEOUT_SECONDS``) for another
-    holder, then raises CacheError.
-    """
-    timeout = LOCK_TIMEOUT_SECONDS if timeout is None else timeout
-    lock_path = _lock_path(target)
-    deadline = time.monotonic() + timeout
-    while True:
-        handle = _open_lock(lock_path)
-        if _try_lock(handle):
-            if _is_current(handle, lock_path):
-                break
-            _unlock(handle)
-        os.close(handle)
-        if time.monotonic() > deadline:
-            raise CacheError(f"{target}: another process has been baking it for over "
-                             f"{timeout:g} s (lock {lock_path})")
-        time.sleep(LOCK_POLL_SECONDS)
-    try:
-        os.ftruncate(handle, 0)
-        os.write(handle, f"{os.getpid()}\n".encode())  # for a person wondering who holds it
-        yield
-    finally:
-        with contextlib.suppress(OSError):  # Windows cannot remove an open file: left for clean()
-            os.unlink(lock_path)
-        _unlock(handle)
-        os.close(handle)
 
 
 def _remove(path):
@@ -601,28 +506,5 @@ def clean(folder, keep=()):
             _remove(asset["path"])
             removed.append(asset["path"])
     if os.path.isdir(folder):
-        removed += _clean_leftovers(folder)
-    return removed
-
-
-def _clean_leftovers(folder):
-    """Lock files, and temporary files of killed bakes, whose asset no one is baking."""
-    removed = []
-    for entry in sorted(os.scandir(folder), key=lambda e: e.name):
-        name = entry.name
-        if not name.startswith(".") or not entry.is_file():
-            continue
-        if name.endswith(_LOCK_SUFFIX):
-            target = name[1:-len(_LOCK_SUFFIX)]
-        elif ".tmp-" in name and name.endswith(".exr"):
-            target = name[1:name.rindex(".tmp-")]  # exr.temporary_prefix's pattern
-        else:
-            continue
-        try:
-            with _locked(os.path.join(folder, target), timeout=0.0):
-                if entry.path != _lock_path(os.path.join(folder, target)):
-                    _remove(entry.path)
-        except CacheError:
-            continue  # a bake is running: its files are not leftovers
-        removed.append(entry.path)
+        removed += asset_lock.clean_leftovers(folder)
     return removed
