@@ -17,10 +17,10 @@ import os
 
 import bpy
 
-from . import (bake, convert, nodes, preferences, preset_ui, properties,
+from . import (bake, bake_paths, convert, nodes, preferences, preset_ui, properties,
                render_settings, scan, usage)
 from .core import cache, node_atlas, osl_atlas, preset_discovery, preset_library, preset_schema
-from .node_path import policy, schedule
+from .node_path import schedule
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -55,11 +55,7 @@ def uses_osl(scene):
 
 def path_summary(scene):
     """The sidebar's lines on the path the scene's EWA nodes take, and why."""
-    if uses_osl(scene):
-        return ["OSL script: the exact texel walk",
-                "OSL shading on: Cycles on the CPU or OptiX"]
-    return ["Node path: Cycles' own nodes, OSL off, every device",
-            "Probes at 1 spp; beyond, Blender's read (the samples filter)"]
+    return list(bake_paths.PATHS["osl" if uses_osl(scene) else "nodes"].summary)
 
 
 def apply_shading_system(scene):
@@ -212,9 +208,8 @@ def scene_info(scene):
               if asset["key"] and asset["complete"]
               and asset["kind"] not in (osl_atlas.TABLE_KIND, node_atlas.TABLE_KIND)
               } if os.path.isdir(folder) else {}
-    node_mode = not uses_osl(scene)
-    atlas_key = cache.node_atlas_key if node_mode else cache.texture_key
     spec = render_settings.resolve(scene)
+    path = bake_paths.chosen(spec)
     textures = []
     config = bake.blender_colour_config()
     reach = scan.tile_reach(scene)
@@ -237,25 +232,24 @@ def scene_info(scene):
                     entry["tiles"] = numbers
                     if image.packed_file is None:
                         entry["source"] = bake.udim_template(group)
-                        tiles_key = cache.node_tiles_key if node_mode else cache.tiles_key
-                        key = tiles_key(bake.tile_sources(image, folder, numbers), space,
-                                        alpha, wrap, config)
+                        key = path.cache_key(bake.tile_sources(image, folder, numbers), space,
+                                             alpha, wrap, config)
                 elif bake.in_memory(image):  # baked from its pixels: cached if written
                     source, alpha = bake.memory_source(image, folder, write=False)
                     if os.path.isfile(source):
-                        key = atlas_key(source, space, alpha, wrap, config)
+                        key = path.cache_key(source, space, alpha, wrap, config)
                 elif image.packed_file is None:
                     entry["source"] = (
                         bake.frame_source(image, group, scene.frame_current)
                         if bake.is_sequence(image) else bake.image_source(image, folder))
-                    key = atlas_key(entry["source"], space, alpha, wrap, config)
+                    key = path.cache_key(entry["source"], space, alpha, wrap, config)
                 if key is not None:
                     entry["atlas"] = cached.get(key)
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
-        entry["path"] = policy.status(group, spec, baked=entry["cached"] if node_mode else None,
-                                         own_read=schedule.own_read_reason(group, copied, usages))
+        entry["path"] = path.status(group, spec, cached=entry["cached"],
+                                    own_read=schedule.own_read_reason(group, copied, usages))
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

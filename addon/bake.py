@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Bake what a scene's EWA nodes need (mip atlases, weight maps) and point them at it.
+"""Bake what a scene's EWA nodes need and point them at it.
 
 The work is done by ``core.cache`` (content-hash keyed, so an unchanged scene bakes
-nothing); this module only translates Blender's view of an image — file or packed
-data, colour space, alpha mode, a UDIM image's tiles and which of them the scene's UVs
-reach — and writes the results into the Script nodes.
+nothing) on the path the preset chooses (``bake_paths``: what each path bakes and how
+its groups are bound); this module does the scene's part: which textures, Blender's
+view of each image — file or packed data, colour space, alpha mode, a sequence's
+frame, a UDIM image's tiles and which of them the scene's UVs reach — progress and
+the report.
 """
 
 import dataclasses
@@ -15,18 +17,14 @@ import tempfile
 import bpy
 import numpy as np
 
-from . import nodes, preferences, render_settings, scan
-from .core import cache, constants, exr, frames, node_atlas, probe, source_image, udim
-from .node_path import binding
+from . import bake_paths, nodes, preferences, render_settings, scan
+from .core import exr, frames, probe, source_image, udim
 
 #: Blender's alpha modes -> how ``core.source_image`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
 ALPHA_MODES = {"STRAIGHT": "straight", "PREMUL": "premultiplied",
                "CHANNEL_PACKED": "premultiplied", "NONE": "none"}
 DEFAULT_FOLDER = "//ewa_textures"
-#: What a node whose texture failed to bake reads: no such file, which Cycles renders
-#: pink, as it does any missing texture, rather than a plausible black.
-MISSING_ATLAS = "//ewa_textures/bake failed: {name}.exr"
 
 
 class BakeError(Exception):
@@ -57,11 +55,6 @@ def asset_folder(context=None):
     if chosen.startswith("//") and not bpy.data.filepath:
         chosen = os.path.join(tempfile.gettempdir(), "ewa_texture_filter")
     return chosen, os.path.normpath(bpy.path.abspath(chosen))
-
-
-#: The colour space whose integer images Cycles keeps encoded and interpolates encoded
-#: (ImageMetaData::detect_colorspace), so magnified reconstructions blend encoded values.
-SRGB = "sRGB"
 
 
 def blender_colour_config():
@@ -191,13 +184,6 @@ def tile_sources(image, folder, numbers):
         raise BakeError(f"image {image.name!r}: {error}") from None
 
 
-def _shader_path(path, shown_folder, folder):
-    """``path`` as the Script node should name it: under ``//`` when the folder is."""
-    if shown_folder.startswith("//"):
-        return shown_folder.rstrip("/") + "/" + os.path.relpath(path, folder).replace(os.sep, "/")
-    return path
-
-
 def texture_settings(image, group):
     """(colour space, alpha mode, wrap) the bake reads ``image`` with for ``group``."""
     space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
@@ -205,12 +191,12 @@ def texture_settings(image, group):
     return space, alpha, nodes.bound_extension(group).lower()
 
 
-def _texture_jobs(groups, folder, reach, scene_frame):
-    """Group trees by what they read: (source, colour space, alpha, wrap), one bake each.
-    A single image's source is its file (a sequence's: the file of ``scene_frame``); a
-    UDIM image's the tuple of (tile, file) pairs of the tiles any of its groups reads
-    (``reach``: ``scan.tile_reach``). Returns the jobs, the failures, Blender's colour
-    config and notes for the user."""
+def _textures(groups, folder, reach, scene_frame):
+    """Group trees by what they read: (source, colour space, alpha, wrap), one bake each
+    (a ``bake_paths.Texture``). A single image's source is its file (a sequence's: the
+    file of ``scene_frame``); a UDIM image's the tuple of (tile, file) pairs of the tiles
+    any of its groups reads (``reach``: ``scan.tile_reach``). Returns the textures, the
+    failures and notes for the user."""
     jobs, failed, udims, notes = {}, [], {}, []
     config = blender_colour_config()
     for group in groups:
@@ -251,7 +237,12 @@ def _texture_jobs(groups, folder, reach, scene_frame):
             continue
         jobs.setdefault((tuple(sorted(sources.items())),) + settings, []).extend(members)
         notes.append(_udim_note(image, reached, numbers))
-    return jobs, failed, config, notes
+    textures = []
+    for (source, space, alpha, wrap), members in jobs.items():
+        name = os.path.basename(udim_template(members[0]) if isinstance(source, tuple)
+                                else source)
+        textures.append(bake_paths.Texture(name, source, space, alpha, wrap, config, members))
+    return textures, failed, notes
 
 
 def _udim_note(image, reached, numbers):
@@ -283,133 +274,56 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
     if not groups:
         return
     nodes.shader_text()  # a file converted by an older add-on gets this one's inputs
-    shown_folder, folder = asset_folder(context)
-    report.folder = folder
+    folder = bake_paths.Folder(*asset_folder(context))
+    report.folder = folder.path
     try:
-        os.makedirs(folder, exist_ok=True)
+        os.makedirs(folder.path, exist_ok=True)
     except OSError as error:
-        raise BakeError(f"{folder}: cannot create the bake folder ({error.strerror})") from None
+        raise BakeError(f"{folder.path}: cannot create the bake folder ({error.strerror})"
+                        ) from None
     resolved = render_settings.resolve(scene)
-    inputs = render_settings.render_inputs(resolved)
-    spec = resolved.weight_map_spec()
+    path = bake_paths.chosen(resolved)
+    shared_bakes = path.shared_bakes(resolved)
     udims = any(is_udim(nodes.bound_image(group)) for group in groups)
     reach = scan.tile_reach(scene) if udims else {}  # a pass over the meshes' UVs
-    jobs, report.failed, config, notes = _texture_jobs(groups, folder, reach, scene.frame_current)
+    textures, report.failed, notes = _textures(groups, folder.path, reach, scene.frame_current)
     report.notes.extend(notes)
-    total = len(jobs) + (spec is not None)
+    orientation_probe = probe.ensure_probe(folder.path)
+    total = len(textures) + len(shared_bakes)
     done = 0
-    inputs = dict(inputs, orientation_probe=_shader_path(probe.ensure_probe(folder), shown_folder,
-                                                         folder),
-                  projective_camera=int(scene.camera is None or scene.camera.type != "CAMERA"
-                                        or scene.camera.data.type != "PANO"))
-    node_mode = resolved.settings["path"] == "nodes"
-    if node_mode:
-        spec = None  # the node path weighs its probes itself
-        total = len(jobs)
-    if spec is not None:
-        yield done, total, "weight map"
-        asset = cache.ensure_weight_map(folder, spec)
-        (report.baked if asset.baked else report.cached).append(asset.path)
-        inputs = dict(inputs, weight_map=_shader_path(asset.path, shown_folder, folder))
-        done += 1
-    for (source, space, alpha, wrap), members in jobs.items():
-        tiles = dict(source) if isinstance(source, tuple) else None
-        files = list(tiles.values()) if tiles else [source]
-        name = os.path.basename(files[0] if not tiles else udim_template(members[0]))
+    shared = {}
+    for name, ensure in shared_bakes.items():
         yield done, total, name
-        if not all(os.path.isfile(path) for path in files) and all(
-                _baked_atlas(group, node_mode) for group in members):
-            # a render-farm node given the .blend and its baked folder, not the sources
-            report.cached.extend(sorted({_baked_atlas(group, node_mode) for group in members}))
-            report.notes.append(f"{name}: source missing, using the atlas baked before")
-            done += 1
-            continue
-        if node_mode:
-            _bake_node_path(report, name, tiles, source, members, folder, shown_folder,
-                            (wrap, space, alpha, config), texture_progress)
-            done += 1
-            continue
-        try:
-            asset = _ensure_texture(cache.ensure_tiles, cache.ensure_atlas, name, tiles, source,
-                                    folder, (wrap, space, alpha, config), texture_progress)
-        except Exception as error:  # any failure of one texture is that texture's report
-            report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
-            for group in members:  # a file that is not there renders pink in Cycles
-                nodes.set_inputs(group, {"atlas": MISSING_ATLAS.format(name=name), "tiles": ""})
-            done += 1
-            continue
+        asset = shared[name] = ensure(folder.path)
         (report.baked if asset.baked else report.cached).append(asset.path)
-        values = dict(inputs, atlas=_shader_path(asset.path, shown_folder, folder),
-                      has_alpha=int(asset.meta["channels"] == 4), wrap=constants.WRAP_CODES[wrap])
-        if tiles:  # each tile's size is in the table
-            values.update(tiles=_shader_path(cache.table_path(asset.path), shown_folder, folder),
-                          atlas_width=asset.meta["width"], atlas_height=asset.meta["height"],
-                          width=1, height=1)
+        done += 1
+    inputs = path.scene_inputs(scene, resolved, folder, orientation_probe, shared)
+    for texture in textures:
+        yield done, total, texture.name
+        if not all(os.path.isfile(file) for file in texture.source_files):
+            baked = [path.baked_asset(group) for group in texture.members]
+            if all(baked):  # a render-farm node given the .blend and its baked folder
+                report.cached.extend(sorted(set(baked)))
+                report.notes.append(f"{texture.name}: source missing, using the atlas baked "
+                                    "before")
+                done += 1
+                continue
+        try:
+            asset = path.bake(texture, folder, texture_progress)
+        except bake_paths.Unfiltered as unfiltered:
+            report.notes.append(unfiltered.note)
+            path.bind(texture, None, folder, inputs, reason=unfiltered.reason)
+        except Exception as error:  # any failure of one texture is that texture's report
+            report.failed.append((texture.name, str(error).splitlines()[0] if str(error)
+                                  else repr(error)))
+            path.bind(texture, None, folder, inputs)
         else:
-            values.update(tiles="", atlas_width=0, atlas_height=0, width=asset.meta["width"],
-                          height=asset.meta["height"])
-        for group in members:
-            image = nodes.bound_image(group)
-            nodes.set_inputs(group, dict(
-                values, straight_alpha=int(group.get("ewa_straight_alpha", 0)),
-                srgb_encoded=int(space == SRGB and image is not None and not image.is_float),
-                interpolation=nodes.interpolation_code(group)))
+            (report.baked if asset.baked else report.cached).append(asset.path)
+            path.bind(texture, asset, folder, inputs)
         done += 1
     # the per-texture inputs (a data texture's point read) and the node paths the bake bound
     render_settings.sync(scene)
     yield done, total, "done"
-
-
-def _ensure_texture(ensure_tiles, ensure_atlas, name, tiles, source, folder, settings,
-                    texture_progress):
-    """The cached asset of one texture job: ``ensure_tiles`` for a UDIM image's
-    ``tiles``, else ``ensure_atlas`` of ``source`` (the cache's functions of one path)."""
-    wrap, space, alpha, config = settings
-    if tiles:
-        return ensure_tiles(tiles, folder, wrap, colorspace=space, alpha=alpha,
-                            ocio_config=config, progress=texture_progress,
-                            stem=_udim_stem(name))
-    return ensure_atlas(source, folder, wrap, colorspace=space, alpha=alpha, ocio_config=config,
-                        progress=texture_progress)
-
-
-def _bake_node_path(report, name, tiles, source, members, folder, shown_folder, settings,
-                    texture_progress):
-    """Bake one texture's node-path atlas (a UDIM image's: one per tile, ``tiles``) and
-    bind its groups to it. Image sequences, and UDIM tiles of different sizes, keep the
-    converted node's own read on the node path (noted): a .blend opened without the
-    add-on would show one frame's atlas on every frame (Blender's node reads each
-    frame's file), and the graph reads every tile with one layout."""
-    image = nodes.bound_image(members[0])
-    if image is not None and is_sequence(image):
-        for group in members:
-            binding.unbind(group)
-        report.notes.append(f"{name}: image sequences are filtered by the OSL path only (the "
-                            "Reference preset); the node path shows Blender's own read")
-        return
-    try:
-        asset = _ensure_texture(cache.ensure_node_tiles, cache.ensure_node_atlas, name, tiles,
-                                source, folder, settings, texture_progress)
-    except node_atlas.TileSizeError as error:
-        for group in members:
-            binding.unbind(group, reason="UDIM tiles of different sizes (the OSL path "
-                                           "filters them)")
-        report.notes.append(f"{name}: {error}; the node path shows Blender's own read (the "
-                            "Reference preset's OSL path filters them)")
-        return
-    except Exception as error:  # any failure of one texture is that texture's report
-        report.failed.append((name, str(error).splitlines()[0] if str(error) else repr(error)))
-        for group in members:
-            binding.unbind(group)
-        return
-    (report.baked if asset.baked else report.cached).append(asset.path)
-    if tiles:
-        atlas, table = cache.node_tiles_template(asset.path), asset.path
-    else:
-        atlas, table = asset.path, node_atlas.table_path(asset.path)
-    for group in members:
-        binding.bind_atlas(group, _shader_path(atlas, shown_folder, folder),
-                             _shader_path(table, shown_folder, folder), asset.meta, tiles or ())
 
 
 def bake_scene(scene, context=None, progress=None, groups=None):
@@ -435,49 +349,8 @@ def udim_template(group):
     return image.filepath or image.name
 
 
-def _udim_stem(name):
-    """Baked file names of a UDIM image: its file name without the token and extension."""
-    stem = os.path.splitext(name.replace("<UDIM>", "").replace("<UVTILE>", ""))[0]
-    return stem.strip("._-") or "udim"
-
-
-def _baked_atlas(group, node_mode=False):
-    """The absolute path of the complete atlas the group reads (with its complete tile
-    table, for a UDIM image, or its level table on the node path), or None."""
-    if node_mode:
-        paths = binding.bound_files(group)
-    else:
-        values = nodes.input_values(group, ("atlas", "tiles"))
-        paths = [os.path.normpath(bpy.path.abspath(values[name])) if values[name] else ""
-                 for name in ("atlas", "tiles") if name == "atlas" or values[name]]
-    try:
-        for path in paths:
-            if not path or not os.path.isfile(path):
-                return None
-            exr.read_meta(path)
-    except exr.ExrError:
-        return None
-    return paths[0]
-
-
 def missing_assets(scene):
     """EWA group trees whose atlas (tile table, weight map) is not on disk: what a render
     would miss."""
-    missing = []
-    if render_settings.resolve(scene).settings["path"] == "nodes":
-        for group in scan.ewa_trees(scene):
-            image = nodes.bound_image(group)
-            if (image is not None and is_sequence(image)) or group.get(binding.UNBOUND_PROP):
-                continue  # Blender's own read on the node path
-            if not binding.files_exist(group):
-                missing.append(group)
-        return missing
-    for group in scan.ewa_trees(scene):
-        values = nodes.input_values(group, ("atlas", "tiles", "weight_source", "weight_map"))
-        wanted = [values["atlas"]] + ([values["tiles"]] if values["tiles"] else [])
-        if values["weight_source"] == constants.SOURCE_MAP:
-            wanted.append(values["weight_map"])
-        if any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in wanted):
-            missing.append(group)
-    return missing
-
+    path = bake_paths.chosen(render_settings.resolve(scene))
+    return [group for group in scan.ewa_trees(scene) if path.missing(group)]

@@ -6,8 +6,7 @@ import os
 
 import bpy
 
-from . import api, bake, convert, nodes, scan, usage
-from .node_path import binding
+from . import api, bake, bake_paths, convert, nodes, scan, usage
 from .core import cache
 
 SCOPES = (
@@ -192,14 +191,11 @@ class EWA_OT_clean_cache(bpy.types.Operator):
         if not os.path.isdir(folder):
             self.report({"INFO"}, f"{folder}: nothing baked yet")
             return {"CANCELLED"}
-        keep = set()
+        keep = set()  # what either path bound: a tree keeps both bindings across a switch
         for tree in bpy.data.node_groups:
             if nodes.is_ewa_tree(tree):
-                for name in ("atlas", "tiles", "weight_map"):
-                    path = nodes.input_values(tree, (name,))[name]
-                    if path:
-                        keep.add(os.path.normpath(bpy.path.abspath(path)))
-                keep.update(path for path in binding.bound_files(tree) if path)
+                for bake_path in bake_paths.PATHS.values():
+                    keep.update(bake_path.files(tree))
         removed = cache.clean(folder, keep=keep)
         self.report({"INFO"}, f"removed {len(removed)} unused file(s) from {folder}")
         return {"FINISHED"}

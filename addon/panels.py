@@ -4,9 +4,9 @@ image, the operators, and what stands between the scene and a correct render."""
 
 import bpy
 
-from . import api, bake, nodes, preset_ui, render_settings, scan, usage
+from . import api, bake, bake_paths, nodes, preset_ui, render_settings, scan, usage
 from .core import preset_schema
-from .node_path import policy, schedule
+from .node_path import schedule
 from .operators import EWA_OT_add_texture, EWA_OT_bake, EWA_OT_clean_cache, EWA_OT_convert, EWA_OT_revert
 
 
@@ -65,8 +65,9 @@ class EWA_PT_texture_filter(bpy.types.Panel):
                 copied = schedule.copied_groups(scan.trees_holding_ewa_nodes(scene))
                 own = schedule.own_read_reason(node.node_tree, copied,
                                                 {node.node_tree.as_pointer(): found})
-                box.label(text=policy.status(node.node_tree, render_settings.resolve(scene),
-                                                own_read=own))
+                spec = render_settings.resolve(scene)
+                box.label(text=bake_paths.chosen(spec).status(node.node_tree, spec,
+                                                              own_read=own))
             except preset_schema.PresetError:
                 pass  # the settings' error is shown above
 

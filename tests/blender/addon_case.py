@@ -31,7 +31,7 @@ api = importlib.import_module(".api", ewa_texture_filter.__name__)
 convert = importlib.import_module(".convert", ewa_texture_filter.__name__)
 nodes = importlib.import_module(".nodes", ewa_texture_filter.__name__)
 scan = importlib.import_module(".scan", ewa_texture_filter.__name__)
-binding = importlib.import_module(".node_path.binding", ewa_texture_filter.__name__)
+bake_paths = importlib.import_module(".bake_paths", ewa_texture_filter.__name__)
 schedule = importlib.import_module(".node_path.schedule", ewa_texture_filter.__name__)
 nmse = importlib.import_module(".core.metrics", ewa_texture_filter.__name__).nmse
 
@@ -43,11 +43,14 @@ def choose_path(scene, args):
         api.use_path(scene, args["path"])
 
 
+def scene_path():
+    """The bake path of the scene's preset (``bake_paths``)."""
+    return bake_paths.PATHS[bpy.context.scene.ewa_texture_filter.path]
+
+
 def atlas_of(group):
     """The atlas the group renders from on the scene's path ("" before a bake)."""
-    if bpy.context.scene.ewa_texture_filter.path == "nodes":
-        return group.get(binding.ATLAS_PROP, "")
-    return nodes.input_values(group, ("atlas",))["atlas"]
+    return next(iter(scene_path().files(group)), "")
 
 
 def new_material(name):
@@ -832,7 +835,7 @@ def case_operators(args):
     results["atlases"] = [atlas_of(g) for g in scan.ewa_trees(scene)]
     results["clean"] = list(bpy.ops.ewa_texture_filter.clean_cache())
     results["kept"] = [os.path.isfile(path) for g in scan.ewa_trees(scene)
-                       for path in binding.bound_files(g)]
+                       for path in scene_path().files(g)]
     results["revert"] = list(bpy.ops.ewa_texture_filter.revert(scope="SCENE"))
     results["groups_after"] = len(scan.ewa_trees(scene))
     return results
