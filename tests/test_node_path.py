@@ -92,8 +92,7 @@ def test_levels_carry_the_gaussian_variance_they_claim_and_keep_the_mean():
 
 def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     probes = node_filter.probes(BH, 24)
-    assert sum(probes.axis_weights) == pytest.approx(1.0)
-    assert sum(probes.diagonal_weights) == pytest.approx(1.0)
+    assert sum(probes.weights) == pytest.approx(1.0)
     t0, J = random_footprints(np.random.default_rng(1), 2000, 512, 512, max_anisotropy=16)
     kv = BH.second_moment_px2()
     foot = node_filter.plan(J, kv, 1 / 6, probes, 19)
@@ -112,7 +111,7 @@ def test_level_blend_matches_the_read_variance_and_probes_the_major_variance():
     m, area = foot.magnified_blend, np.sqrt(foot.read_variance * major_var)
     assert np.allclose(m, np.clip((area - 1 / 6) / (1 / 3 - 1 / 6), 0.0, 1.0))
     assert np.all(m[covered] == 1.0) and 0.1 < np.mean(m[finer] == 1.0) < 0.9
-    spread = np.dot(probes.axis_weights, np.square(probes.positions))
+    spread = np.dot(probes.weights, np.square(probes.positions))
     probe_var = np.sum(foot.major ** 2, axis=1) * spread
     floor = np.maximum(foot.read_variance, gaussian_pyramid.SOURCE_VARIANCE)
     spread_out = major_var > floor

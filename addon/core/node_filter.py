@@ -17,9 +17,8 @@ filters with a few *probes* rather than a texel walk (docs/math.md, "The node pa
   result blurs along the minor axis instead), met by blending the two levels around it.
 - **Probes**: K points along the major axis, evenly spaced over +-``PROBE_SPAN``
   deviations of the kernel's marginal along the pixel direction that maps to the
-  major axis, weighted by that marginal (the separable Blackman-Harris differs along
-  an axis and along a diagonal: the weights blend the two by sin^2(2 alpha)),
-  spread so that their variance plus ``b`` is the major variance.
+  major axis, weighted by that marginal (``Probes``), spread so that their variance
+  plus ``b`` is the major variance.
 - **Magnified**: where the footprint's area (the geometric mean of ``b`` and the major
   variance) is below level 0's variance (1/3), the converted node's own read at the
   centre is blended in (its look); between 1/3 and 1 the probes blend the texels'
@@ -43,12 +42,15 @@ PROBE_SPAN = constants.NODE_PROBE_SPAN
 
 @dataclass(frozen=True)
 class Probes:
-    """K probe positions (in deviations of the kernel's marginal) and their weights
-    along an axis and along a diagonal of the pixel."""
+    """K probe positions (in deviations of the kernel's marginal) and their weights: the
+    mean of the marginal along a pixel axis and along a diagonal. The separable
+    Blackman-Harris differs between the two by up to 2 % of a weight; blending them per
+    pixel by the major axis' direction measured no better against the pixel's integral
+    (grazing, tilted plane and tunnel, 128²: within 1 %, the mean better on two of three)
+    and cost two nodes a probe."""
 
     positions: tuple
-    axis_weights: tuple
-    diagonal_weights: tuple
+    weights: tuple
 
     @property
     def count(self):
@@ -73,10 +75,10 @@ def probes(kernel, count):
     if count < 1:
         raise ValueError(f"probe count must be at least 1, got {count}")
     if count == 1:
-        return Probes((0.0,), (1.0,), (1.0,))
+        return Probes((0.0,), (1.0,))
     u = PROBE_SPAN * (2.0 * (np.arange(count) + 0.5) / count - 1.0)
-    return Probes(tuple(u), tuple(_marginal(kernel, u, 0.0)),
-                  tuple(_marginal(kernel, u, math.pi / 4.0)))
+    weights = 0.5 * (_marginal(kernel, u, 0.0) + _marginal(kernel, u, math.pi / 4.0))
+    return Probes(tuple(u), tuple(weights / weights.sum()))
 
 
 # -- the filter, written once (core.expr): the graph and its NumPy mirror ------------------
@@ -164,8 +166,8 @@ def footprint_rows(uv):
 def _plan(shape, ju, jv):
     """The footprint arithmetic (docs/math.md §8) from J's rows in level-0 texels per
     pixel: {name: expression} of the read variance and its level pair and blend, the
-    magnified blend, the probe step (texels per deviation of the pattern) along the
-    major axis and the weights' diagonal blend."""
+    magnified blend and the probe step (texels per deviation of the pattern) along the
+    major axis."""
     values = _values(RENDER_VALUES)
     kv, r = values["EWA Kernel Variance"], shape.recon_variance
     a, c, b = E.dot(ju, ju), E.dot(jv, jv), E.dot(ju, jv)
@@ -180,7 +182,7 @@ def _plan(shape, ju, jv):
     probes_ = shape.probes
     u = np.asarray(probes_.positions)
     if probes_.count > 1:
-        spread = float(np.dot(probes_.axis_weights, u * u))
+        spread = float(np.dot(probes_.weights, u * u))
         gap = (u[1] - u[0]) ** 2 / (spread * PROBE_SPACING ** 2)
         read_var = E.maximum(minor_var, major_var * (gap / (1.0 + gap)))
     else:
@@ -208,12 +210,6 @@ def _plan(shape, ju, jv):
     if probes_.count > 1:
         probe_var = E.maximum(major_var - E.maximum(read_var, SOURCE_VARIANCE), 0.0)
         plan["major"] = e1 * E.sqrt(probe_var / spread)
-        # sin^2(2 alpha) of the pixel direction J^T e1 that maps to the major axis
-        e1x, e1y = E.component(e1, 0), E.component(e1, 1)
-        pixel = E.madd(ju, E.splat(e1x), jv * e1y)
-        px, py = E.component(pixel, 0), E.component(pixel, 1)
-        sin2 = (px * py * 2.0) / E.maximum(E.dot(pixel, pixel), 1e-30)
-        plan["diagonal"] = sin2 * sin2
     return plan
 
 
@@ -325,25 +321,16 @@ def lookup(shape, uv, row_u, row_v, source_color, source_alpha, sequence=0.0,
     probes_ = shape.probes
     if probes_.count > 1:
         step = plan["major"] * E.combine(1.0 / values["EWA Width"], 1.0 / values["EWA Height"])
-        diagonal = plan["diagonal"]
     # One running sum (and one of alpha) over the probes: each probe's two reads mixed
     # by the level blend, weighted; the next probe waits for it (a gate), so Cycles keeps
     # one probe's values on its stack at a time under either scheduler.
     total = alpha_total = None
     blend = plan["level_blend"]
-    if probes_.count > 1:
-        diagonal_vector = E.splat(diagonal)
-    for k, u_k in enumerate(probes_.positions):
-        position, weight, weight_vector = start, E.const(1.0), E.const((1.0,) * 3)
+    for u_k, weight in zip(probes_.positions, probes_.weights):
+        position = start
         if probes_.count > 1:
             stride = (u_k,) * 3 if total is None else E.gate((u_k,) * 3, total)
             position = E.madd(step, stride, start)
-            axis_weight = probes_.axis_weights[k]
-            delta = probes_.diagonal_weights[k] - axis_weight
-            base = (axis_weight,) * 3 if total is None else E.gate((axis_weight,) * 3, total)
-            weight_vector = E.madd(diagonal_vector, (delta,) * 3, base)
-            if shape.alpha:
-                weight = E.madd(diagonal, delta, axis_weight)
         wrapped = _wrapped(position, shape.wrap)
         reads = []
         for place in places:
@@ -357,7 +344,7 @@ def lookup(shape, uv, row_u, row_v, source_color, source_alpha, sequence=0.0,
                 color, alpha = color * inside, alpha * inside
             reads.append((color, alpha))
         color = E.mix(blend, reads[0][0], reads[1][0])
-        total = color * weight_vector if total is None else E.madd(color, weight_vector, total)
+        total = color * ((weight,) * 3) if total is None else E.madd(color, (weight,) * 3, total)
         if shape.alpha:
             alpha = E.mix(blend, reads[0][1], reads[1][1])
             alpha_total = alpha * weight if alpha_total is None else \
@@ -386,14 +373,13 @@ def graph(shape):
 
 @dataclass(frozen=True)
 class Footprints:
-    """Per lookup: read variance, levels and blend, probe line and weights' blend."""
+    """Per lookup: read variance, levels and blend, magnified blend, probe line."""
 
     read_variance: np.ndarray
     level: np.ndarray
     level_blend: np.ndarray
     magnified_blend: np.ndarray
     major: np.ndarray  # (N, 2) probe step per deviation, level-0 texels
-    diagonal: np.ndarray  # sin^2(2 alpha) of the pixel direction of the major axis
 
 
 def _rows_env(J, size, kernel_variance, levels, extra=None):
@@ -419,14 +405,14 @@ def plan(J, kernel_variance, recon_variance, probes_, top_level,
     env = _rows_env(J, size, kernel_variance, top_level + 1)
     ju, jv = _texel_rows(E.inp("row_u", E.VECTOR), E.inp("row_v", E.VECTOR), 0.0)
     exprs = _plan(shape, ju, jv)
-    names = [n for n in ("read_variance", "level", "level_blend", "magnified_blend", "major",
-                         "diagonal") if n in exprs]
+    names = [n for n in ("read_variance", "level", "level_blend", "magnified_blend", "major")
+             if n in exprs]
     with np.errstate(all="ignore"):
         got = dict(zip(names, E.evaluate([exprs[n] for n in names], env)))
     n = env.n
     major = got.get("major", np.zeros((n, 3)))[:, :2]
     return Footprints(got["read_variance"], got["level"].astype(np.int64), got["level_blend"],
-                      got["magnified_blend"], major, got.get("diagonal", np.zeros(n)))
+                      got["magnified_blend"], major)
 
 
 def filter_lookups(atlas, table, size, p0, J, kernel_variance, recon_variance, probes_,
