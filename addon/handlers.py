@@ -19,6 +19,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import api, bake, nodes, preferences, render_settings, scan
+from .node_path import camera
 from .core import cache
 
 #: The last failure, for callers that drive renders themselves (the command line).
@@ -90,6 +91,8 @@ def follow_scene(scene, depsgraph=None):
     viewport gets its own sample count."""
     if _rendering or not nodes.any_ewa_trees():
         return
+    if depsgraph is not None and any(update.is_updated_geometry for update in depsgraph.updates):
+        camera.forget()  # the footprints the camera sees may have changed
     viewport = render_settings.viewport_renders()
     signature = (viewport, len(bpy.data.node_groups), render_settings.signature(scene))
     if _synced.get(scene.as_pointer()) != signature:

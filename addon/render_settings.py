@@ -104,12 +104,17 @@ def sync(scene, viewport=False):
     copied = schedule.copied_groups(holders)
     usages = usage.scene_usages(scene)
     point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
+    reasons = {tree.as_pointer(): schedule.own_read_reason(tree, copied, usages)
+               for tree in trees}
+    probes = policy.probe_counts(scene, spec, [
+        tree for tree in trees if node_mode and not reasons[tree.as_pointer()]])
     for tree in trees:
-        reason = schedule.own_read_reason(tree, copied, usages)
+        reason = reasons[tree.as_pointer()]
         nodes.set_inputs(tree, point if reason in schedule.DATA_READS else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
         if fallback is not None and (node_mode or policy.jittered(spec, reason)):
-            policy.apply(tree, spec, scene, own_read=reason)
+            policy.apply(tree, spec, scene, own_read=reason,
+                         probes=probes.get(tree.as_pointer(), 0))
         else:
             policy.use_osl(tree)
     for tree in holders if node_mode else ():

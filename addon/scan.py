@@ -134,7 +134,7 @@ def ewa_trees(scene):
     return found
 
 
-def _vector_source(node):
+def vector_source(node):
     """The UV map an EWA node reads ("" for the active render map), or None when its
     Vector is something else (a Mapping node, a group input, another coordinate)."""
     links = node.inputs["Vector"].links
@@ -200,7 +200,7 @@ def tile_reach(scene):
             if material is None or material.node_tree is None:
                 continue
             for node in ewa_nodes_in(material.node_tree):
-                uv_map = _vector_source(node)
+                uv_map = vector_source(node)
                 add(node, None if uv_map is None else _face_tiles(obj, slot, uv_map))
     if scene.world is not None and scene.world.node_tree is not None:
         for node in ewa_nodes_in(scene.world.node_tree):

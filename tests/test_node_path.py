@@ -314,6 +314,29 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
         assert np.array_equal(read(tmp_path, "noaddon"), render)
 
 
+def test_the_camera_decides_the_probe_count_and_the_render_matches_the_mirror(tmp_path, brick):
+    """The plane seen at 45 degrees: the rays the add-on casts find footprints no more
+    elongated than 2.5, its graph runs 8 of the preset's 20 probes (the sidebar says so),
+    and the render is the mirror's with 8 probes."""
+    camera = {"location": [0.0, -4.5, 4.5], "rotation_deg": [45.0, 0.0, 0.0]}
+    result = run_job(tmp_path, [brick], res=64, camera=camera)
+    assert result["groups"][0]["probes"] == 8
+    assert result["status"] == [f"Node path, 8 of {PROBES} probes (1 spp: the footprints the "
+                                "camera sees need no more)"]
+    render = read(tmp_path, "nodes")
+    texture = source_image.load_texture(str(brick)).pixels
+    atlas, _ = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
+    table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
+    view = synthetic.plane_view((64, 64), (512, 512), camera=(0.0, -4.5, 4.5), pitch_deg=45.0)
+    inside = (render[:, :, 3] > 0.999) & view.covered
+    mirror = node_filter.filter_lookups(
+        atlas, table[0], (512, 512), view.t0[inside], view.J[inside], BH.second_moment_px2(),
+        reconstruction.variance("linear"), node_filter.probes(BH, 8),
+        source=node_filter.source_read(texture, "repeat", "linear"))
+    assert inside.mean() > 0.9
+    assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
+
+
 @pytest.mark.parametrize("extension", ["EXTEND", "CLIP", "MIRROR"])
 def test_render_matches_the_mirror_in_every_extension_mode(tmp_path, brick, extension):
     """The plane's UVs from -0.5 to 1.5: the texture and what each mode makes outside it
@@ -596,3 +619,33 @@ def test_stress_scenes_render_finite_non_negative_values(tmp_path, brick, case):
         assert np.isfinite(image).all(), case
         assert image.min() >= 0.0, case
         assert image[..., :3].max() <= 1.0 + 1e-4, case  # brick's range: nothing overshoots
+
+
+def test_a_scenes_probe_count_follows_the_footprints_it_reaches():
+    """Near-isotropic footprints need few probes, elongated ones the preset's: the plane
+    at 45 degrees (anisotropy up to 2.5) takes 8 of 20, as accurate as 20 against the
+    pixel's integral (the mirror); the grazing plane, the tilted one and the tunnel keep
+    20; magnified footprints take one."""
+    kv = BH.second_moment_px2()
+    probes_of = lambda count: node_filter.probes(BH, count)
+    views = {"plane45": synthetic.plane_view((96, 96), (512, 512), camera=(0.0, -4.5, 4.5),
+                                             pitch_deg=45),
+             "grazing": synthetic.plane_view((96, 96), (512, 512)),
+             "tunnel": synthetic.tunnel_view((96, 96), (512, 512))}
+    counts = {name: node_filter.scene_probe_count(view.J[view.covered], kv, 1 / 6, probes_of,
+                                                  PROBES) for name, view in views.items()}
+    assert counts == {"plane45": 8, "grazing": PROBES, "tunnel": PROBES}
+    magnified = np.tile(np.eye(2) * 0.3, (100, 1, 1))  # 0.3 texels per pixel
+    assert node_filter.scene_probe_count(magnified, kv, 1 / 6, probes_of, PROBES) == 1
+    # the 45-degree plane's footprints: 8 probes as accurate as the preset's 20
+    texture = real_textures()["brick"]
+    view = views["plane45"]
+    t0, J = view.t0[view.covered][::5], view.J[view.covered][::5]
+    source = node_filter.source_read(texture, "repeat", "linear")
+    levels = gaussian_pyramid.bake_levels(texture.astype(np.float32), "repeat")
+    atlas, table = node_atlas.build_atlas(levels, "repeat", dtype=np.float16)
+    truth = _pixel_integral(source, t0, J, n=48)
+    error = {count: nmse(node_filter.filter_lookups(atlas, table, (512, 512), t0, J, kv, 1 / 6,
+                                                    probes_of(count), source=source), truth)
+             for count in (4, 8, PROBES)}
+    assert error[8] <= 1.02 * error[PROBES] and error[4] > 1.05 * error[PROBES]

@@ -415,6 +415,50 @@ def plan(J, kernel_variance, recon_variance, probes_, top_level,
                       got["magnified_blend"], major)
 
 
+#: Probe counts a scene's graphs are made with (each its own template), up to the preset's.
+PROBE_COUNTS = (1, 2, 4, 8, 12, 16, 20, 24, 32)
+#: Fewer probes serve a footprint as the preset's do when they stand at most this many
+#: read deviations apart along its major axis (or no further apart than the preset's):
+#: beyond, the sum of the probes' Gaussians is a lumpy copy of the kernel's marginal.
+#: Measured on the plane at 45 degrees (192², the NumPy mirror against the pixel's
+#: integral): 8 probes at most 1.38 apart equal 20; 4, up to 2.7 apart, were 13 % worse.
+SERVED_SPACING = 1.4
+#: The share of a scene's footprints allowed to be served by fewer probes than they need.
+UNSERVED_SHARE = 0.01
+
+
+def _spacing(J, kernel_variance, recon_variance, probes_, max_anisotropy):
+    """Per footprint, how many read deviations apart ``probes_`` (two or more) stand
+    along its major axis (0 where they all stand at the centre)."""
+    foot = plan(J, kernel_variance, recon_variance, probes_, 64, max_anisotropy)
+    step = (probes_.positions[1] - probes_.positions[0]) * np.linalg.norm(foot.major, axis=1)
+    return step / np.sqrt(np.maximum(foot.read_variance, 1e-30))
+
+
+def scene_probe_count(J, kernel_variance, recon_variance, probes_of, cap,
+                      max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY):
+    """The fewest probes (of ``PROBE_COUNTS``, at most ``cap``) that serve all but
+    ``UNSERVED_SHARE`` of the footprints ``J`` (N, 2, 2; level-0 texels per pixel) a
+    render's camera sees as ``cap`` probes would (``SERVED_SPACING``): near-isotropic and
+    magnified footprints need one or a few, the probes are for elongated ones (one
+    serves a footprint whose probes would all stand at its centre). ``probes_of(count)``
+    gives a ``Probes``."""
+    J = np.asarray(J, dtype=np.float64).reshape(-1, 2, 2)
+    if J.shape[0] == 0:
+        return 1
+    if cap < 2:
+        return cap
+    args = (kernel_variance, recon_variance)
+    at_cap = _spacing(J, *args, probes_of(cap), max_anisotropy)
+    limit = np.maximum(at_cap * (1.0 + 1e-6), SERVED_SPACING)
+    for count in (c for c in PROBE_COUNTS if c < cap):
+        spacing = np.where(at_cap > 0.0, np.inf, 0.0) if count == 1 else \
+            _spacing(J, *args, probes_of(count), max_anisotropy)
+        if np.mean(spacing > limit) <= UNSERVED_SHARE:
+            return count
+    return cap
+
+
 def filter_lookups(atlas, table, size, p0, J, kernel_variance, recon_variance, probes_,
                    wrap="repeat", source=None, max_anisotropy=constants.DEFAULT_MAX_ANISOTROPY,
                    straight=False):

@@ -57,12 +57,16 @@ def ramp(kernel):
     return _MADE[key]
 
 
+def recon_variance(tree):
+    """The variance of the look of the group's converted node (its interpolation)."""
+    return reconstruction.variance(nodes.INTERPOLATIONS[nodes.bound_interpolation(tree)])
+
+
 def shape(tree, spec, count):
     """The filter shape a render of ``spec`` needs for the group ``tree`` (bound)."""
-    interpolation = nodes.INTERPOLATIONS[nodes.bound_interpolation(tree)]
     alpha = bool(tree.get(binding.ALPHA_PROP, 0))
     return node_filter.Shape(probes(spec.kernel, count), tree[binding.WRAP_PROP],
-                             reconstruction.variance(interpolation),
+                             recon_variance(tree),
                              float(spec.settings["max_anisotropy"]), alpha,
                              alpha and bool(tree.get("ewa_straight_alpha", 0)),
                              bool(binding.tiles(tree)))

@@ -17,7 +17,7 @@ variance, the camera, the seed) sits in Value nodes written before each render; 
 """
 
 from .. import nodes
-from . import binding, graphs, schedule, trees, wiring
+from . import binding, camera, graphs, schedule, trees, wiring
 
 def probe_count(spec):
     """Probes per lookup for a render of ``spec``: the preset's at one sample per pixel,
@@ -27,31 +27,49 @@ def probe_count(spec):
     return spec.settings["node_probes"] if spec.samples == 1 else 0
 
 
+def probe_counts(scene, spec, groups):
+    """{tree pointer: probes} for a render of ``spec`` of the candidate ``groups`` (colour
+    textures on the node path): the preset's count at most, as many as the footprints
+    the camera sees on each need (``camera``); none beyond one sample."""
+    cap = probe_count(spec)
+    filtered = [tree for tree in groups if cap and binding.files_exist(tree)]
+    if not filtered:
+        return {}
+    return camera.probe_counts(
+        scene, filtered, kernel_variance(spec), graphs.recon_variance,
+        lambda count: graphs.probes(spec.kernel, count), cap, spec.settings["max_anisotropy"])
+
+
+def kernel_variance(spec):
+    """The kernel's per-axis variance in pixels^2 of a render of ``spec``, its share per
+    sample applied."""
+    sigma = spec.shader_inputs()["kernel_sigma"]  # cached per kernel, not re-integrated
+    return sigma * sigma * spec.scale * spec.scale
+
+
 def jittered(spec, own_read):
     """Whether a group whose ``schedule.own_read_reason`` is ``own_read`` reads jittered in
     a render of ``spec``: a data texture at one sample, not in a height."""
     return own_read == schedule.DATA_READ and spec.samples == 1
 
 
-def apply(tree, spec, scene, own_read=None):
-    """Wire the group for a render of ``spec``: filtered where it has probes and a baked
-    atlas (and ``own_read``, ``schedule.own_read_reason``, says nothing against it), read
-    jittered where a data texture renders at one sample, else Blender's read; then the
-    render's values."""
-    camera = camera_values(scene)
+def apply(tree, spec, scene, own_read=None, probes=0):
+    """Wire the group for a render of ``spec``: filtered with ``probes`` (``probe_counts``)
+    where it has a baked atlas and ``own_read`` (``schedule.own_read_reason``) says nothing
+    against it, read jittered where a data texture renders at one sample, else Blender's
+    read; then the render's values."""
+    camera_now = camera.values(scene)
     if jittered(spec, own_read):
         jitter = graphs.jitter_tree(spec.kernel)
         wiring.show_jitter(tree, jitter, osl=spec.settings["path"] == "osl")
-        trees.write_values(jitter, dict(camera, **jitter_values(scene, spec, camera)))
+        trees.write_values(jitter, dict(camera_now, **jitter_values(scene, spec, camera_now)))
         return
-    count = 0 if own_read else probe_count(spec)
-    if count and binding.files_exist(tree):
+    if probes and not own_read and binding.files_exist(tree):
         current = wiring.group_tree(tree, wiring.FILTER_NODE)
-        filter_tree = graphs.filter_tree(tree, spec, count, current)
+        filter_tree = graphs.filter_tree(tree, spec, probes, current)
         wiring.show_filter(tree, filter_tree)
-        sigma = spec.shader_inputs()["kernel_sigma"]  # cached per kernel, not re-integrated
-        variance = sigma * sigma * spec.scale * spec.scale
-        trees.write_values(filter_tree, dict(camera, **{"EWA Kernel Variance": variance}))
+        trees.write_values(filter_tree,
+                           dict(camera_now, **{"EWA Kernel Variance": kernel_variance(spec)}))
     else:
         wiring.show_blender(tree)
 
@@ -103,41 +121,14 @@ def status(tree, spec, baked=None, own_read=None):
     count = probe_count(spec)
     if not count:
         return f"Blender's read: at {spec.samples} spp the samples integrate the pixel"
+    built_count = built(tree)
+    if wiring.state(tree) == "filter" and built_count < count:
+        return (f"Node path, {built_count} of {count} probes (1 spp: the footprints the "
+                "camera sees need no more)")
     return f"Node path, {count} probes (1 spp)"
 
 
-def camera_values(scene):
-    """The graphs' camera Value nodes for ``scene``'s render camera."""
-    camera = scene.camera
-    render = scene.render
-    width = render.resolution_x * render.resolution_percentage / 100.0
-    height = render.resolution_y * render.resolution_percentage / 100.0
-    values = {"EWA Footprint": 1.0, "EWA Perspective": 1.0, "EWA Focal Pixels": 1000.0,
-              "EWA Pixel Size": 0.01}
-    if camera is None or camera.type != "CAMERA":
-        values["EWA Footprint"] = 0.0
-        return values
-    data = camera.data
-    aspect_x, aspect_y = render.pixel_aspect_x, render.pixel_aspect_y
-    fit = data.sensor_fit
-    if fit == "AUTO":
-        fit = "HORIZONTAL" if width * aspect_x >= height * aspect_y else "VERTICAL"
-    if fit == "HORIZONTAL":
-        fitted, sensor = width, data.sensor_width
-    else:
-        fitted, sensor = height, (data.sensor_height if data.sensor_fit == "VERTICAL"
-                                  else data.sensor_width)
-    if data.type == "PERSP":
-        values["EWA Focal Pixels"] = data.lens / sensor * fitted
-    elif data.type == "ORTHO":
-        values["EWA Perspective"] = 0.0
-        values["EWA Pixel Size"] = data.ortho_scale / fitted
-    else:
-        values["EWA Footprint"] = 0.0
-    return values
-
-
-def jitter_values(scene, spec, camera):
+def jitter_values(scene, spec, camera_values):
     """The jitter graph's Value nodes for a render of ``spec``: the seed (one more
     per frame when Cycles animates its seed) and the kernel's radius in pixels (0 where
     the camera gives no footprint: the read at the centre)."""
@@ -145,5 +136,5 @@ def jitter_values(scene, spec, camera):
     seed = float(cycles.seed % 65536) if cycles is not None else 0.0  # exact in float32
     if cycles is not None and cycles.use_animated_seed:
         seed += float(scene.frame_current % 256) * 65536.0
-    radius = spec.kernel.radius_px * spec.scale * camera["EWA Footprint"]
+    radius = spec.kernel.radius_px * spec.scale * camera_values["EWA Footprint"]
     return {"EWA Seed": seed, "EWA Sample Radius": radius}
