@@ -91,8 +91,9 @@ def follow_scene(scene, depsgraph=None):
     viewport gets its own sample count."""
     if _rendering or not nodes.any_ewa_trees():
         return
-    if depsgraph is not None and any(update.is_updated_geometry for update in depsgraph.updates):
-        camera.forget()  # the footprints the camera sees may have changed
+    if depsgraph is not None and any(isinstance(update.id, bpy.types.Mesh)
+                                     for update in depsgraph.updates):
+        camera.forget()  # a mesh changed: so may the footprints the camera sees
     viewport = render_settings.viewport_renders()
     signature = (viewport, len(bpy.data.node_groups), render_settings.signature(scene))
     if _synced.get(scene.as_pointer()) != signature:

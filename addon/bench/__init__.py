@@ -15,7 +15,7 @@ Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods
 them (through the public API, against every built-in), is ``renders_command`` (its
 command line), ``renders_measure`` (in this Blender; ``texture_cache_job`` in a bpy 5.2
 one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in the
-modules above.
+modules above; ``bench switch`` is ``graph_switch``.
 """
 
 import json
@@ -32,6 +32,13 @@ def renders(argv):
     command-line options); returns the exit code."""
     from . import renders_command
     return renders_command.main(argv)
+
+
+def switch(argv):
+    """``bench switch``: what an artist waits for while the node path's graphs are made and
+    switched (``graph_switch``, its own command-line options); returns the exit code."""
+    from . import graph_switch
+    return graph_switch.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

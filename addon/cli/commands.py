@@ -102,7 +102,7 @@ def bench_switch(argv):
         from ..bench import switch
     except ModuleNotFoundError as error:
         _needs_checkout(error)
-    return switch.main(argv)
+    return switch(argv)
 
 
 # -- presets ----------------------------------------------------------------------------

@@ -43,20 +43,28 @@ def probe_counts(scene, trees, kernel_variance, recon_variance, probes_of, cap,
     counts = {}
     for tree in trees:
         places = uses.get(tree.as_pointer())
-        if not places or any(uv_map is None for _, uv_map in places):
-            counts[tree.as_pointer()] = cap
-            continue
-        rows = [r for material, uv_map in places for r in hits.rows(material, uv_map)]
-        if not rows:
-            counts[tree.as_pointer()] = cap
-            continue
         width, height = tree[binding.SIZE_PROP]
-        row_u = np.concatenate([r[0] for r in rows])
-        row_v = np.concatenate([r[1] for r in rows])
-        J = np.stack([row_u[:, :2] * width, -row_v[:, :2] * height], axis=1)
-        counts[tree.as_pointer()] = node_filter.scene_probe_count(
-            J, kernel_variance, recon_variance(tree), probes_of, cap, max_anisotropy)
+        key = (tree.as_pointer(), tuple(places or ()), width, height, kernel_variance,
+               recon_variance(tree), cap, max_anisotropy)
+        if key not in hits.counts:
+            hits.counts[key] = _count(hits, places, (width, height), kernel_variance,
+                                      recon_variance(tree), probes_of, cap, max_anisotropy)
+        counts[tree.as_pointer()] = hits.counts[key]
     return counts
+
+
+def _count(hits, places, size, kernel_variance, recon_variance, probes_of, cap, max_anisotropy):
+    """The probes one texture needs where ``places`` ([(material, UV map)]) show it."""
+    if not places or any(uv_map is None for _, uv_map in places):
+        return cap
+    rows = [r for material, uv_map in places for r in hits.rows(material, uv_map)]
+    if not rows:
+        return cap
+    row_u = np.concatenate([r[0] for r in rows])
+    row_v = np.concatenate([r[1] for r in rows])
+    J = np.stack([row_u[:, :2] * size[0], -row_v[:, :2] * size[1]], axis=1)
+    return node_filter.scene_probe_count(J, kernel_variance, recon_variance, probes_of, cap,
+                                         max_anisotropy)
 
 
 def values(scene):
@@ -106,6 +114,7 @@ class _Hits:
 
     def __init__(self):
         self.objects = []  # (evaluated object, original object, faces, dP/dx, dP/dy)
+        self.counts = {}  # the probe counts found from them, by what they were asked for
 
     def rows(self, material, uv_map):
         """The hits' footprint rows (d(u, v)/dx, d(u, v)/dy per hit, as two (N, 3)
