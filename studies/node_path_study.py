@@ -3,7 +3,8 @@
 
 No document names it; its parameters are those of docs/math.md section 8's figures in
 "Samples" (128², 4 spp, K = 8 probes with the kernel scaled 0.63, against 1 spp) and
-"Cost (open)" (512², 1 spp, render seconds at K = 1, 12 and 24 beside SVM Linear). Rerun:
+"Cost" (512², 1 spp, render seconds at K = 1, 12 and 24 beside SVM Linear; the graph the
+add-on builds, bound by hand). Rerun:
 
     RES=128 K=8 SPP=4 SCALE=0.63 python studies/node_path_study.py svm nodes
     RES=512 K=24 SPP=1 SCALE=1 python studies/node_path_study.py svm nodes
@@ -18,8 +19,8 @@ import OpenImageIO as oiio
 from PIL import Image
 import skimage.data
 from ewa_texture_filter.core import node_filter as nf, kernels, synthetic, reconstruction
-from ewa_texture_filter.core import gaussian_pyramid, node_atlas, source_image
-from ewa_texture_filter import node_path
+from ewa_texture_filter.core import gaussian_pyramid, netlist, node_atlas, source_image
+from ewa_texture_filter.node_path import binding, camera, graphs, trees
 from ewa_texture_filter.core.metrics import nmse
 import tempfile
 D = os.path.join(tempfile.gettempdir(), "node-path-study"); os.makedirs(D, exist_ok=True)
@@ -58,14 +59,23 @@ def build(res, spp, interp, mode):
     it = nt.nodes.new("ShaderNodeTexImage"); it.image = bpy.data.images.load(tex_path); it.interpolation = interp
     em = nt.nodes.new("ShaderNodeEmission"); out = nt.nodes.new("ShaderNodeOutputMaterial")
     uvn = nt.nodes.new("ShaderNodeUVMap"); nt.links.new(uvn.outputs[0], it.inputs["Vector"])
-    if mode == "nodes":
-        a_img = node_path.load_image(atlas_path, "atlas"); t_img = node_path.load_image(table_path, "table")
+    if mode == "nodes":  # the filter's tree as the add-on builds it, bound by hand
+        a_img = binding.load_image(atlas_path, "atlas"); t_img = binding.load_image(table_path, "table")
         kern = kernels.blackman_harris(1.5)
-        col, alpha = node_path.build(nt, uvn.outputs[0], it.outputs["Color"], it.outputs["Alpha"], a_img, t_img,
-                                     (W, H), len(table), "repeat", nf.probes(kern, K), reconstruction.variance(interp.lower()))
+        shape = nf.Shape(nf.probes(kern, K), "repeat", reconstruction.variance(interp.lower()))
+        tree = trees.build(netlist.lower(nf.graph(shape), nf.INPUTS), "filter", "study", graphs.SOCKET_TYPES)
         kv = kern.second_moment_px2() * float(os.environ.get("SCALE", 1.0)) ** 2
-        node_path.write_values(nt, dict(node_path.camera_values(sc), **{"EWA Kernel Variance": kv}))
-        nt.links.new(col, em.inputs["Color"])
+        for node in tree.nodes:
+            if node.get(trees.SLOT_PROP):
+                node.image = a_img if node[trees.SLOT_PROP] == nf.ATLAS_SLOT else t_img
+        trees.write_values(tree, dict(camera.values(sc), **{
+            "EWA Kernel Variance": kv, "EWA Width": float(W), "EWA Height": float(H),
+            "EWA Atlas Width": float(atlas.shape[1]), "EWA Atlas Height": float(atlas.shape[0]),
+            "EWA Levels": float(len(table))}))
+        group = nt.nodes.new("ShaderNodeGroup"); group.node_tree = tree
+        nt.links.new(uvn.outputs[0], group.inputs["Vector"])
+        nt.links.new(it.outputs["Color"], group.inputs["Source Color"])
+        nt.links.new(group.outputs["Color"], em.inputs["Color"])
     else:
         nt.links.new(it.outputs["Color"], em.inputs["Color"])
     nt.links.new(em.outputs[0], out.inputs["Surface"])
