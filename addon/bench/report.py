@@ -363,7 +363,8 @@ def _accuracy(results, names):
 #: The ``bench renders`` runs whose test 2 this report summarises: their JSON beside the
 #: report (docs/), and the page each wrote.
 RENDERS_RUNS = (("user-renders.json", "user-renders.md"),
-                ("user-renders-512.json", "user-renders-512.md"))
+                ("user-renders-512.json", "user-renders-512.md"),
+                ("user-renders-192.json", "user-renders-192.md"))
 #: The preset test 2 judges and the thresholds it times.
 TEST2_PRESET, TEST2_THRESHOLDS = "EWA Production", ("1e-03", "1e-04")
 

@@ -27,7 +27,8 @@ SOCKET_TYPES = {"Source Color": "NodeSocketColor", "Color": "NodeSocketColor"}
 def description_digest():
     """A digest of the code the graphs are written in: a tree made by another version
     of the add-on (a saved file's) is not reused when the description changed."""
-    source = "".join(inspect.getsource(module) for module in (cycles_math, expr, netlist, node_filter, jitter))
+    modules = (cycles_math, expr, netlist, node_filter, jitter)
+    source = "".join(inspect.getsource(module) for module in modules)
     return hashlib.sha1(source.encode()).hexdigest()[:12]
 
 

@@ -18,6 +18,7 @@ import os
 import sys
 
 import bpy
+import job_scene
 import numpy as np
 
 if hasattr(bpy.utils, "expose_bundled_modules"):
@@ -39,46 +40,14 @@ def grid(count):
 
 
 def build(job):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.shading_system = True
-    scene.cycles.samples = 1
-    scene.cycles.use_denoising = False
-    scene.cycles.pixel_filter_type = "GAUSSIAN"
-    scene.cycles.filter_width = 0.01
-    scene.cycles.max_bounces = 0
-    scene.render.resolution_x = scene.render.resolution_y = job["count"] * job["side"]
-    scene.render.resolution_percentage = 100
-    scene.view_settings.view_transform = "Standard"
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_depth = "32"
-    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    camera.location = (0.0, 0.0, 1.0)
-    camera.data.type = "ORTHO"
-    camera.data.ortho_scale = 2.0
+    scene = job_scene.cycles_scene(job["count"] * job["side"], osl=True, filter_width=0.01)
+    job_scene.camera(scene, (0.0, 0.0, 1.0), "ORTHO", ortho_scale=2.0)
 
     obj = grid(job["count"])
-    mat = bpy.data.materials.new("decisions")
-    if mat.node_tree is None:
-        mat.use_nodes = True
+    mat = job_scene.empty_material("decisions")
     tree = mat.node_tree
-    tree.nodes.clear()
-    text = bpy.data.texts.new("lookup_decisions.osl")
     with open(job["shader_file"], encoding="utf-8") as handle:
-        text.write(handle.read())
-    script = tree.nodes.new("ShaderNodeScript")
-    script.mode = "INTERNAL"
-    script.script = text
-    from cycles import osl
-
-    messages = []
-    osl.update_script_node(script, lambda kind, message: messages.append(message))
-    if not script.outputs:
-        raise RuntimeError(f"shader did not compile: {messages}")
+        script = job_scene.script_node(tree, "lookup_decisions.osl", handle.read())
     for name, value in job["parameters"].items():
         script.inputs[name].default_value = value
     requests = None

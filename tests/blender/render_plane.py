@@ -19,6 +19,7 @@ import sys
 import time
 
 import bpy
+import job_scene
 
 if hasattr(bpy.utils, "expose_bundled_modules"):
     bpy.utils.expose_bundled_modules()
@@ -45,23 +46,9 @@ def tunnel(radius=1.0, length=40.0, segments=256, tiles_u=4.0, tiles_v=20.0):
 
 
 def build(job):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.shading_system = True
-    scene.cycles.samples = job.get("samples", 1)
-    scene.cycles.use_denoising = False
-    scene.cycles.pixel_filter_type = "GAUSSIAN"
-    scene.cycles.filter_width = job.get("filter_width", 0.01)
-    scene.cycles.max_bounces = 0
+    scene = job_scene.cycles_scene(job.get("resolution", 64), samples=job.get("samples", 1),
+                                   osl=True, filter_width=job.get("filter_width", 0.01))
     scene.cycles.seed = job.get("seed", 0)
-    res = job.get("resolution", 64)
-    scene.render.resolution_x = scene.render.resolution_y = res
-    scene.render.resolution_percentage = 100
-    scene.view_settings.view_transform = "Standard"
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_depth = "32"
 
     plane_job = job.get("plane", {})
     if "tunnel" in job:
@@ -81,10 +68,7 @@ def build(job):
         plane.location.z = mirror_job["height"]
         bpy.ops.mesh.primitive_plane_add(size=plane_job.get("size", 2.0))
         mirror = bpy.context.active_object
-        glass = bpy.data.materials.new("mirror")
-        if glass.node_tree is None:
-            glass.use_nodes = True
-        glass.node_tree.nodes.clear()
+        glass = job_scene.empty_material("mirror")
         glossy = glass.node_tree.nodes.new("ShaderNodeBsdfGlossy")
         glossy.inputs["Roughness"].default_value = 0.0
         glossy.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
@@ -94,22 +78,15 @@ def build(job):
         scene.cycles.max_bounces = scene.cycles.glossy_bounces = 1
 
     camera_job = job.get("camera", {})
-    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-    cam.location = camera_job.get("location", (0.0, 0.0, 3.0))
+    cam = job_scene.camera(scene, camera_job.get("location", (0.0, 0.0, 3.0)),
+                           camera_job.get("type", "PERSP"), camera_job.get("ortho_scale", 6.0))
     cam.rotation_euler = [math.radians(a) for a in camera_job.get("rotation_deg", (0, 0, 0))]
-    cam.data.type = camera_job.get("type", "PERSP")
     if "panorama" in camera_job:  # 4.x keeps the panorama type in Cycles' camera settings
         owner = cam.data if hasattr(cam.data, "panorama_type") else cam.data.cycles
         owner.panorama_type = camera_job["panorama"]
-    cam.data.ortho_scale = camera_job.get("ortho_scale", 6.0)
 
-    mat = bpy.data.materials.new("material")
-    if mat.node_tree is None:
-        mat.use_nodes = True
+    mat = job_scene.empty_material("material")
     tree = mat.node_tree
-    tree.nodes.clear()
     coords = tree.nodes.new("ShaderNodeTexCoord")
     emission = tree.nodes.new("ShaderNodeEmission")
     output = tree.nodes.new("ShaderNodeOutputMaterial")
@@ -129,7 +106,7 @@ def build(job):
         source.extension = material.get("extension", "REPEAT")
         tree.links.new(coords.outputs["UV"], source.inputs["Vector"])
     elif material["kind"] == "osl_texture":
-        source = script_node(tree, OSL_TEXTURE)
+        source = job_scene.script_node(tree, "osl_texture.osl", OSL_TEXTURE)
         source.inputs["atlas"].default_value = material["image"]
         tree.links.new(coords.outputs["UV"], source.inputs["uv"])
     else:
@@ -148,26 +125,11 @@ shader osl_texture(string atlas = "", point uv = point(u, v, 0), output color Co
 """
 
 
-def script_node(tree, text_source):
-    text = bpy.data.texts.new("shader.osl")
-    text.write(text_source)
-    script = tree.nodes.new("ShaderNodeScript")
-    script.mode = "INTERNAL"
-    script.script = text
-    from cycles import osl
-
-    messages = []
-    osl.update_script_node(script, lambda kind, message: messages.append(message))
-    if not script.outputs:
-        raise RuntimeError(f"shader did not compile: {messages}")
-    return script
-
-
 def ewa_node(tree, inputs, shader_file):
     """The EWA Script node compiled from ``shader_file`` (``jobs.run`` writes the
     shader's source there, so Blender's Python needs none of the core's packages)."""
     with open(shader_file, encoding="utf-8") as handle:
-        script = script_node(tree, handle.read())
+        script = job_scene.script_node(tree, "ewa_texture.osl", handle.read())
     for name, value in inputs.items():
         script.inputs[name].default_value = value
     return script

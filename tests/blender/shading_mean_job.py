@@ -19,39 +19,23 @@ import os
 import sys
 
 import bpy
+import job_scene
 
 if hasattr(bpy.utils, "expose_bundled_modules"):
     bpy.utils.expose_bundled_modules()
 
 
 def build(job):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.use_denoising = False
+    scene = job_scene.cycles_scene(job["res"])
     scene.cycles.use_adaptive_sampling = False
-    scene.cycles.max_bounces = 0
-    scene.render.resolution_x = scene.render.resolution_y = job["res"]
     scene.render.film_transparent = True
-    scene.view_settings.view_transform = "Standard"
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    scene.render.image_settings.color_depth = "32"
-    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    camera.location = (0.0, 0.0, 5.0)
-    camera.data.type = "ORTHO"
-    camera.data.ortho_scale = 2.0  # the 2 x 2 plane fills the frame
+    job_scene.camera(scene, (0.0, 0.0, 5.0), "ORTHO", ortho_scale=2.0)  # the 2 x 2 plane fills it
     bpy.ops.mesh.primitive_plane_add(size=2)
     plane = bpy.context.active_object
     for loop in plane.data.uv_layers.active.data:
         loop.uv = (loop.uv[0] * job["uv_tiles"], loop.uv[1] * job["uv_tiles"])
-    material = bpy.data.materials.new("shaded")
-    if material.node_tree is None:
-        material.use_nodes = True
+    material = job_scene.empty_material("shaded")
     tree = material.node_tree
-    tree.nodes.clear()
     image = tree.nodes.new("ShaderNodeTexImage")
     image.image = bpy.data.images.load(job["texture"])
     image.image.colorspace_settings.name = "Non-Color"
