@@ -21,6 +21,7 @@ from bpy.app.handlers import persistent
 from . import api, bake, nodes, preferences, render_settings, scan
 from .node_path import camera
 from .core import cache
+from .texture_pass import lifecycle
 
 #: The last failure, for callers that drive renders themselves (the command line).
 last_failure = None
@@ -58,6 +59,17 @@ def ensure_assets(scene, depsgraph=None):
         if missing:
             _fail(f"{len(missing)} EWA texture(s) not baked ({missing[0].name}); bake them "
                   "(Shader Editor > sidebar > EWA > Bake) or enable Bake Before Render")
+    _begin_texture_pass(scene)
+
+
+def _begin_texture_pass(scene):
+    """The texture pass set up for the render where it runs (after the bake: it filters
+    baked textures), with the nodes synced for it."""
+    try:
+        lifecycle.begin(scene, render_settings.sync(scene, viewport=False))
+    except Exception as error:  # the render goes on as Blender's own
+        lifecycle.end(scene)
+        print(f"EWA Texture Filter: warning: texture pass: {error}", file=sys.stderr, flush=True)
 
 
 def _sync(scene, viewport, shading=False):
@@ -76,6 +88,7 @@ def render_done(scene, depsgraph=None):
     """After a render: back to the viewport's values if a rendered viewport is open."""
     global _rendering
     _rendering = False
+    lifecycle.end(scene)
     if nodes.any_ewa_trees() and render_settings.viewport_renders():
         _sync(scene, viewport=True)
 
@@ -145,6 +158,8 @@ def after_load(*_args):
     """A file opened: subscriptions are per file, and its nodes follow this Blender."""
     _synced.clear()
     _subscribe()
+    for scene in bpy.data.scenes:
+        lifecycle.end(scene)  # a texture pass's render that never ended
     if nodes.any_ewa_trees():
         for scene in bpy.data.scenes:
             _sync(scene, viewport=False)

@@ -15,6 +15,7 @@ import bpy
 from . import nodes, properties, scan, usage
 from .core import constants, filter_spec, preset_schema
 from .node_path import policy, schedule
+from .texture_pass import policy as pass_policy
 
 #: A viewport set to render without limit ("0 samples") refines for ever: its samples
 #: are counted as this many.
@@ -93,10 +94,12 @@ def sync(scene, viewport=False):
     """Write the render-dependent inputs into every EWA node the scene renders (a data
     texture's Script node gets the point read's kernel scale) and give each group the
     path its use asks for; only inputs that change are touched, so a second call costs
-    no depsgraph update."""
+    no depsgraph update. Returns the texture pass's ``Decision`` for the render (None
+    without EWA nodes): where it runs, the colour textures are filtered in its 1-spp
+    layer (``texture_pass``)."""
     trees = scan.ewa_trees(scene)
     if not trees:
-        return
+        return None
     spec = resolve(scene, viewport)
     inputs = render_inputs(spec)
     node_mode = spec.settings["path"] == "nodes"
@@ -106,16 +109,24 @@ def sync(scene, viewport=False):
     point = dict(inputs, kernel_scale=constants.POINT_KERNEL_SCALE)
     reasons = {tree.as_pointer(): schedule.own_read_reason(tree, copied, usages)
                for tree in trees}
-    probes = policy.probe_counts(scene, spec, [
-        tree for tree in trees if node_mode and not reasons[tree.as_pointer()]])
+    filtered = [tree for tree in trees if node_mode and not reasons[tree.as_pointer()]]
+    probes = policy.probe_counts(scene, spec, filtered)
+    decision = pass_policy.decide(scene, spec, trees, viewport)
+    pass_spec = pass_probes = None
+    if decision.runs:
+        pass_spec = filter_spec.resolve(properties.settings_dict(scene), pixel_filter(scene), 1)
+        pass_probes = policy.probe_counts(scene, pass_spec, filtered)
     for tree in trees:
         reason = reasons[tree.as_pointer()]
         nodes.set_inputs(tree, point if reason in schedule.DATA_READS else inputs)
         fallback = tree.nodes.get(nodes.FALLBACK_NODE_NAME)
         if fallback is not None and (node_mode or policy.jittered(spec, reason)):
+            pass_count = pass_probes.get(tree.as_pointer(), 0) if pass_probes else 0
             policy.apply(tree, spec, scene, own_read=reason,
-                         probes=probes.get(tree.as_pointer(), 0))
+                         probes=probes.get(tree.as_pointer(), 0),
+                         texture_pass=(pass_spec, pass_count) if pass_count else None)
         else:
             policy.use_osl(tree)
     for tree in holders if node_mode else ():
         schedule.sequence_tree(tree, lambda node: nodes.is_ewa_node(node) and not node.mute)
+    return decision

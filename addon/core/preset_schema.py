@@ -16,7 +16,9 @@ by which of the two paths reads it (``path``):
   texels with and the node path's probes sample (``node_filter.probes``), so they are
   not the script's alone; ``sample_scale`` shrinks that kernel per sample on both;
   ``max_anisotropy`` clamps the footprint in the script and in the node graph.
-- ``[nodes]``, the node path only: ``node_probes`` (``node_path.probe_count``).
+- ``[nodes]``, the node path only: ``node_probes`` (``node_path.probe_count``) and
+  ``texture_pass`` (whether renders of more than one sample take the converted colour
+  textures from the exact one-sample texture pass: ``addon/texture_pass``).
 - ``[osl]``, the OSL script only: ``min_minor_sigma`` (its mip level), ``texel_budget``,
   ``max_subsamples``, ``fold`` and ``weight_source`` are shader inputs the node graph never
   reads; the bake makes a weight map for the script only.
@@ -95,6 +97,16 @@ FIELDS = (
     Field("node_probes", "int", 20, 1, 64, label="Probes",
           description="Node path: probes along the footprint's major axis at 1 sample per pixel "
                       "(more: sharper at grazing angles, slower)", section="nodes"),
+    Field("texture_pass", "enum", "auto",
+          choices=(("auto", "Auto",
+                    "Renders of more than one sample also render the converted colour "
+                    "textures exactly at one sample and take them from there, where the "
+                    "scene allows it"),
+                   ("off", "Off", "Renders of more than one sample read Blender's own")),
+          label="Texture Pass",
+          description="Node path: bring the exact one-sample colour textures into renders "
+                      "of more samples (a second, one-sample view layer and the compositor)",
+          section="nodes"),
     Field("kernel_source", "enum", "pixel_filter",
           choices=(("pixel_filter", "Scene's Pixel Filter",
                     "The render's own pixel filter (Blackman-Harris, Gaussian or Box, and its "

@@ -236,3 +236,24 @@ def _cast(scene, depsgraph):
         evaluated = obj.evaluated_get(depsgraph)
         hits.objects.append((evaluated, obj.original, faces, dp[0], dp[1]))
     return hits
+
+
+def share(scene, materials):
+    """The share of the frame's rays whose first hit is a face of one of ``materials``,
+    or None where no rays are cast (another camera type)."""
+    hits = _hits(scene)
+    if hits is None:
+        return None
+    wanted = {m.as_pointer() for m in materials}
+    count = 0
+    for evaluated, original, faces, _, _ in hits.objects:
+        slots = [slot.material for slot in original.material_slots]
+        if not slots:
+            continue
+        index = np.empty(len(evaluated.data.polygons), dtype=np.int64)
+        evaluated.data.polygons.foreach_get("material_index", index)
+        used = np.array([slots[min(i, len(slots) - 1)] is not None and
+                         slots[min(i, len(slots) - 1)].as_pointer() in wanted
+                         for i in range(len(slots))], dtype=bool)
+        count += int(used[np.minimum(index[faces], len(slots) - 1)].sum())
+    return count / float(GRID * GRID)

@@ -53,18 +53,27 @@ def jittered(spec, own_read):
     return own_read == schedule.DATA_READ and spec.samples == 1
 
 
-def apply(tree, spec, scene, own_read=None, probes=0):
+def apply(tree, spec, scene, own_read=None, probes=0, texture_pass=None):
     """Wire the group for a render of ``spec``: filtered with ``probes`` (``probe_counts``)
     where it has a baked atlas and ``own_read`` (``schedule.own_read_reason``) says nothing
     against it, read jittered where a data texture renders at one sample, else Blender's
-    read; then the render's values."""
+    read; then the render's values. ``texture_pass``: (1-spp spec, probes) where the
+    render runs the texture pass: Blender's read in the render's layer, the filter of
+    that spec in the pass's (``wiring.show_pass``)."""
     camera_now = camera.values(scene)
     if jittered(spec, own_read):
         jitter = graphs.jitter_tree(spec.kernel)
         wiring.show_jitter(tree, jitter, osl=spec.settings["path"] == "osl")
         trees.write_values(jitter, dict(camera_now, **jitter_values(scene, spec, camera_now)))
         return
-    if probes and not own_read and binding.files_exist(tree):
+    if texture_pass and not own_read and binding.files_exist(tree):
+        pass_spec, count = texture_pass
+        current = wiring.group_tree(tree, wiring.FILTER_NODE)
+        filter_tree = graphs.filter_tree(tree, pass_spec, count, current)
+        wiring.show_pass(tree, filter_tree)
+        trees.write_values(filter_tree,
+                           dict(camera_now, **{"EWA Kernel Variance": kernel_variance(pass_spec)}))
+    elif probes and not own_read and binding.files_exist(tree):
         current = wiring.group_tree(tree, wiring.FILTER_NODE)
         filter_tree = graphs.filter_tree(tree, spec, probes, current)
         wiring.show_filter(tree, filter_tree)

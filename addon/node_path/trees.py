@@ -33,15 +33,16 @@ _SETTINGS = {
 _COLUMN = 14  # nodes per column of the layout
 
 
-def build(specs, name, key, socket_types=None):
+def build(specs, name, key, socket_types=None, tree_type="ShaderNodeTree", node_types=None):
     """A new group tree holding the netlist ``specs`` (``netlist.lower``), marked with
     ``key``. ``socket_types``: {group socket name: bpy socket type} where a socket is
-    not typed by its kind (a Color)."""
-    tree = bpy.data.node_groups.new(name, "ShaderNodeTree")
+    not typed by its kind (a Color). ``tree_type`` and ``node_types`` ({netlist type:
+    bl_idname}) build it in another editor (the compositor's Math nodes)."""
+    tree = bpy.data.node_groups.new(name, tree_type)
     tree[KEY_PROP] = key
     made = {}
     for index, spec in enumerate(specs):
-        made[spec.name] = node = _new_node(tree, spec, socket_types or {})
+        made[spec.name] = node = _new_node(tree, spec, socket_types or {}, node_types or {})
         node.location = (200.0 * (index // _COLUMN), -60.0 * (index % _COLUMN))
     types = {spec.name: spec.type for spec in specs}
     for spec in specs:
@@ -56,14 +57,14 @@ def build(specs, name, key, socket_types=None):
     return tree
 
 
-def _new_node(tree, spec, socket_types):
+def _new_node(tree, spec, socket_types, node_types):
     if spec.type in ("NodeGroupInput", "NodeGroupOutput"):
         in_out = "INPUT" if spec.type == "NodeGroupInput" else "OUTPUT"
         for socket_name, kind in spec.props["sockets"]:
             tree.interface.new_socket(socket_name, in_out=in_out,
                                       socket_type=socket_types.get(socket_name,
                                                                    SOCKET_TYPES[kind]))
-    node = tree.nodes.new(spec.type)
+    node = tree.nodes.new(node_types.get(spec.type, spec.type))
     node.name = spec.name
     node.hide = spec.type not in ("NodeGroupInput", "NodeGroupOutput")
     for setting in _SETTINGS.get(spec.type, ()):

@@ -8,6 +8,9 @@ Script where OSL runs. The node path adds a group node at most:
 - **filter**: ``EWA Filter``, whose tree is the texture's filter graph (``graphs``),
   fed the group's Vector and Sequence and the fallback's read (its look where the
   footprint is finer than the texels);
+- **pass**: the filter in the texture pass's view layer and the fallback in every other
+  (a Mix whose factor is the View Layer attribute ``core.texture_pass.LAYER_PROP``,
+  which Cycles folds per layer: ``addon/texture_pass``);
 - **jitter**: ``EWA Jitter``, whose tree moves the coordinate to where a jittered
   sample would land; the fallback (node path) or the Script node (OSL path) reads there;
 - **blender**: the fallback straight to the outputs (no group node);
@@ -25,13 +28,15 @@ FILTER_NODE, JITTER_NODE = "EWA Filter", "EWA Jitter"
 LEGACY_MARK = "ewa_node_path"
 #: Marks the switching nodes the wiring adds (kept: a few nodes, no cost at render).
 SWITCH_MARK = "ewa_switch"
-STATES = ("filter", "jitter", "blender", "osl")
+STATES = ("filter", "pass", "jitter", "blender", "osl")
+#: The Mix nodes of the pass state, by output.
+PASS_MIX, PASS_ATTRIBUTE = "EWA Pass {}", "EWA Pass Layer"
 
 
 def state(tree):
     """Which of ``STATES`` the group is wired for (what its outputs read)."""
     if FILTER_NODE in tree.nodes:
-        return "filter"
+        return "pass" if PASS_MIX.format("Color") in tree.nodes else "filter"
     if JITTER_NODE in tree.nodes:
         return "jitter"
     out = _group_output(tree)
@@ -43,6 +48,14 @@ def state(tree):
 
 def show_filter(tree, filter_tree):
     """Wire the group to ``filter_tree`` (a texture's filter graph, ``graphs``)."""
+    _drop_pass(tree)
+    node, fallback = _filter_node(tree, filter_tree)
+    _outputs(tree, _engine_mix(tree, "Color", node.outputs["Color"], fallback.outputs["Color"]),
+             _engine_mix(tree, "Alpha", node.outputs["Alpha"], fallback.outputs["Alpha"]))
+
+
+def _filter_node(tree, filter_tree):
+    """The group node of ``filter_tree``, fed; and the fallback, reading at the Vector."""
     _remove_legacy(tree)
     _drop(tree, JITTER_NODE)
     nodes.add_sequence_input(tree)  # groups made before it get it here
@@ -53,8 +66,56 @@ def show_filter(tree, filter_tree):
     _link(tree, fallback.outputs["Color"], node.inputs["Source Color"])
     _link(tree, fallback.outputs["Alpha"], node.inputs["Source Alpha"])
     _reads_at(tree, group_in.outputs["Vector"])
-    _outputs(tree, _engine_mix(tree, "Color", node.outputs["Color"], fallback.outputs["Color"]),
-             _engine_mix(tree, "Alpha", node.outputs["Alpha"], fallback.outputs["Alpha"]))
+    return node, fallback
+
+
+def show_pass(tree, filter_tree):
+    """Wire the group to ``filter_tree`` in the texture pass's view layer and to the
+    fallback in every other layer (the render's own)."""
+    node, fallback = _filter_node(tree, filter_tree)
+    layer = _pass_attribute(tree)
+    picked = [_pass_mix(tree, name, layer, fallback.outputs[name], node.outputs[name])
+              for name in ("Color", "Alpha")]
+    _outputs(tree, _engine_mix(tree, "Color", picked[0], fallback.outputs["Color"]),
+             _engine_mix(tree, "Alpha", picked[1], fallback.outputs["Alpha"]))
+
+
+def _drop_pass(tree):
+    for name in (PASS_ATTRIBUTE, PASS_MIX.format("Color"), PASS_MIX.format("Alpha")):
+        _drop(tree, name)
+
+
+def _pass_attribute(tree):
+    """The View Layer attribute that is 1 in the texture pass's layer only."""
+    from ..core import texture_pass
+
+    attribute = tree.nodes.get(PASS_ATTRIBUTE)
+    if attribute is None:
+        attribute = tree.nodes.new("ShaderNodeAttribute")
+        attribute.name = attribute.label = PASS_ATTRIBUTE
+        attribute[SWITCH_MARK] = 1
+        attribute.location = (120.0, 620.0)
+        attribute.hide = True
+    attribute.attribute_type = "VIEW_LAYER"
+    attribute.attribute_name = texture_pass.LAYER_PROP
+    return attribute.outputs["Fac"]
+
+
+def _pass_mix(tree, name, factor, beauty, texture_pass):
+    """A Mix of ``beauty`` (factor 0) and ``texture_pass`` (1) for output ``name``."""
+    data_type, suffix = _MIX[name]
+    mix = tree.nodes.get(PASS_MIX.format(name))
+    if mix is None:
+        mix = tree.nodes.new("ShaderNodeMix")
+        mix.name = mix.label = PASS_MIX.format(name)
+        mix.data_type = data_type
+        mix[SWITCH_MARK] = 1
+        mix.location = (420.0, 560.0 - 120.0 * list(_MIX).index(name))
+        mix.hide = True
+    _link(tree, factor, nodes._socket(mix.inputs, "Factor_Float"))
+    _link(tree, beauty, nodes._socket(mix.inputs, f"A_{suffix}"))
+    _link(tree, texture_pass, nodes._socket(mix.inputs, f"B_{suffix}"))
+    return nodes._socket(mix.outputs, f"Result_{suffix}")
 
 
 def show_jitter(tree, jitter_tree, osl=False):
@@ -63,6 +124,7 @@ def show_jitter(tree, jitter_tree, osl=False):
     or with ``osl`` the Script node there."""
     _remove_legacy(tree)
     _drop(tree, FILTER_NODE)
+    _drop_pass(tree)
     group_in, fallback = _group_input(tree), tree.nodes[nodes.FALLBACK_NODE_NAME]
     node = _group_node(tree, JITTER_NODE, jitter_tree)
     _link(tree, group_in.outputs["Vector"], node.inputs["Vector"])
@@ -85,6 +147,7 @@ def show_blender(tree):
     _remove_legacy(tree)
     _drop(tree, FILTER_NODE)
     _drop(tree, JITTER_NODE)
+    _drop_pass(tree)
     fallback = tree.nodes[nodes.FALLBACK_NODE_NAME]
     _reads_at(tree, _group_input(tree).outputs["Vector"])
     _outputs(tree, fallback.outputs["Color"], fallback.outputs["Alpha"])
@@ -95,6 +158,7 @@ def show_osl(tree):
     _remove_legacy(tree)
     _drop(tree, FILTER_NODE)
     _drop(tree, JITTER_NODE)
+    _drop_pass(tree)
     _reads_at(tree, _group_input(tree).outputs["Vector"])
     _outputs(tree, *_osl_outputs(tree))
 

@@ -1,0 +1,104 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The texture pass as a user renders (tests/blender/texture_pass_job.py): a plain render
+call of more than one sample writes, where one converted surface alone covers a pixel,
+the exact one-sample colour; everywhere else, and with the pass off, Blender's own; and
+leaves the scene's view layers, passes and compositor as they were. On 5.0 (the
+repository's add-on), 4.2 and 5.2 (the built extension)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from conftest import bpy42_python, bpy52_python
+from ewa_texture_filter.core.metrics import nmse
+from test_addon import write_png
+
+JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "texture_pass_job.py")
+
+
+def run(case, args, folder, python=None, extension_zip=None):
+    path = os.path.join(folder, f"{case}.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(args, handle)
+    env = dict(os.environ)
+    if extension_zip is not None:
+        env.update(EWA_EXTENSION_ZIP=extension_zip,
+                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
+    result = subprocess.run([python or sys.executable, JOB, case, path], capture_output=True,
+                            text=True, cwd=folder, env=env)
+    if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
+        raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
+    return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
+
+
+def read(path):
+    return oiio.ImageBuf(path).get_pixels(oiio.FLOAT).astype(np.float64)
+
+
+@pytest.fixture(params=["5.0", "4.2", "5.2"])
+def blender(request):
+    if request.param == "5.0":
+        return {}
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[request.param]()
+    return {"python": python, "extension_zip": request.getfixturevalue("package")}
+
+
+def test_an_unlit_render_takes_the_exact_colour_where_one_surface_covers(tmp_path, blender):
+    texture = write_png(tmp_path / "texture.png", 3)
+    found = run("renders", {"res": 48, "spp": 8, "texture": texture, "motion_blur": True},
+                tmp_path, **blender)
+    assert found["why"].startswith("on:"), found["why"]
+    one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
+    covered = off[..., 3] > 1.0 - 1e-6
+    edges = (off[..., 3] > 0.0) & ~covered
+    assert covered.sum() > 300 and edges.sum() > 20
+    # emission: the corrected colour is the pass's, which is the 1-spp render's
+    inside = covered & (one[..., 3] > 1.0 - 1e-6)
+    assert np.allclose(passes[inside][:, :3], one[inside][:, :3], rtol=1e-5, atol=1e-6)
+    assert nmse(off[inside][:, :3], one[inside][:, :3]) > 1e-3  # 8 spp is far from it
+    # silhouettes and alpha: the render's own
+    assert np.array_equal(passes[edges], off[edges])
+    assert np.array_equal(passes[..., 3], off[..., 3])
+    # the scene as it was: layers, passes, AOVs, compositor; the materials keep their nodes
+    assert found["after"] == found["before"]
+    assert found["installed"] == ["ground"]
+    assert found["off_why"] == "off (the preset's Texture Pass)"
+    assert found["blurred_why"].startswith("off: motion blur")
+
+
+def test_the_users_compositor_takes_the_corrected_image(tmp_path):
+    texture = write_png(tmp_path / "texture.png", 4)
+    found = run("renders", {"res": 40, "spp": 6, "texture": texture, "user_compositor": True},
+                tmp_path)
+    one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
+    inside = (off[..., 3] > 1.0 - 1e-6) & (one[..., 3] > 1.0 - 1e-6)
+    # the user's nodes halve the image, the texture pass's and Blender's alike
+    assert np.allclose(passes[inside][:, :3], one[inside][:, :3], rtol=1e-5, atol=1e-6)
+    assert found["after"] == found["before"]
+    assert len(found["before"]["compositor"]["links"]) == 9  # the user's own, back
+
+
+def test_a_saved_file_renders_blenders_read_without_the_addon(tmp_path):
+    texture = write_png(tmp_path / "texture.png", 5)
+    found = run("renders", {"res": 32, "spp": 6, "texture": texture}, tmp_path)
+    without = run("without_addon", {"spp": 6}, tmp_path)
+    assert np.array_equal(read(without["image"]), read(found["off"]))
+    assert list(without["state"]["layers"]) == ["ViewLayer"]
+
+
+def test_a_lit_ground_with_the_denoiser_is_corrected_then_denoised(tmp_path):
+    texture = write_png(tmp_path / "texture.png", 6)
+    found = run("renders", {"res": 48, "spp": 8, "texture": texture, "principled": True,
+                            "denoise": True}, tmp_path)
+    assert found["why"].startswith("on:")
+    one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
+    assert np.isfinite(passes).all()
+    inside = (off[..., 3] > 1.0 - 1e-6)
+    # denoised both: the corrected image differs from Blender's where the colour does
+    assert nmse(passes[inside][:, :3], off[inside][:, :3]) > 1e-5
+    assert found["after"] == found["before"]
