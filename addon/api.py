@@ -21,6 +21,7 @@ from . import (bake, bake_paths, convert, nodes, preferences, preset_ui, propert
                render_settings, scan, usage)
 from .core import cache, node_atlas, osl_atlas, preset_discovery, preset_library, preset_schema
 from .node_path import schedule
+from .texture_pass import policy as pass_policy
 
 #: Scene ID property remembering the shading system before EWA switched OSL on.
 PREVIOUS_OSL = "ewa_previous_shading_system"
@@ -56,6 +57,14 @@ def uses_osl(scene):
 def path_summary(scene):
     """The sidebar's lines on the path the scene's EWA nodes take, and why."""
     return list(bake_paths.PATHS["osl" if uses_osl(scene) else "nodes"].summary)
+
+
+def texture_pass_status(scene, viewport=False):
+    """One line on the texture pass for a render of ``scene`` (the final render's, or
+    with ``viewport`` the rendered viewport's): whether it runs and why."""
+    spec = render_settings.resolve(scene, viewport)
+    decision = pass_policy.decide(scene, spec, scan.ewa_trees(scene), viewport)
+    return f"Texture pass {decision.why}"
 
 
 def apply_shading_system(scene):
@@ -256,4 +265,5 @@ def scene_info(scene):
         textures.append(entry)
     return {"folder": folder, "shown_folder": shown, "ewa_nodes": len(textures),
             "textures": textures, "settings": properties.settings_dict(scene),
-            "warnings": render_warnings(scene) if textures else []}
+            "warnings": render_warnings(scene) if textures else [],
+            "texture_pass": texture_pass_status(scene) if textures else None}

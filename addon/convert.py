@@ -12,6 +12,7 @@ import json
 import bpy
 
 from . import nodes
+from .texture_pass import materials as pass_materials
 
 #: ID properties on the EWA group node that record what the conversion changed.
 ORIGINAL = "ewa_original"
@@ -154,11 +155,14 @@ def convert_tree(tree, only_selected=False, report=None):
 
 
 def revert_tree(tree, only_selected=False):
-    """Revert every EWA node in ``tree`` and the groups it uses; returns how many."""
+    """Revert every EWA node in ``tree`` and the groups it uses; returns how many. With
+    the last one, the texture pass's nodes leave the tree too."""
     count = 0
     for sub in list(_trees(tree, set())):
         for node in list(sub.nodes):
             if nodes.is_ewa_node(node) and not (only_selected and (sub != tree or not node.select)):
                 revert_node(sub, node)
                 count += 1
+    if not any(nodes.is_ewa_node(node) for sub in _trees(tree, set()) for node in sub.nodes):
+        pass_materials.remove(tree)
     return count

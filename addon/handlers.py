@@ -46,7 +46,7 @@ def ensure_assets(scene, depsgraph=None):
     if not nodes.any_ewa_trees() or not scan.ewa_trees(scene):
         return
     _rendering = True
-    _sync(scene, viewport=False, shading=True)
+    _sync(scene, viewport=False, shading=True, decision=lifecycle.job_decision(scene))
     for warning in api.render_warnings(scene):
         print(f"EWA Texture Filter: warning: {warning}", file=sys.stderr, flush=True)
     if preferences.get().auto_bake:
@@ -64,21 +64,24 @@ def ensure_assets(scene, depsgraph=None):
 
 def _begin_texture_pass(scene):
     """The texture pass set up for the render where it runs (after the bake: it filters
-    baked textures), with the nodes synced for it."""
+    baked textures), with the nodes synced for it; a job's later frames follow its first."""
     try:
-        lifecycle.begin(scene, render_settings.sync(scene, viewport=False))
+        decision = render_settings.sync(scene, viewport=False,
+                                        decision=lifecycle.job_decision(scene))
+        lifecycle.begin(scene, decision)
     except Exception as error:  # the render goes on as Blender's own
         lifecycle.end(scene)
         print(f"EWA Texture Filter: warning: texture pass: {error}", file=sys.stderr, flush=True)
 
 
-def _sync(scene, viewport, shading=False):
+def _sync(scene, viewport, shading=False, decision=None):
     """``shading``: also the shading system the path needs (before a render, and when the
-    user edits the settings; not at load or save, which keep the file as it is)."""
+    user edits the settings; not at load or save, which keep the file as it is).
+    ``decision``: the texture pass's, where a render job took one."""
     try:
         if shading:
             api.apply_shading_system(scene)
-        render_settings.sync(scene, viewport)
+        render_settings.sync(scene, viewport, decision=decision)
     except Exception as error:  # a handler must not raise; the bake reports the fault
         print(f"EWA Texture Filter: warning: {error}", file=sys.stderr, flush=True)
 
@@ -88,9 +91,16 @@ def render_done(scene, depsgraph=None):
     """After a render: back to the viewport's values if a rendered viewport is open."""
     global _rendering
     _rendering = False
-    lifecycle.end(scene)
     if nodes.any_ewa_trees() and render_settings.viewport_renders():
         _sync(scene, viewport=True)
+
+
+@persistent
+def job_done(scene, depsgraph=None):
+    """After the last frame of a render job (or its cancel): the texture pass's layers
+    and compositor go."""
+    lifecycle.end(scene)
+    render_done(scene, depsgraph)
 
 
 #: What the nodes were last synced with, per scene: depsgraph updates come with every
@@ -174,8 +184,9 @@ def before_save(*_args):
             _sync(scene, viewport=False)
 
 
-HANDLERS = (("render_pre", ensure_assets), ("render_post", render_done),
-            ("render_cancel", render_done), ("depsgraph_update_post", follow_scene),
+HANDLERS = (("render_init", ensure_assets), ("render_pre", ensure_assets),
+            ("render_post", render_done), ("render_complete", job_done),
+            ("render_cancel", job_done), ("depsgraph_update_post", follow_scene),
             ("frame_change_post", follow_frame), ("save_pre", before_save),
             ("load_post", after_load))
 

@@ -48,6 +48,9 @@ class EWA_PT_texture_filter(bpy.types.Panel):
         try:
             layout.label(text=render_settings.describe(render_settings.resolve(scene)),
                          icon="INFO")
+            layout.label(text=api.texture_pass_status(scene), icon="RENDERLAYERS")
+            if render_settings.viewport_renders():
+                layout.label(text=api.texture_pass_status(scene, viewport=True), icon="VIEW3D")
         except preset_schema.PresetError as error:
             layout.label(text=str(error), icon="ERROR")
 

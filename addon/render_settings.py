@@ -90,13 +90,14 @@ def signature(scene):
     return render + tuple(getattr(group, field.name) for field in preset_schema.FIELDS)
 
 
-def sync(scene, viewport=False):
+def sync(scene, viewport=False, decision=None):
     """Write the render-dependent inputs into every EWA node the scene renders (a data
     texture's Script node gets the point read's kernel scale) and give each group the
     path its use asks for; only inputs that change are touched, so a second call costs
     no depsgraph update. Returns the texture pass's ``Decision`` for the render (None
     without EWA nodes): where it runs, the colour textures are filtered in its 1-spp
-    layer (``texture_pass``)."""
+    layer (``texture_pass``). ``decision``: the one to follow instead (an animation's
+    frames follow the one its first frame took: ``texture_pass.lifecycle``)."""
     trees = scan.ewa_trees(scene)
     if not trees:
         return None
@@ -111,7 +112,8 @@ def sync(scene, viewport=False):
                for tree in trees}
     filtered = [tree for tree in trees if node_mode and not reasons[tree.as_pointer()]]
     probes = policy.probe_counts(scene, spec, filtered)
-    decision = pass_policy.decide(scene, spec, trees, viewport)
+    if decision is None:
+        decision = pass_policy.decide(scene, spec, trees, viewport)
     pass_spec = pass_probes = None
     if decision.runs:
         pass_spec = filter_spec.resolve(properties.settings_dict(scene), pixel_filter(scene), 1)

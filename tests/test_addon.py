@@ -231,6 +231,9 @@ def test_sidebar_panel_and_add_menu_draw(tmp_path):
     props = [call[1][1] for call in result["calls"] if call[0] == "prop"]
     assert "ewa_extension_mode" in props and "ewa_interpolation_mode" in props
     assert props.count("map_kernel") == 1  # weight-map fields only when weights come from a map
+    labels = [call[2].get("text", "") for call in result["calls"] if call[0] == "label"]
+    # the gallery renders at 1 spp: the texture pass has nothing to do, and says so
+    assert "Texture pass not needed at 1 spp: the render is exact itself" in labels
     assert result["in_menu"]
 
 

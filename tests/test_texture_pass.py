@@ -50,8 +50,8 @@ def blender(request):
 
 def test_an_unlit_render_takes_the_exact_colour_where_one_surface_covers(tmp_path, blender):
     texture = write_png(tmp_path / "texture.png", 3)
-    found = run("renders", {"res": 48, "spp": 8, "texture": texture, "motion_blur": True},
-                tmp_path, **blender)
+    found = run("renders", {"res": 48, "spp": 8, "texture": texture, "motion_blur": True,
+                            "animation": True}, tmp_path, **blender)
     assert found["why"].startswith("on:"), found["why"]
     one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
     covered = off[..., 3] > 1.0 - 1e-6
@@ -64,10 +64,14 @@ def test_an_unlit_render_takes_the_exact_colour_where_one_surface_covers(tmp_pat
     # silhouettes and alpha: the render's own
     assert np.array_equal(passes[edges], off[edges])
     assert np.array_equal(passes[..., 3], off[..., 3])
+    # an animation's frames alike (its layers kept from the first frame to the last)
+    for frame in found["frames"]:
+        assert np.allclose(read(frame)[inside][:, :3], one[inside][:, :3], rtol=1e-5, atol=1e-6)
+    assert found["after_animation"] == found["before"]
     # the scene as it was: layers, passes, AOVs, compositor; the materials keep their nodes
     assert found["after"] == found["before"]
     assert found["installed"] == ["ground"]
-    assert found["off_why"] == "off (the preset's Texture Pass)"
+    assert found["off_why"] == "off: the preset's Texture Pass field"
     assert found["blurred_why"].startswith("off: motion blur")
 
 

@@ -269,6 +269,8 @@ def _describe(info):
     settings = info.get("settings") or {}
     if settings:
         lines.append("EWA settings: " + ", ".join(f"{k}={v}" for k, v in settings.items()))
+    if info.get("texture_pass"):
+        lines.append(info["texture_pass"])
     lines.extend(f"warning: {w}" for w in info.get("warnings", []))
     return "\n".join(lines)
 

@@ -128,6 +128,9 @@ def status(tree, spec, baked=None, own_read=None):
     elif not baked:
         return "Blender's read until baked"
     count = probe_count(spec)
+    if wiring.state(tree) == "pass":
+        return (f"Texture pass: the node path, {built(tree)} probes, in a 1-spp layer; "
+                f"Blender's read in the {spec.samples}-spp render")
     if not count:
         return f"Blender's read: at {spec.samples} spp the samples integrate the pixel"
     built_count = built(tree)

@@ -1,25 +1,45 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""A render with the texture pass, from its start to its end: ``begin`` before the render
-(``render_pre``, once the nodes are synced and the assets baked), ``end`` after it
-(``render_post``, ``render_cancel``, and at load for a render that never ended).
+"""A render with the texture pass, from its start to its end: ``begin`` before each frame
+(``render_init`` and ``render_pre``, once the nodes are synced and the assets baked),
+``end`` after the last (``render_complete``, ``render_cancel``, and at load for a render
+that never ended).
+
+A render job's view layers stay as its first frame set them until it completes: an
+animation that removed a layer between frames crashed Blender 5.2. So the job keeps
+the decision of its first frame too (``job_decision``): each frame's nodes follow it.
 
 Outside a render the scene is as the user left it: its view layers, passes and
 compositor are changed for the render only. The materials keep the pass's nodes
 (``materials``: they cost nothing in any other layer, and Blender's read renders
-without the add-on), which ``api.revert_scene`` removes with the conversion.
+without the add-on), which reverting the material's last EWA node removes
+(``convert.revert_tree``).
 """
 
 from . import compositor, layers, materials, policy
 
 
+#: The decision of each scene's render job in progress, by scene pointer.
+_JOBS = {}
+
+
+def job_decision(scene):
+    """The decision the render job of ``scene`` in progress took, or None."""
+    return _JOBS.get(scene.as_pointer())
+
+
 def begin(scene, decision):
     """Set the render of ``scene`` up for the texture pass where ``decision`` (a
-    ``policy.Decision``) says it runs; returns whether it does."""
-    end(scene)  # what an interrupted render left
+    ``policy.Decision``) says it runs; returns whether it does. Within a job, the
+    layers and the compositor set up for its first frame are kept."""
+    if job_decision(scene) is None:
+        end(scene)  # what an interrupted render left
+        _JOBS[scene.as_pointer()] = decision
     if decision is None or not decision.runs:
         return False
     for index, target in enumerate(decision.targets):
         materials.install(target, index)
+    if compositor.RECORD_PROP in scene.keys():
+        return True
     beauty = policy.rendered_layers(scene)[0]
     denoise = denoise_settings(scene, beauty)
     pass_layer = layers.prepare(scene, beauty, denoised=denoise is not None)
@@ -28,7 +48,9 @@ def begin(scene, decision):
 
 
 def end(scene):
-    """Put the scene's compositor and view layers back (a no-op where nothing is set up)."""
+    """Put the scene's compositor and view layers back (a no-op where nothing is set up);
+    the job is over."""
+    _JOBS.pop(scene.as_pointer(), None)
     compositor.remove(scene)
     layers.restore(scene)
 
@@ -41,8 +63,3 @@ def denoise_settings(scene, beauty):
         return None
     return {"prefilter": cycles.denoising_prefilter, "input_passes": cycles.denoising_input_passes,
             "quality": getattr(cycles, "denoising_quality", "")}
-
-
-def forget(material):
-    """Take the pass's nodes out of ``material`` (the material is reverted)."""
-    materials.remove(material)

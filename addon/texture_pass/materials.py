@@ -195,11 +195,9 @@ def _install_switch(tree, node, output, shader):
             tree.links.new(source, target)
 
 
-def remove(material):
-    """Take the pass's nodes out of ``material``, its shader linked to the output again."""
-    tree = material.node_tree
-    if tree is None:
-        return
+def remove(tree):
+    """Take the pass's nodes out of a material's ``tree``, its shader linked to the
+    output again."""
     switch = next((n for n in tree.nodes if n.get(MARK) == "switch"), None)
     if switch is not None and switch.inputs[1].is_linked:
         shader_socket = switch.inputs[1].links[0].from_socket

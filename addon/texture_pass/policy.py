@@ -66,13 +66,13 @@ def decide(scene, spec, groups, viewport=False):
     """The ``Decision`` for a render of ``spec`` (``render_settings.resolve``) of
     ``scene`` whose EWA group trees are ``groups``."""
     if viewport:
-        return Decision(False, "final renders only: the viewport cannot run a second render")
+        return Decision(False, "off in the viewport (it cannot run a second render): final renders only")
     if spec.settings["path"] != "nodes":
-        return Decision(False, "the node path only (this preset takes the OSL script)")
+        return Decision(False, "off: the node path only (this preset takes the OSL script)")
     if spec.settings["texture_pass"] == "off":
-        return Decision(False, "off (the preset's Texture Pass)")
+        return Decision(False, "off: the preset's Texture Pass field")
     if spec.samples <= 1:
-        return Decision(False, "not needed at 1 spp: the render is the exact one itself")
+        return Decision(False, "not needed at 1 spp: the render is exact itself")
     broken = _premise_broken(scene)
     if broken:
         return Decision(False, f"off: {broken}")

@@ -167,6 +167,12 @@ def case_renders(args):
     found["why"] = decision.why
     found["passes"] = render(scene, "passes", args["spp"])
     found["after"] = state(scene)
+    if args.get("animation"):  # two frames: the job keeps its layers until the last
+        scene.frame_start, scene.frame_end = 1, 2
+        scene.render.filepath = os.path.join(os.getcwd(), "frame_")
+        bpy.ops.render.render(animation=True)
+        found["frames"] = [os.path.join(os.getcwd(), f"frame_{f:04d}.exr") for f in (1, 2)]
+        found["after_animation"] = state(scene)
     found["before"] = before
     found["installed"] = [m.name for m in bpy.data.materials if pass_materials.installed(m)]
     scene.ewa_texture_filter.texture_pass = "off"
