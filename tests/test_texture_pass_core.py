@@ -38,10 +38,24 @@ def _layers(rng, weight=0.6, light=2.0, emission_strength=0.0, dark=False):
 
 def test_a_constant_weight_takes_the_exact_colour():
     exact, beauty, texture_pass = _layers(np.random.default_rng(1))
-    result = tp.combine(beauty, texture_pass, denoised=True)
+    result = tp.combine(beauty, texture_pass)
     assert np.allclose(result["Image"], 0.6 * exact * 2.0 + 0.01, atol=1e-12)
-    assert np.allclose(result["Albedo"], 0.6 * exact, atol=1e-12)
     assert result["Mask"].min() == 1.0
+    guided = tp.combine(beauty, texture_pass, denoised=True)
+    assert np.allclose(guided["Albedo"], 0.6 * exact, atol=1e-12)  # the denoiser's guide
+    assert np.allclose(guided["Noisy"] + guided["Emission"], result["Image"], atol=1e-12)
+
+
+def test_the_denoiser_never_sees_the_exact_emission():
+    """Emission corrected is noise-free: it goes round the denoiser (out of its image and
+    of its albedo guide, where Cycles counts it) and is added after."""
+    exact, beauty, texture_pass = _layers(np.random.default_rng(8), weight=0.0, light=0.0,
+                                          emission_strength=2.0)
+    beauty["Denoising Albedo"] = beauty["Emit"]  # a pure emitter's albedo in Cycles
+    guided = tp.combine(beauty, texture_pass, denoised=True)
+    assert np.allclose(guided["Emission"], 2.0 * exact, atol=1e-12)
+    assert np.allclose(guided["Noisy"], 0.01, atol=1e-12)  # what is not the emission
+    assert np.allclose(guided["Albedo"], 0.0, atol=1e-12)
 
 
 def test_emission_takes_the_exact_colour_times_its_strength():

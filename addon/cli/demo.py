@@ -23,7 +23,8 @@ before it is timed (shader compile, image load), and only the render call is tim
 
 Runs inside a bpy process with the add-on registered (``blender_commands.run_demo``).
 Writes into the output folder: one PNG per method and the reference, a labelled
-side-by-side picture, the error table (errors.md), brick.exr, and demo.blend with its
+side-by-side picture, the denoised pair at ``DENOISED_SPP`` samples (denoised.png), the
+error table (errors.md), brick.exr, and demo.blend with its
 ``ewa_textures/`` (the converted scene: open it in Blender to see the node).
 """
 
@@ -63,6 +64,9 @@ MAX_SPP = 4096
 #: gets there at 256 samples; the bound keeps the demo under a minute and a half if not).
 REACH_SPP = 1024
 REACH_BAND = "near-horizon"
+#: The samples of the denoised pair: Blender's node and EWA (whose render above one
+#: sample takes its colour from the exact one-sample texture pass), Cycles' denoiser on.
+DENOISED_SPP = 16
 #: (file stem, caption) of the renders, in the order of the table and the picture.
 METHODS = (("blender-svm", "Image Texture, Linear, SVM"),
            ("blender-osl", "Image Texture, Linear, OSL shading"),
@@ -195,6 +199,18 @@ def climb(scene, folder, stem, verbose, measure, enough):
         if enough(renders[-1]) or spp >= MAX_SPP:
             return renders
         spp *= 2
+
+
+def denoised(scene, folder, stem, verbose, measure):
+    """A Render at ``DENOISED_SPP`` samples with Cycles' denoiser (OIDN) on, after a
+    warm-up render; the scene's samples and denoiser are put back."""
+    cycles = scene.cycles
+    cycles.samples, cycles.use_denoising, cycles.denoiser = DENOISED_SPP, True, "OPENIMAGEDENOISE"
+    cycles.denoising_use_gpu = False
+    render_linear(scene, folder, f"{stem}-warm-up", verbose)
+    pixels, seconds = render_linear(scene, folder, stem, verbose)
+    cycles.samples, cycles.use_denoising = 1, False
+    return Render(DENOISED_SPP, seconds, pixels, measure(pixels))
 
 
 def equal_time(renders, seconds):
@@ -399,8 +415,12 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
             raise CliError(str(error)) from None
         bar(0.5, "EWA, 1 spp")
         ewa, = climb(scene, work, "ewa", verbose, measure, lambda render: True)
+        bar(0.52, f"EWA, {DENOISED_SPP} spp, denoised")
+        ewa_denoised = denoised(scene, work, "ewa-denoised", verbose, measure)
         _save_blend(blend, verbose)
         api.revert_scene(scene, report=None)  # Blender's own node again, SVM
+        bar(0.53, f"Image Texture, {DENOISED_SPP} spp, denoised")
+        svm_denoised = denoised(scene, work, "svm-denoised", verbose, measure)
 
         bar(0.55, "Image Texture, SVM")
         svm = climb(scene, work, "svm", verbose, measure,
@@ -420,6 +440,10 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
     rows.append((f"{METHODS[0][1]}, as close as EWA ({REACH_BAND})",
                  close.spp if close else f"not reached by {svm[-1].spp}",
                  (close or svm[-1]).seconds, (close or svm[-1]).errors))
+    rows += [(f"{METHODS[0][1]}, denoised", DENOISED_SPP, svm_denoised.seconds,
+              svm_denoised.errors),
+             (f"{METHODS[2][1]}, denoised (texture pass)", DENOISED_SPP, ewa_denoised.seconds,
+              ewa_denoised.errors)]
     pictures = [srgb(picked[stem].pixels) for stem, _ in METHODS] + [srgb(truth)]
     captions = [f"{name} — {picked[stem].spp} spp, {picked[stem].seconds:.2f} s"
                 for stem, name in METHODS] + [f"{REFERENCE[1]} — {REFERENCE_SPP} spp"]
@@ -429,6 +453,11 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
     plane_rows = np.flatnonzero(view.covered.any(axis=1))
     shown = slice(max(plane_rows[0] - 4, 0), plane_rows[-1] + 1) if len(plane_rows) else slice(None)
     save_png(combined, side_by_side(pictures, captions, shown))
+    pair = os.path.join(output_dir, "denoised.png")
+    save_png(pair, side_by_side(
+        [srgb(svm_denoised.pixels), srgb(ewa_denoised.pixels)],
+        [f"{METHODS[0][1]} — {DENOISED_SPP} spp, denoised, {svm_denoised.seconds:.2f} s",
+         f"EWA ({PRESET}) — {DENOISED_SPP} spp, denoised, {ewa_denoised.seconds:.2f} s"], shown))
     details = os.path.join(output_dir, "details.png")
     save_png(details, detail_picture(picked, {"blender-svm": svm[0], "blender-osl": osl[0],
                                               "ewa": ewa}, truth, view, plane_rows))
@@ -439,11 +468,12 @@ def run(output_dir, resolution=256, update_docs=False, verbose=False):
     if docs_image is not None:
         _copy_atomically(combined, docs_image)
         _copy_atomically(details, os.path.join(os.path.dirname(docs_image), "demo-details.png"))
+        _copy_atomically(pair, os.path.join(os.path.dirname(docs_image), "demo-denoised.png"))
 
     say(f"converted {len(converted)} Image Texture node(s); {len(report.baked)} file(s) baked, "
         f"{len(report.cached)} cached in {report.folder}")
     say("")
     say(table)
-    say(f"pictures: {combined}, {details}" + (f" (and in {os.path.dirname(docs_image)})"
+    say(f"pictures: {combined}, {details}, {pair}" + (f" (and in {os.path.dirname(docs_image)})"
                                                   if docs_image else ""))
     say(f"scene: {blend}; all done in {time.perf_counter() - started:.1f} s")

@@ -104,10 +104,19 @@ def _emission_weight(emit, read):
 
 
 def combination(denoised):
-    """{output: expression} of the combination: ``Image R/G/B`` (the corrected image's
-    colour) and, with ``denoised``, ``Albedo R/G/B`` (the denoiser's corrected albedo
-    guide)."""
+    """{output: expression} of the combination, per channel c (R, G, B).
+
+    Not ``denoised``: ``Image c``, the corrected image. ``denoised``: what the compositor's
+    denoiser takes and what it adds after: ``Noisy c``, the corrected image without the
+    emission of converted surfaces (corrected, it is noise-free: a denoiser would only
+    blur it), ``Albedo c``, the denoiser's albedo guide corrected alike (Cycles counts a
+    surface's emission in its albedo: measured), and ``Emission c``, added back after
+    denoising. The emission leaves every pixel a converted surface reaches, the
+    silhouettes too: a denoiser given emission on some pixels and none on their
+    neighbours darkened the silhouettes (measured on the demo's horizon). Pixels no
+    converted surface reaches are the render's own, as Cycles' denoiser would have them."""
     mask = one_surface()
+    reached = E.math("GREATER_THAN", _input(SURFACE_COVER), 0.0)
     outputs = {}
     for c in CHANNELS:
         def b(name, c=c):
@@ -121,10 +130,15 @@ def combination(denoised):
         emission = E.mul(_emission_weight(b("Emit"), b(AOV_EMISSION)),
                          E.sub(p(AOV_EMISSION), b(AOV_EMISSION)))
         light = E.add(b("DiffDir"), b("DiffInd"))
-        change = E.madd(diffuse, light, emission)
-        outputs[f"Image {c}"] = E.madd(mask, change, b("Image"))
-        if denoised:
-            outputs[f"Albedo {c}"] = E.madd(mask, diffuse, b("Denoising Albedo"))
+        image = E.madd(mask, E.madd(diffuse, light, emission), b("Image"))
+        if not denoised:
+            outputs[f"Image {c}"] = image
+            continue
+        converted_emission = E.madd(mask, emission, E.mul(reached, b("Emit")))
+        outputs[f"Noisy {c}"] = E.sub(image, converted_emission)
+        outputs[f"Albedo {c}"] = E.sub(E.madd(mask, diffuse, b("Denoising Albedo")),
+                                       E.mul(reached, b("Emit")))
+        outputs[f"Emission {c}"] = converted_emission
     return outputs
 
 
@@ -143,7 +157,8 @@ def combine(beauty, texture_pass, denoised=False):
     """The combination in NumPy over whole images: ``beauty`` {pass name: H x W x 3 (or
     more) array} (``BEAUTY_COLOURS`` and ``AOV_SURFACE``; ``Denoising Albedo`` when
     ``denoised``), ``texture_pass`` likewise (``PASS_COLOURS`` and ``AOV_SURFACE``).
-    Returns {"Image": H x W x 3, "Albedo": ... when denoised, "Mask": H x W}."""
+    Returns {"Image": H x W x 3} or, ``denoised``, {"Noisy", "Albedo", "Emission"}; and
+    "Mask": H x W."""
     shape = np.asarray(beauty["Image"]).shape[:2]
     flat = {}
     for name, kind in inputs(denoised):
@@ -156,7 +171,7 @@ def combine(beauty, texture_pass, denoised=False):
     env = E.Env(int(np.prod(shape)), inputs=flat)
     values = E.evaluate([outputs[n] for n in names] + [one_surface()], env)
     result = {"Mask": values[-1].reshape(shape)}
-    for prefix in ("Image", "Albedo"):
+    for prefix in ("Image", "Noisy", "Albedo", "Emission"):
         if f"{prefix} R" in names:
             result[prefix] = np.stack([values[names.index(f"{prefix} {c}")].reshape(shape)
                                        for c in CHANNELS], axis=-1)

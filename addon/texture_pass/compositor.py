@@ -83,17 +83,13 @@ def install(scene, beauty, pass_layer, denoise=None):
         source.layer = beauty.name
     texture_pass = _add(tree, "CompositorNodeRLayers", "pass", (-900.0, -500.0))
     texture_pass.layer = pass_layer.name
-    guided = denoise is not None and denoise["input_passes"] != "RGB"
     group = _add(tree, "CompositorNodeGroup", "combination", (-300.0, 0.0))
-    group.node_tree = combination_group(guided)
-    _feed(tree, source, texture_pass, group, guided)
-    image = _add(tree, "CompositorNodeCombineColor", "image", (-100.0, 0.0))
-    for c in tp.CHANNELS:
-        tree.links.new(group.outputs[f"Image {c}"], image.inputs[_channel(c)])
-    tree.links.new(source.outputs["Alpha"], image.inputs["Alpha"])
-    result = image.outputs[0]
-    if denoise is not None:
-        result = _denoise(tree, source, group, result, denoise)
+    group.node_tree = combination_group(denoise is not None)
+    _feed(tree, source, texture_pass, group, denoise is not None)
+    if denoise is None:
+        result = _combined(tree, group, "Image", source.outputs["Alpha"], "image")
+    else:
+        result = _denoise(tree, source, group, denoise)
     targets = [link.to_socket for link in source.outputs["Image"].links
                if not link.to_node.get(MARK)]
     for target in targets:
@@ -108,10 +104,10 @@ def _channel(c):
     return {"R": "Red", "G": "Green", "B": "Blue"}[c]
 
 
-def _feed(tree, source, texture_pass, group, guided):
+def _feed(tree, source, texture_pass, group, denoised):
     """Each colour the combination reads, split into channels, to the group's inputs."""
     wanted = {}
-    for name, _ in tp.inputs(guided):
+    for name, _ in tp.inputs(denoised):
         layer, pass_name, channel = tp._parse(name)
         wanted.setdefault((layer, pass_name), []).append((channel, name))
     for index, ((layer, pass_name), channels) in enumerate(sorted(wanted.items())):
@@ -123,29 +119,47 @@ def _feed(tree, source, texture_pass, group, guided):
             tree.links.new(split.outputs[_channel(channel)], group.inputs[name])
 
 
-def _denoise(tree, source, group, image, denoise):
-    """The corrected image through the compositor's denoiser, as Cycles' settings say
-    (its albedo guide corrected with the colour, its normal the beauty's)."""
+def _combined(tree, group, prefix, alpha, role, height=0.0):
+    """The group's ``prefix`` R, G, B outputs as one colour (with ``alpha``, if any)."""
+    node = _add(tree, "CompositorNodeCombineColor", role, (-100.0, height))
+    for c in tp.CHANNELS:
+        tree.links.new(group.outputs[f"{prefix} {c}"], node.inputs[_channel(c)])
+    if alpha is not None:
+        tree.links.new(alpha, node.inputs["Alpha"])
+    return node.outputs[0]
+
+
+def _denoise(tree, source, group, denoise):
+    """The corrected image through the compositor's denoiser as Cycles' settings say (its
+    albedo guide corrected with the colour, its normal the beauty's), and the exact
+    emission added after it, channel by channel."""
     node = _add(tree, "CompositorNodeDenoise", "denoise", (100.0, 0.0))
-    tree.links.new(image, node.inputs["Image"])
+    tree.links.new(_combined(tree, group, "Noisy", source.outputs["Alpha"], "noisy"),
+                   node.inputs["Image"])
     if denoise["input_passes"] != "RGB":
-        albedo = _add(tree, "CompositorNodeCombineColor", "albedo", (-100.0, -200.0))
-        for c in tp.CHANNELS:
-            tree.links.new(group.outputs[f"Albedo {c}"], albedo.inputs[_channel(c)])
-        tree.links.new(albedo.outputs[0], node.inputs["Albedo"])
+        tree.links.new(_combined(tree, group, "Albedo", None, "albedo", -200.0),
+                       node.inputs["Albedo"])
     if denoise["input_passes"] == "RGB_ALBEDO_NORMAL":
         tree.links.new(source.outputs["Denoising Normal"], node.inputs["Normal"])
     prefilter, quality = denoise["prefilter"], denoise["quality"]
     if hasattr(node, "prefilter"):  # 4.2: properties
         node.use_hdr, node.prefilter = True, prefilter
-        if hasattr(node, "quality") and quality:
-            node.quality = quality
     else:  # 5.0 on: menu sockets, by their labels
         node.inputs["HDR"].default_value = True
         node.inputs["Prefilter"].default_value = prefilter.title()
         if quality:
             node.inputs["Quality"].default_value = quality.title()
-    return node.outputs["Image"]
+    split = _add(tree, "CompositorNodeSeparateColor", "denoised", (300.0, 0.0))
+    tree.links.new(node.outputs["Image"], split.inputs[0])
+    image = _add(tree, "CompositorNodeCombineColor", "image", (500.0, 0.0))
+    for c in tp.CHANNELS:
+        add = _add(tree, _math_type(), f"add emission {c}", (400.0, -60.0 * len(c)))
+        add.operation = "ADD"
+        tree.links.new(split.outputs[_channel(c)], add.inputs[0])
+        tree.links.new(group.outputs[f"Emission {c}"], add.inputs[1])
+        tree.links.new(add.outputs[0], image.inputs[_channel(c)])
+    tree.links.new(split.outputs["Alpha"], image.inputs["Alpha"])
+    return image.outputs[0]
 
 
 def _tree(scene):
