@@ -72,13 +72,16 @@ def test_nothing_changes_where_the_beauty_read_the_exact_colour():
     assert np.array_equal(tp.combine(beauty, texture_pass)["Image"], beauty["Image"])
 
 
-@pytest.mark.parametrize("where", ["silhouette", "two surfaces", "another surface at the centre"])
+@pytest.mark.parametrize("where", ["silhouette", "two surfaces", "another surface at the centre",
+                                   "seen through a transparent one"])
 def test_pixels_not_one_surface_alone_keep_the_render(where):
     exact, beauty, texture_pass = _layers(np.random.default_rng(4))
     if where == "silhouette":
         beauty[tp.AOV_SURFACE] = _surface(cover=0.75, ids=0.75 * 0.3, square=0.75 * 0.09)
     elif where == "two surfaces":  # half the samples on id 0.3, half on 0.5
         beauty[tp.AOV_SURFACE] = _surface(ids=0.4, square=(0.09 + 0.25) / 2)
+    elif where == "seen through a transparent one":  # AOVs add up along the chain
+        beauty[tp.AOV_SURFACE] = _surface(cover=2.0, ids=0.6, square=0.18)
     else:
         texture_pass[tp.AOV_SURFACE] = _surface(ids=0.7)
     result = tp.combine(beauty, texture_pass)
@@ -109,7 +112,7 @@ def test_the_compositor_netlist_computes_the_expressions(denoised):
     rng = np.random.default_rng(7)
     n = 500
     inputs = {name: rng.uniform(-0.1, 1.2, n) for name, _ in tp.inputs(denoised)}
-    inputs[tp.SURFACE_COVER] = rng.choice([1.0, 0.9999999, 0.5], n)
+    inputs[tp.SURFACE_COVER] = rng.choice([1.0, 0.9999999, 0.5, 2.0], n)
     inputs[tp.SURFACE_ID2] = inputs[tp.SURFACE_ID] ** 2 + rng.choice([0.0, 1e-3], n)
     inputs[tp.PASS_SURFACE_ID] = inputs[tp.SURFACE_ID] + rng.choice([0.0, 1e-2], n)
     outputs = tp.combination(denoised)

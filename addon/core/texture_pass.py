@@ -44,7 +44,7 @@ CHANNELS = ("R", "G", "B")
 #: Colour values below this are too dark to divide by: their weight is measured against
 #: this instead (a bounded, smaller correction).
 DARK = 1e-4
-#: A pixel is one surface alone where its coverage is above 1 - COVERED, its id's
+#: A pixel is one surface alone where its coverage is within COVERED of 1, its id's
 #: variance below SPREAD and the pass's id within SAME of the beauty's mean id.
 COVERED, SPREAD, SAME = 1e-4, 1e-6, 1e-4
 #: The passes the combination reads, per layer: the beauty's Cycles passes (their names
@@ -86,7 +86,9 @@ def one_surface():
     """1 where one converted surface alone covers the pixel and the pass's centre ray
     hits it, else 0."""
     cover, mean, square = _input(SURFACE_COVER), _input(SURFACE_ID), _input(SURFACE_ID2)
-    covered = E.math("GREATER_THAN", cover, 1.0 - COVERED)
+    # |cover - 1| < COVERED: AOVs seen through a transparent surface add up (two layers of
+    # coverage: 2), which is not one surface either
+    covered = E.math("LESS_THAN", E.math("ABSOLUTE", E.sub(cover, 1.0)), COVERED)
     spread = E.sub(square, E.mul(mean, mean))
     alone = E.math("LESS_THAN", spread, SPREAD)
     same = E.math("LESS_THAN", E.math("ABSOLUTE", E.sub(_input(PASS_SURFACE_ID), mean)), SAME)

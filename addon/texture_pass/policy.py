@@ -51,6 +51,12 @@ def _premise_broken(scene):
     if camera_object is not None and camera_object.type == "CAMERA" and \
             camera_object.data.dof.use_dof:
         return "depth of field is on (the pass sees from one point, the samples from many)"
+    cycles = scene.cycles
+    if getattr(cycles, "use_layer_samples", "USE") == "IGNORE":
+        return "the scene ignores view layers' samples (the pass's layer needs its one)"
+    subset = getattr(cycles, "use_sample_subset", None)
+    if cycles.sample_offset > 0 and subset in (None, True):
+        return "samples start at an offset (the pass needs the first, the pixel centre)"
     editor = scene.sequence_editor
     strips = getattr(editor, "strips_all", None) if editor is not None else None
     if strips is None and editor is not None:
