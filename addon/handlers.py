@@ -82,6 +82,8 @@ def _sync(scene, viewport, shading=False, decision=None):
         if shading:
             api.apply_shading_system(scene)
         render_settings.sync(scene, viewport, decision=decision)
+        if not _rendering:
+            lifecycle.lock_interface(scene, render_settings.resolve(scene))
     except Exception as error:  # a handler must not raise; the bake reports the fault
         print(f"EWA Texture Filter: warning: {error}", file=sys.stderr, flush=True)
 

@@ -106,3 +106,9 @@ def test_a_lit_ground_with_the_denoiser_is_corrected_then_denoised(tmp_path):
     # denoised both: the corrected image differs from Blender's where the colour does
     assert nmse(passes[inside][:, :3], off[inside][:, :3]) > 1e-5
     assert found["after"] == found["before"]
+
+
+def test_the_interface_is_locked_while_renders_may_run_the_pass(tmp_path):
+    texture = write_png(tmp_path / "texture.png", 7)
+    found = run("lock", {"res": 16, "spp": 1, "texture": texture}, tmp_path)
+    assert found["seen"] == [False, True, True, False]

@@ -15,7 +15,12 @@ without the add-on), which reverting the material's last EWA node removes
 (``convert.revert_tree``).
 """
 
+import bpy
+
 from . import compositor, layers, materials, policy
+
+#: The scene property keeping the user's Lock Interface while the add-on holds it on.
+LOCK_PROP = "ewa_texture_pass_unlocked"
 
 
 #: The decision of each scene's render job in progress, by scene pointer.
@@ -63,3 +68,24 @@ def denoise_settings(scene, beauty):
         return None
     return {"prefilter": cycles.denoising_prefilter, "input_passes": cycles.denoising_input_passes,
             "quality": getattr(cycles, "denoising_quality", "")}
+
+
+def lock_interface(scene, spec, interface=None):
+    """Hold *Render ▸ Lock Interface* on while the scene's final renders may run the
+    texture pass (``spec``: their ``FilterSpec``), the user's setting given back after.
+    F12 runs render handlers on the render thread while the interface may still edit
+    the scene, and the pass adds a view layer and compositor nodes there; Blender's
+    documentation asks for the interface to be locked when handlers change data during
+    a render. Background renders have no interface (``interface`` says whether there
+    is one; by default, whether Blender runs one): nothing is changed there."""
+    if not (not bpy.app.background if interface is None else interface):
+        return
+    wanted = (spec.samples > 1 and spec.settings["path"] == "nodes"
+              and spec.settings["texture_pass"] != "off")
+    render = scene.render
+    if wanted and LOCK_PROP not in scene.keys():
+        scene[LOCK_PROP] = int(render.use_lock_interface)
+        render.use_lock_interface = True
+    elif not wanted and LOCK_PROP in scene.keys():
+        render.use_lock_interface = bool(scene[LOCK_PROP])
+        del scene[LOCK_PROP]

@@ -187,6 +187,20 @@ def case_renders(args):
     return found
 
 
+def case_lock(args):
+    """Lock Interface held on while renders may run the pass, the user's value back after."""
+    lifecycle = addon_case.importlib.import_module(".texture_pass.lifecycle",
+                                                   addon_case.ewa_texture_filter.__name__)
+    scene = build(args)
+    api.convert_scene(scene, report=None)
+    seen = []
+    for samples in (1, 16, 16, 1):
+        scene.cycles.samples = samples
+        lifecycle.lock_interface(scene, render_settings.resolve(scene), interface=True)
+        seen.append(scene.render.use_lock_interface)
+    return {"seen": seen}
+
+
 def case_without_addon(args):
     """The saved file rendered by a Blender without the add-on."""
     bpy.ops.wm.open_mainfile(filepath=os.path.join(os.getcwd(), "scene.blend"))
