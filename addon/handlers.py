@@ -39,7 +39,30 @@ def _fail(message):
     raise RuntimeError(message)
 
 
+#: (scene pointer, frame) that ``render_init`` prepared: its ``render_pre`` has nothing
+#: left to do (a still render fires both, an animation ``render_init`` once).
+_prepared = None
+
+
 @persistent
+def prepare_job(scene, depsgraph=None):
+    """``render_init``: the first frame prepared before Blender copies the render settings
+    (the texture pass switches compositing on, which ``render_pre`` would be too late for)."""
+    global _prepared
+    ensure_assets(scene, depsgraph)
+    _prepared = (scene.as_pointer(), scene.frame_current)
+
+
+@persistent
+def prepare_frame(scene, depsgraph=None):
+    """``render_pre``: each frame prepared, but the one ``render_init`` did."""
+    global _prepared
+    if _prepared == (scene.as_pointer(), scene.frame_current):
+        _prepared = None
+        return
+    ensure_assets(scene, depsgraph)
+
+
 def ensure_assets(scene, depsgraph=None):
     global last_failure, _rendering
     last_failure = None
@@ -101,6 +124,8 @@ def render_done(scene, depsgraph=None):
 def job_done(scene, depsgraph=None):
     """After the last frame of a render job (or its cancel): the texture pass's layers
     and compositor go."""
+    global _prepared
+    _prepared = None
     lifecycle.end(scene)
     render_done(scene, depsgraph)
 
@@ -186,7 +211,7 @@ def before_save(*_args):
             _sync(scene, viewport=False)
 
 
-HANDLERS = (("render_init", ensure_assets), ("render_pre", ensure_assets),
+HANDLERS = (("render_init", prepare_job), ("render_pre", prepare_frame),
             ("render_post", render_done), ("render_complete", job_done),
             ("render_cancel", job_done), ("depsgraph_update_post", follow_scene),
             ("frame_change_post", follow_frame), ("save_pre", before_save),

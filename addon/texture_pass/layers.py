@@ -6,8 +6,9 @@ beside it; both are put back as they were after the render (``restore``).
 The beauty gains Diffuse Color / Direct / Indirect, Emission, the three AOVs and, where
 the combination denoises, Denoising Data, its own denoiser off (the compositor denoises
 the corrected image with the user's settings: ``compositor``). The pass renders the same
-collections (their exclude, holdout and indirect-only flags copied), one sample, no
-denoiser, with ``LAYER_PROP`` = 1, which the materials' View Layer attributes read.
+collections (their exclude, holdout and indirect-only flags copied) and declares the
+same AOVs in the same order, one sample, no denoiser, with ``LAYER_PROP`` = 1, which
+the materials' View Layer attributes read.
 What each setting was is kept in a scene property (``RECORD_PROP``) until the restore,
 so that a render that never ends (a crash) is put back when the file is next loaded.
 """
@@ -60,8 +61,9 @@ def _pass_layer(scene, beauty):
     layer[tp.LAYER_PROP] = 1.0
     layer.cycles.use_denoising = False
     layer.use_freestyle = False
-    for name in tp.AOVS:
-        _add_aov(layer, name)
+    for aov in beauty.aovs:  # the beauty's list, in its order (persistent data: facts §8)
+        added = layer.aovs.add()
+        added.name, added.type = aov.name, aov.type
     _copy_collections(beauty.layer_collection, layer.layer_collection)
     return layer
 

@@ -17,10 +17,13 @@ without the add-on), which reverting the material's last EWA node removes
 
 import bpy
 
+from .. import scan
 from . import compositor, layers, materials, policy
 
 #: The scene property keeping the user's Lock Interface while the add-on holds it on.
 LOCK_PROP = "ewa_texture_pass_unlocked"
+#: The scene property keeping the user's Persistent Data during a render job.
+PERSISTENT_PROP = "ewa_texture_pass_persistent"
 
 
 #: The decision of each scene's render job in progress, by scene pointer.
@@ -49,7 +52,52 @@ def begin(scene, decision):
     denoise = denoise_settings(scene, beauty)
     pass_layer = layers.prepare(scene, beauty, denoised=denoise is not None)
     compositor.install(scene, beauty, pass_layer, denoise)
+    _keep_session(scene)
     return True
+
+
+def _keep_session(scene):
+    """Persistent Data on for the job where it is safe: without it Cycles re-creates its
+    session for every view layer, and the pass's layer re-loads every image and
+    re-computes the sky (0.3-0.4 s of a 192² render; with it 2-7 ms: facts measured).
+    Cycles 4.2 and 5.0 keep a material compiled for the first layer's AOVs unless it has
+    a View Layer attribute (the corrected materials do), and gave zeros, wrong values
+    or a crash for others that write AOVs: where such a shader renders, it stays off."""
+    if scene.render.use_persistent_data or not _session_safe(scene):
+        return
+    scene[PERSISTENT_PROP] = 0
+    scene.render.use_persistent_data = True
+
+
+def _session_safe(scene):
+    """Whether every shader of the scene that writes AOVs also reads a View Layer
+    attribute (on 5.2 every shader is re-synced per layer: always)."""
+    if bpy.app.version >= (5, 2, 0):
+        return True
+    trees = [m.node_tree for m in scan.rendered_materials(scene) if m.node_tree is not None]
+    if scene.world is not None and scene.world.node_tree is not None:
+        trees.append(scene.world.node_tree)
+    return all(_reads_layer(tree) or not _writes_aov(tree) for tree in trees)
+
+
+def _nodes_in(tree, seen=None):
+    seen = set() if seen is None else seen
+    if tree is None or tree.as_pointer() in seen:
+        return
+    seen.add(tree.as_pointer())
+    for node in tree.nodes:
+        yield node
+        if node.bl_idname == "ShaderNodeGroup":
+            yield from _nodes_in(node.node_tree, seen)
+
+
+def _writes_aov(tree):
+    return any(node.bl_idname == "ShaderNodeOutputAOV" for node in _nodes_in(tree))
+
+
+def _reads_layer(tree):
+    return any(node.bl_idname == "ShaderNodeAttribute" and node.attribute_type == "VIEW_LAYER"
+               for node in _nodes_in(tree))
 
 
 def end(scene):
@@ -58,6 +106,9 @@ def end(scene):
     _JOBS.pop(scene.as_pointer(), None)
     compositor.remove(scene)
     layers.restore(scene)
+    if PERSISTENT_PROP in scene.keys():
+        del scene[PERSISTENT_PROP]
+        scene.render.use_persistent_data = False  # frees the kept session
 
 
 def denoise_settings(scene, beauty):
