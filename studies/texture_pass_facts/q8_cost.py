@@ -16,7 +16,7 @@ Each configuration runs in its own process (peak RSS per configuration), renders
 warm up (kernel loading) and then `repeats` times; times are render() wall and per-layer
 segments of the render_stats lines.
 
-    .venv/bin/python studies/texture_pass_facts/q8_cost.py [--versions 5.0,4.2] [--repeats 2]
+    .venv/bin/python studies/texture_pass_facts/q8_cost.py [--versions 5.0,4.2] [--repeats 2] [--spp 16]
 """
 
 import os
@@ -109,19 +109,21 @@ def main():
     args = sys.argv[1:]
     versions = args[args.index("--versions") + 1].split(",") if "--versions" in args else ["5.0"]
     repeats = int(args[args.index("--repeats") + 1]) if "--repeats" in args else 2
+    spps = [int(x) for x in args[args.index("--spp") + 1].split(",")] if "--spp" in args else [16, 64]
+    configs = [c for c in CONFIGS if c[1] in spps]
     outdir = "/tmp/tpf/q8"
     for ver in versions:
         vdir = os.path.join(outdir, ver)
         os.makedirs(vdir, exist_ok=True)
         results = {}
-        for res, spp, layers, passes in CONFIGS:
+        for res, spp, layers, passes in configs:
             result, _, _ = common.run(ver, __file__, vdir, res, spp, layers, passes, repeats)
             results[(res, spp, layers, passes)] = result
         print(f"\n== bpy {ver}: render() wall s (median of {repeats}, after a warm-up render) and ratio "
               "to 'single'; pass-layer segment s; memory: Cycles' largest 'Mem' of the main / pass layer "
               "(MB), process peak RSS (MB)")
         rows = []
-        for res, spp, layers, passes in CONFIGS:
+        for res, spp, layers, passes in configs:
             r = results[(res, spp, layers, passes)]
             base = statistics.median(x["wall"] for x in results[(res, spp, "single", passes)]["runs"])
             wall = statistics.median(x["wall"] for x in r["runs"])
