@@ -55,13 +55,6 @@ def read_exr(path):
             for prefix, items in groups.items()}
 
 
-def channel_names(path):
-    import OpenEXR
-
-    return [name for part in OpenEXR.File(path, separate_channels=True).parts
-            for name in part.channels]
-
-
 def nmse(image, reference, mask=None):
     import numpy as np
 
@@ -336,17 +329,12 @@ def render_layers(tree, scene, layer_name):
     return node
 
 
-# Names of Render Layers outputs: 4.2 short, 5.0+ long.
+# Light-pass names (Render Layers outputs and EXR passes): 5.0+ long -> 4.2 short.
 PASS_SOCKETS_42 = {"Diffuse Color": "DiffCol", "Diffuse Direct": "DiffDir",
                    "Diffuse Indirect": "DiffInd", "Glossy Color": "GlossCol",
                    "Glossy Direct": "GlossDir", "Glossy Indirect": "GlossInd",
                    "Transmission Color": "TransCol", "Transmission Direct": "TransDir",
                    "Transmission Indirect": "TransInd", "Emission": "Emit", "Environment": "Env"}
-
-
-def pass_socket(node, long_name):
-    name = PASS_SOCKETS_42.get(long_name, long_name) if version() < (5, 0) else long_name
-    return node.outputs[name]
 
 
 def math_node(tree, operation, a=None, b=None, clamp=False):
