@@ -13,9 +13,9 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 WORKTREE = os.path.dirname(os.path.dirname(HERE))
 PYTHONS = {
-    "4.2": os.environ.get("EWA_BPY42_PYTHON", "/work/main/.venv-bpy42/bin/python"),
+    "4.2": os.environ.get("EWA_BPY42_PYTHON", os.path.join(WORKTREE, ".venv-bpy42", "bin", "python")),
     "5.0": os.path.join(WORKTREE, ".venv", "bin", "python"),
-    "5.2": os.environ.get("EWA_BPY52_PYTHON", "/work/main/.venv-bpy52/bin/python"),
+    "5.2": os.environ.get("EWA_BPY52_PYTHON", os.path.join(WORKTREE, ".venv-bpy52", "bin", "python")),
 }
 RESULT_MARK = "@@RESULT@@"
 
