@@ -271,7 +271,16 @@ def test_bake_saves_only_when_asked_and_only_what_changed(project):
     assert info["ewa_nodes"] == 1 and info["textures"][0]["cached"]
 
 
-def test_a_moved_blend_renders_the_same_with_and_without_the_add_on(project, tmp_path):
+def plain_render(blend, output, cwd):
+    """``blend`` rendered by a Blender without the add-on (a plain F12 with the file written)."""
+    result = subprocess.run([sys.executable, "-c", PLAIN_RENDER, str(blend), str(output)],
+                            capture_output=True, text=True, cwd=cwd)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return pixels(output)
+
+
+def test_a_moved_blend_renders_the_same_and_without_the_add_on_as_blender(project, tmp_path):
+    blender = plain_render(project / "scene.blend", tmp_path / "blender.exr", tmp_path)
     succeeded(cli("bake", project / "scene.blend", "--convert", "--save"))
     here = tmp_path / "here.exr"
     succeeded(cli("render", project / "scene.blend", "-o", here))
@@ -285,11 +294,10 @@ def test_a_moved_blend_renders_the_same_with_and_without_the_add_on(project, tmp
     assert "baked 0 file(s)" in moved.stdout  # the atlas is found where the .blend says
     assert np.array_equal(pixels(here), pixels(there))
 
-    without = tmp_path / "without.exr"
-    result = subprocess.run([sys.executable, "-c", PLAIN_RENDER, str(elsewhere / "scene.blend"),
-                             str(without)], capture_output=True, text=True, cwd=tmp_path)
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert np.abs(pixels(without) - pixels(here)).max() < 1e-6
+    # the converted file, opened where the add-on is not installed, renders Blender's image
+    # (with the add-on, a render of more than one sample takes the texture pass's colour)
+    without = plain_render(elsewhere / "scene.blend", tmp_path / "without.exr", tmp_path)
+    assert np.abs(without - blender).max() < 1e-6
 
 
 def test_the_blender_commands_need_bpy_and_the_others_do_not(tmp_path):
