@@ -13,8 +13,8 @@ import sys
 import numpy as np
 import pytest
 
-from ewa_texture_filter.bench import (config, methods, metrics, plots, renders_report, report,
-                                      scenes)
+from ewa_texture_filter.bench import (config, denoised_report, methods, metrics, plots,
+                                      renders_report, report, scenes)
 from ewa_texture_filter.core import filter_spec
 from ewa_texture_filter.core.metrics import nmse
 
@@ -225,13 +225,18 @@ def test_test2_is_the_renders_bench_summarised_beside_the_report(tmp_path):
 @pytest.mark.parametrize("run", sorted(os.path.basename(path)[:-len(".json")] for path in
                                        glob.glob(os.path.join(DOCS, "user-renders*.json"))))
 def test_committed_renders_pages_are_what_their_json_makes(tmp_path, run):
-    """docs/user-renders*.md is ``bench renders --from-json`` of the JSON beside it, byte for
-    byte (the plots' links named as ``--markdown`` names them; the plots are not drawn)."""
+    """docs/user-renders*.md is ``bench renders --from-json`` of the JSON beside it (``bench
+    denoised``' for user-renders-denoised), byte for byte (the plots' links named as
+    ``--markdown`` names them; the plots are not drawn)."""
     with open(os.path.join(DOCS, f"{run}.json"), encoding="utf-8") as handle:
         found = renders_report.restored(json.load(handle))
     page = tmp_path / f"{run}.md"
-    renders_report.write_markdown(str(page), found, plots.ladder_plot_paths(
-        found, str(tmp_path / "images"), run))
+    if run == "user-renders-denoised":
+        denoised_report.write_markdown(str(page), found, plots.denoised_plot_paths(
+            found, str(tmp_path / "images"), run))
+    else:
+        renders_report.write_markdown(str(page), found, plots.ladder_plot_paths(
+            found, str(tmp_path / "images"), run))
     with open(os.path.join(DOCS, f"{run}.md"), encoding="utf-8") as handle:
         assert page.read_text(encoding="utf-8") == handle.read()
 

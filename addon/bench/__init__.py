@@ -15,7 +15,9 @@ Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods
 them (through the public API, against every built-in), is ``renders_command`` (its
 command line), ``renders_measure`` (in this Blender; ``texture_cache_job`` in a bpy 5.2
 one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in the
-modules above; ``bench switch`` is ``graph_switch``.
+modules above; ``bench denoised`` (test 6) is ``denoised_command``, ``denoised_scenes``,
+``denoised_masks``, ``denoised_measure`` and ``denoised_report``, on ``bench renders``' render
+loop, metrics and plots; ``bench switch`` is ``graph_switch``.
 """
 
 import json
@@ -32,6 +34,13 @@ def renders(argv):
     command-line options); returns the exit code."""
     from . import renders_command
     return renders_command.main(argv)
+
+
+def denoised(argv):
+    """``bench denoised``: test 6, denoised renders at the sample counts people use
+    (``denoised_command``, its own command-line options); returns the exit code."""
+    from . import denoised_command
+    return denoised_command.main(argv)
 
 
 def switch(argv):

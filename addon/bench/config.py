@@ -81,3 +81,8 @@ PLATEAU_SPP = (64, 256)
 COVERED_ALPHA = 0.999
 #: The pixel filter every ``bench renders`` scene leaves at Cycles' default, as a user does.
 PIXEL_FILTER = "Blackman-Harris 1.5"
+#: ``bench denoised`` (test 6): the whole run's settings and ``--quick``'s.
+DENOISED_DEFAULTS = {"res": 192, "spp": "1,4,16,64,256", "ref_spp": 4096, "repeats": 3,
+                     "scenes": "gravel,gravel-constant,marks,marks-constant",
+                     "preset": "Production"}
+DENOISED_QUICK = {"res": 24, "spp": "1,4", "ref_spp": 16, "repeats": 1, "scenes": "gravel"}

@@ -81,10 +81,21 @@ def result_of(results, label, spp, denoise=False):
     return results[label]["spp"][spp][denoise]
 
 
-def ladder(results, label, spps, denoise=False):
-    """The method's (seconds, nmse) points along the spp ladder."""
-    return [(result_of(results, label, spp, denoise)["seconds"],
-             result_of(results, label, spp, denoise)["nmse"]) for spp in spps]
+def ladder(results, label, spps, denoise=False, region=None):
+    """The method's (seconds, nmse) points along the spp ladder (with ``region``, results
+    whose "nmse" is {region: nmse}: that region's)."""
+    points = []
+    for spp in spps:
+        result = result_of(results, label, spp, denoise)
+        error = result["nmse"] if region is None else result["nmse"][region]
+        points.append((result["seconds"], error))
+    return points
+
+
+def band_bias(image, reference, bands):
+    """Each band's ({name: mask}) mean over the reference's, less 1 (RGB)."""
+    return {name: float(image[..., :3][band].mean() / reference[..., :3][band].mean() - 1.0)
+            for name, band in bands.items()}
 
 
 def time_to(points, threshold):
@@ -173,3 +184,27 @@ def summarise_lit(results, methods, spps, denoise_settings):
                     entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
                 equal_time.setdefault(method.label, {}).setdefault(spp, {})[DENOISE_KEY[d]] = entry
     return {"time_ratio_to_svm_linear": ratios, "nmse_at_equal_time": equal_time}
+
+
+def summarise_denoised(results, blender, converted, spps, denoise_settings, regions):
+    """Test 6: the converted scene's NMSE over Blender's, per region, spp and denoiser
+    setting, at equal samples and at equal time (Blender's NMSE at the converted render's
+    time, from Blender's ladder: ``nmse_at``); None where a region has no pixels.
+    Returns {"equal_samples": {region: {spp: {denoise: ratio}}},
+    "equal_time": {region: {spp: {denoise: {"ratio", "blender_nmse", "how"}}}}}."""
+    equal_samples, equal_time = {}, {}
+    for region in regions:
+        for denoise in denoise_settings:
+            points = ladder(results, blender, spps, denoise, region)
+            empty = any(error is None for _, error in points)
+            for spp, (_, theirs) in zip(spps, points):
+                mine = result_of(results, converted, spp, denoise)
+                ratio, at_time = None, {"ratio": None, "blender_nmse": None, "how": "no pixels"}
+                if not empty:
+                    ratio = mine["nmse"][region] / theirs
+                    value, how = nmse_at(points, mine["seconds"], spps)
+                    at_time = {"ratio": mine["nmse"][region] / value, "blender_nmse": value,
+                               "how": how}
+                equal_samples.setdefault(region, {}).setdefault(spp, {})[denoise] = ratio
+                equal_time.setdefault(region, {}).setdefault(spp, {})[denoise] = at_time
+    return {"equal_samples": equal_samples, "equal_time": equal_time}

@@ -1,15 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The reports' figures (matplotlib, headless), each written atomically as a PNG: those of
-docs/benchmarks.md, and ``bench renders``' NMSE against render time."""
+docs/benchmarks.md, and ``bench renders``' and ``bench denoised``' NMSE against render time."""
 
 import os
 
 import numpy as np
 
 from .config import PIXEL_FILTER, THRESHOLDS
+from .denoised_masks import REGION_NAMES
+from .denoised_scenes import converted_method
 from .metrics import denoise_settings_of, ladder
 from .progress import progress
 from .renders_report import config_of, report_methods
+from .scenes import SVM_LINEAR
 
 #: One colour and marker per method, in the order the report lists them.
 STYLE = {
@@ -158,19 +161,24 @@ def plot_ladder(axis, points, spps, colour, **style):
                       color=colour)
 
 
-def finish_ladder_plot(plt, figure, axis, title, args, path):
+def ladder_axes(axis, title, repeats):
     """Log axes (seconds labelled plainly at 1, 2, 5 x 10^n, which stay legible over a
-    narrow range too), title and legend, then the PNG."""
+    narrow range too) and the title."""
     from matplotlib import ticker
     axis.set_xscale("log")
     axis.set_yscale("log")
     axis.xaxis.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
     axis.xaxis.set_major_formatter(ticker.FuncFormatter(lambda seconds, _: f"{seconds:g}"))
     axis.xaxis.set_minor_formatter(ticker.NullFormatter())
-    axis.set_xlabel(f"render seconds (median of {args.repeats})")
+    axis.set_xlabel(f"render seconds (median of {repeats})")
     axis.set_ylabel("NMSE")
     axis.set_title(title, fontsize=9)
     axis.grid(True, which="major", linewidth=0.4, alpha=0.5)
+
+
+def finish_ladder_plot(plt, figure, axis, title, args, path):
+    """``ladder_axes``, the legend, then the PNG."""
+    ladder_axes(axis, title, args.repeats)
     axis.legend(fontsize=7)
     _save(figure, path)
     plt.close(figure)
@@ -189,19 +197,24 @@ def plot_test2(plt, path, args, key, case, methods):
                        f"{PIXEL_FILTER}, reference {args.ref_spp} spp", args, path)
 
 
-def plot_lit(plt, path, args, material, lit, methods):
-    """Denoiser off solid, on dashed; the legend names the methods once, by their solid line."""
-    figure, axis = plt.subplots(figsize=(7, 4.5))
-    settings = denoise_settings_of(lit["denoiser_available"])
+def plot_denoise_ladders(axis, results, methods, spps, settings, presets, region=None):
+    """Each method's ladder, denoiser off solid, on dashed; the legend names the methods
+    once, by their solid line, and the two line styles."""
     for method in methods:
         for denoise in settings:
-            plot_ladder(axis, ladder(lit["results"], method.label, args.lit_spp, denoise),
-                        args.lit_spp, colour_of(method, args.presets),
-                        marker="o" if method.is_ewa else "s", linestyle="--" if denoise else "-",
+            plot_ladder(axis, ladder(results, method.label, spps, denoise, region), spps,
+                        colour_of(method, presets), marker="o" if method.is_ewa else "s",
+                        linestyle="--" if denoise else "-",
                         label="_" if denoise else method.label)
     if True in settings:
         axis.plot([], [], color="black", linestyle="-", label="denoiser off")
         axis.plot([], [], color="black", linestyle="--", label="denoiser on (OIDN)")
+
+
+def plot_lit(plt, path, args, material, lit, methods):
+    figure, axis = plt.subplots(figsize=(7, 4.5))
+    plot_denoise_ladders(axis, lit["results"], methods, args.lit_spp,
+                         denoise_settings_of(lit["denoiser_available"]), args.presets)
     finish_ladder_plot(plt, figure, axis, f"Test 5, lit grazing plane, {material}: {args.res}², "
                        f"{PIXEL_FILTER}, "
                        f"4 bounces, adaptive sampling, reference {args.ref_spp} spp", args, path)
@@ -230,5 +243,47 @@ def ladder_plots(report, directory, prefix="user-render"):
     for material, lit in report.get("lit", {}).items():
         plot_lit(plt, paths[f"lit/{material}"], args, material, lit,
                  [method for method in methods if method.label in lit["results"]])
+    progress(f"{len(paths)} plots in {directory}")
+    return paths
+
+
+# -- bench denoised: NMSE against render time per region ---------------------------------
+
+def denoised_plot_paths(report, directory, prefix):
+    """{scene: PNG path} of a ``bench denoised`` report's plots, one per scene."""
+    return {name: os.path.join(directory, f"{prefix}-{name}.png") for name in report["scenes"]}
+
+
+def denoised_plots(report, directory, prefix):
+    """One figure per scene: a panel per region, NMSE against render time for Blender's
+    node and the converted scene, denoiser off and on; returns ``denoised_plot_paths``."""
+    plt = _pyplot()
+    args = config_of(report)
+    methods = [SVM_LINEAR, converted_method(args.preset)]
+    settings = denoise_settings_of(report["denoiser_available"])
+    paths = denoised_plot_paths(report, directory, prefix)
+    columns = 4
+    rows = -(-len(REGION_NAMES) // columns)
+    for name, case in report["scenes"].items():
+        figure, axes = plt.subplots(rows, columns, figsize=(3.3 * columns, 2.9 * rows),
+                                    squeeze=False)
+        for axis, region in zip(axes.flat, REGION_NAMES):
+            if case["pixels"][region] == 0:
+                axis.set_axis_off()
+                axis.set_title(f"{region}: no pixels", fontsize=9)
+                continue
+            plot_denoise_ladders(axis, case["results"], methods, args.spp, settings,
+                                 [args.preset], region)
+            ladder_axes(axis, f"{region} ({case['pixels'][region]} px)", args.repeats)
+        for axis in list(axes.flat)[len(REGION_NAMES):]:
+            axis.set_axis_off()
+        handles, labels = axes.flat[0].get_legend_handles_labels()
+        figure.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8,
+                      bbox_to_anchor=(0.5, -0.02))
+        figure.suptitle(f"Test 6, {name}: {args.res}², {PIXEL_FILTER}, reference "
+                        f"{args.ref_spp} spp", fontsize=10)
+        figure.tight_layout(rect=(0, 0.04, 1, 0.97))
+        _save(figure, paths[name])
+        plt.close(figure)
     progress(f"{len(paths)} plots in {directory}")
     return paths

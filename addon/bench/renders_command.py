@@ -74,28 +74,14 @@ def parse_args(argv):
     lit = parser.add_mutually_exclusive_group()
     lit.add_argument("--no-lit", action="store_true", help="skip test 5")
     lit.add_argument("--lit-only", action="store_true", help="run test 5 alone")
-    parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
-    parser.add_argument("--from-json", metavar="PATH",
-                        help="render nothing: print the tables of an earlier --json from PATH")
-    parser.add_argument("--plots", metavar="DIR",
-                        help="write the plots there (with --markdown: its folder's images/)")
-    parser.add_argument("--markdown", metavar="PATH",
-                        help="write the tables, plots and acceptance checks as a document")
+    add_output_options(parser, "write the tables, plots and acceptance checks as a document")
     parser.add_argument("--bpy52", metavar="PYTHON", default=default_bpy52(),
                         help="a Python with bpy 5.2, to measure its texture cache (default: "
                              "$EWA_BPY52_PYTHON, else .venv-bpy52/bin/python if there; "
                              "'' to skip)")
     parser.add_argument("--quick", action="store_true",
                         help="res 48, spp 1,4,16, ref 256, 1 repeat, grazing brick, lit pbr at 1,16 spp")
-    if "--quick" in argv:
-        parser.set_defaults(**RENDERS_QUICK)
-    else:
-        parser.set_defaults(**RENDERS_DEFAULTS)
-    args = parser.parse_args(argv)
-    if args.from_json and args.json:
-        parser.error("--from-json renders nothing, so there is nothing for --json to write")
-    if args.markdown and not args.plots:
-        args.plots = os.path.join(os.path.dirname(os.path.abspath(args.markdown)), "images")
+    args = parsed(parser, argv, RENDERS_DEFAULTS, RENDERS_QUICK)
     args.spp = sorted(int(spp) for spp in args.spp.split(","))
     args.lit_spp = sorted(int(spp) for spp in args.lit_spp.split(","))
     args.scenes = [name for name in args.scenes.split(",") if name]
@@ -114,6 +100,31 @@ def parse_args(argv):
     return args
 
 
+def add_output_options(parser, markdown_help):
+    """What a measuring bench command writes (``run``): --json, --from-json, --plots and
+    --markdown."""
+    parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
+    parser.add_argument("--from-json", metavar="PATH",
+                        help="render nothing: print the tables of an earlier --json from PATH")
+    parser.add_argument("--plots", metavar="DIR",
+                        help="write the plots there (with --markdown: its folder's images/)")
+    parser.add_argument("--markdown", metavar="PATH", help=markdown_help)
+
+
+def parsed(parser, argv, defaults, quick):
+    """``argv`` parsed with ``defaults`` (``quick``'s over them with --quick); the output
+    options checked, the plots beside the page (its folder's images/) unless --plots."""
+    parser.set_defaults(**defaults)
+    if "--quick" in argv:
+        parser.set_defaults(**quick)
+    args = parser.parse_args(argv)
+    if args.from_json and args.json:
+        parser.error("--from-json renders nothing, so there is nothing for --json to write")
+    if args.markdown and not args.plots:
+        args.plots = os.path.join(os.path.dirname(os.path.abspath(args.markdown)), "images")
+    return args
+
+
 def default_bpy52():
     here = os.path.join(CHECKOUT, ".venv-bpy52", "bin", "python")
     return os.environ.get("EWA_BPY52_PYTHON") or (here if os.path.exists(here) else "")
@@ -128,24 +139,34 @@ def tables_stream():
     return tables
 
 
-def main(argv):
-    args = parse_args(argv)
+def run(args, measure, print_report, draw_plots, write_markdown, prefix):
+    """A bench command that measures into a report (``bench renders``, ``bench denoised``):
+    measure (or read ``--from-json`` and print its tables again), write ``--json``, then the
+    plots (``draw_plots(report, folder, prefix)``, the page's name as the prefix with
+    ``--markdown``) and the page. Returns the exit code."""
     if args.from_json:
         with open(args.from_json, encoding="utf-8") as handle:
             report = renders_report.restored(json.load(handle))
-        renders_report.print_report(sys.stdout, report)
+        print_report(sys.stdout, report)
     else:
         report = measure(args, tables_stream())
         if report is None:
             return 1
         if args.json:
-            with open(args.json, "w", encoding="utf-8") as handle:
+            partial = f"{args.json}.partial"
+            with open(partial, "w", encoding="utf-8") as handle:
                 json.dump(report, handle, indent=1)
+            os.replace(partial, args.json)
         report = renders_report.restored(report)
     if args.plots:
-        prefix = (os.path.splitext(os.path.basename(args.markdown))[0] if args.markdown
-                  else "user-render")
-        paths = plots.ladder_plots(report, args.plots, prefix)
         if args.markdown:
-            renders_report.write_markdown(args.markdown, report, paths)
+            prefix = os.path.splitext(os.path.basename(args.markdown))[0]
+        paths = draw_plots(report, args.plots, prefix)
+        if args.markdown:
+            write_markdown(args.markdown, report, paths)
     return 0
+
+
+def main(argv):
+    return run(parse_args(argv), measure, renders_report.print_report, plots.ladder_plots,
+               renders_report.write_markdown, "user-render")

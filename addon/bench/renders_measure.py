@@ -17,7 +17,7 @@ from ..core.metrics import nmse
 from . import machine
 from .config import COVERED_ALPHA, REFERENCE_SEED, TEST_SEED
 from .errors import ConversionFailed
-from .metrics import denoise_settings_of, result_of, summarise_lit, summarise_test2
+from .metrics import band_bias, denoise_settings_of, result_of, summarise_lit, summarise_test2
 from .progress import elapsed, progress
 from .renders_report import header_line, jsonable, print_lit_case, print_test2_case
 from .scenes import (CACHE, LIT_MATERIALS, SVM_LINEAR, TEXTURE_CACHE, USER_REFERENCE,
@@ -39,12 +39,23 @@ def render(scene, path):
     return wall, cpu
 
 
+def render_still(scene, path):
+    """A plain F12 with the file written, as a user renders: ``render(write_still=True)``
+    writes what the render makes (the compositor's result where the scene composites) to
+    ``path``; returns (wall, CPU) seconds of the call, whatever runs inside it counted."""
+    import bpy
+    scene.render.filepath = path
+    wall, cpu = time.perf_counter(), time.process_time()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
 def load(path):
     import OpenImageIO as oiio
     return oiio.ImageBuf(path).get_pixels(oiio.FLOAT).astype(np.float64)
 
 
-def warm_up(scene, path, denoise, same_samples=False):
+def warm_up(scene, path, denoise, same_samples=False, render_call=render):
     """One render of the same scene before the timed ones: it compiles the shaders and
     loads the images (and the denoiser) that every later render reuses. At 1 spp, cheap,
     unless ``same_samples``: the add-on builds a material for the sample count it
@@ -52,23 +63,26 @@ def warm_up(scene, path, denoise, same_samples=False):
     scene warms up at its own count, or its first timed render would rebuild it."""
     samples, denoising = scene.cycles.samples, scene.cycles.use_denoising
     scene.cycles.samples, scene.cycles.use_denoising = (samples if same_samples else 1), denoise
-    render(scene, path)
+    render_call(scene, path)
     scene.cycles.samples, scene.cycles.use_denoising = samples, denoising
 
 
-def timed(scene, path, repeats, reference, mask, bands=None):
-    """NMSE (RGB, over ``mask``) and timings of `repeats` renders (the same seed renders the
-    same image), and with ``bands`` ({name: mask}) each band's mean over the reference's,
-    less 1."""
-    times = [render(scene, path) for _ in range(repeats)]
+def time_renders(scene, path, repeats, render_call=render):
+    """``repeats`` renders of the scene (the same seed renders the same image) into
+    ``path``: the median wall seconds, and every render's wall and CPU seconds."""
+    times = [render_call(scene, path) for _ in range(repeats)]
     walls = [wall for wall, _ in times]
+    return {"seconds": statistics.median(walls), "wall": walls, "cpu": [cpu for _, cpu in times]}
+
+
+def timed(scene, path, repeats, reference, mask, bands=None):
+    """NMSE (RGB, over ``mask``) and timings of `repeats` renders, and with ``bands``
+    ({name: mask}) each band's mean over the reference's, less 1."""
+    timing = time_renders(scene, path, repeats)
     image = load(path)
-    result = {"nmse": nmse(image[..., :3], reference[..., :3], mask),
-              "seconds": statistics.median(walls), "wall": walls, "cpu": [cpu for _, cpu in times]}
+    result = {"nmse": nmse(image[..., :3], reference[..., :3], mask), **timing}
     if bands:
-        result["bias"] = {name: float(image[..., :3][band].mean()
-                                      / reference[..., :3][band].mean() - 1.0)
-                          for name, band in bands.items()}
+        result["bias"] = band_bias(image, reference, bands)
     return result
 
 
@@ -123,10 +137,11 @@ def check_conversion(args, textures, methods):
                 build_lit(textures, method, 8, 1, TEST_SEED, adaptive=True, material=material)
 
 
-def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_denoise=False,
-             denoise_settings=(False,), bands=None):
+def run_case(methods, spps, build, measured, workdir, tag, warm_denoise=False,
+             denoise_settings=(False,), render_call=render):
     """Every method at every spp: build the scene as a user would (the spp set before
-    converting), warm up, time the renders.
+    converting), warm up, then ``measured(scene, path)`` for each denoiser setting (its
+    renders into ``path`` timed, their errors taken).
     Returns {label: {"spp": {spp: {denoise: result}}, "convert_seconds": {spp: s}}}."""
     results = {}
     for method in (m for m in methods if m.other_bpy is None):
@@ -137,11 +152,12 @@ def run_case(methods, spps, repeats, build, reference, mask, workdir, tag, warm_
             if convert_seconds is not None:
                 entry["convert_seconds"][spp] = convert_seconds
             path = os.path.join(workdir, "frame.exr")
-            warm_up(scene, path, warm_denoise, same_samples=method.is_ewa)
+            warm_up(scene, path, warm_denoise, same_samples=method.is_ewa,
+                    render_call=render_call)
             by_denoise = entry["spp"].setdefault(spp, {})
             for denoise in denoise_settings:
                 scene.cycles.use_denoising = denoise
-                by_denoise[denoise] = timed(scene, path, repeats, reference, mask, bands)
+                by_denoise[denoise] = measured(scene, path)
     return results
 
 
@@ -158,7 +174,9 @@ def run_test2(args, textures, methods, workdir, out):
                 return build_test2(scene_name, textures[texture_name], method, args.res, spp,
                                    TEST_SEED)
 
-            results = run_case(methods, args.spp, args.repeats, build, reference, mask,
+            results = run_case(methods, args.spp, build,
+                               lambda scene, path, reference=reference, mask=mask: timed(
+                                   scene, path, args.repeats, reference, mask),
                                workdir, tag)
             if TEXTURE_CACHE in methods:
                 results[TEXTURE_CACHE.label] = texture_cache_results(
@@ -220,9 +238,11 @@ def run_lit(args, textures, methods, workdir, out, material):
         return build_lit(textures, method, args.res, spp, TEST_SEED, adaptive=True,
                          material=material)
 
-    results = run_case(methods, args.lit_spp, args.repeats, build, reference, mask, workdir,
-                       f"test 5 lit {material}", warm_denoise=denoise, denoise_settings=denoise_settings,
-                       bands=plane_bands(mask, args.res))
+    bands = plane_bands(mask, args.res)
+    results = run_case(methods, args.lit_spp, build,
+                       lambda scene, path: timed(scene, path, args.repeats, reference, mask, bands),
+                       workdir, f"test 5 lit {material}", warm_denoise=denoise,
+                       denoise_settings=denoise_settings)
     lit = {"denoiser_available": denoise, "plane_pixels": int(mask.sum()), "results": results,
            "about": LIT_MATERIALS[material],
            **summarise_lit(results, methods, args.lit_spp, denoise_settings)}

@@ -215,18 +215,26 @@ def cache_text(report):
             "SVM Linear's time here times its ratio to SVM Linear's there. ")
 
 
+def machine_text(report):
+    """The machine a run measured on, as its JSON records it."""
+    machine = report.get("machine")
+    if not machine:
+        return f"{report['cpus']} CPUs (the JSON records no more of the machine)"
+    load = machine["load_average_start"]
+    return (f"{machine['cpu']}, {machine['cores']} CPUs, {machine['system']}"
+            + (f", load average {load:.2f} at the start" if load is not None else ""))
+
+
+def command_text(report):
+    argv = report.get("argv")
+    return (f"Command: `{shlex.join(argv)}`." if argv
+            else "Command: not recorded (the JSON predates `--json` storing it).")
+
+
 def measured_text(report):
     """How the run measured, from its own settings."""
     args = config_of(report)
     seeds = report.get("seeds")
-    machine = report.get("machine")
-    if machine:
-        load = machine["load_average_start"]
-        machine_text = (f"{machine['cpu']}, {machine['cores']} CPUs, {machine['system']}"
-                        + (f", load average {load:.2f} at the start" if load is not None else ""))
-    else:
-        machine_text = f"{report['cpus']} CPUs (the JSON records no more of the machine)"
-    argv = report.get("argv")
     lit = (f"test 5 ({', '.join(report['lit'])}) at {', '.join(map(str, args.lit_spp))} spp"
            if report.get("lit") else "test 5 not measured")
     return (
@@ -246,9 +254,8 @@ def measured_text(report):
         + "; render time is the wall time of `bpy.ops.render.render` alone, the median of "
         f"{args.repeats} timed render{'s' if args.repeats > 1 else ''} after a warm-up render"
         + (" (BENCHMARK asks for at least 3)" if args.repeats < 3 else "")
-        + f". Machine: {machine_text}; the whole run took {report['seconds'] / 60:.1f} min. "
-        + (f"Command: `{shlex.join(argv)}`." if argv
-           else "Command: not recorded (the JSON predates `--json` storing it).")
+        + f". Machine: {machine_text(report)}; the whole run took {report['seconds'] / 60:.1f} "
+        "min. " + command_text(report)
     )
 
 
@@ -420,9 +427,14 @@ def write_markdown(path, report, plots):
         print("\nNot measured in this run" + (" (`--no-lit`)." if args.no_lit else "."),
               file=out)
     print("\n".join(acceptance(report)), file=out)
-    os.makedirs(folder, exist_ok=True)
+    write_page(path, out.getvalue())
+
+
+def write_page(path, text):
+    """Write a page atomically (its folder made if missing): a failed run leaves the last one."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     partial = f"{path}.partial"
     with open(partial, "w", encoding="utf-8") as handle:
-        handle.write(out.getvalue())
+        handle.write(text)
     os.replace(partial, path)
     progress(f"wrote {path}")

@@ -269,14 +269,15 @@ def metal_mask(image, share=0.3):
     return np.where(image >= np.quantile(image, 1.0 - share), 255, 0).astype(np.uint8)
 
 
-def make_textures():
-    """``bench renders``' texture files, written once into the cache: name -> path."""
+def make_textures(extra=None):
+    """``bench renders``' texture files and ``extra`` ones ({name: make}), written once
+    into the cache: name -> path."""
     import skimage.data
     os.makedirs(CACHE, exist_ok=True)
     brick = skimage.data.brick()
     sources = {"brick": lambda: brick, "zoneplate": png_zone_plate,
                "gravel": skimage.data.gravel, "brick_normal": lambda: normal_map(brick),
-               "metal": lambda: metal_mask(skimage.data.grass())}
+               "metal": lambda: metal_mask(skimage.data.grass()), **(extra or {})}
     paths = {}
     for name, make in sources.items():
         paths[name] = os.path.join(CACHE, f"{name}.png")

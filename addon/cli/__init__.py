@@ -34,6 +34,10 @@ def main(argv=None):
             from .commands import bench_renders
 
             return bench_renders(argv[2:])
+        if argv[:2] == ["bench", "denoised"]:  # its own options (``bench.denoised_command``)
+            from .commands import bench_denoised
+
+            return bench_denoised(argv[2:])
         if argv[:2] == ["bench", "switch"]:  # its own options (``bench.switch``)
             from .commands import bench_switch
 

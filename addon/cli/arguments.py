@@ -284,7 +284,9 @@ def parser():
                     "accuracy ordering the report claims no longer holds. `bench renders "
                     "[--help]` measures as a user renders instead (tests 2 and 5 through the "
                     "public API, every built-in including Blender 5.2's texture cache; "
-                    "docs/user-renders.md); `bench switch [--help]` times what an artist "
+                    "docs/user-renders.md); `bench denoised [--help]` is test 6, denoised "
+                    "renders at the sample counts people use "
+                    "(docs/user-renders-denoised.md); `bench switch [--help]` times what an artist "
                     "waits for while the node path's graphs are made and switched "
                     "(docs/addon.md). Runs from a source checkout only: the extension "
                     "zip leaves the benchmark out.")

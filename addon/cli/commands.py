@@ -95,6 +95,16 @@ def bench_renders(argv):
     return renders(argv)
 
 
+def bench_denoised(argv):
+    """``bench denoised ARGS``: test 6, denoised renders (``bench.denoised_command``, its own
+    options: ``bench denoised --help``); returns the exit code."""
+    try:
+        from ..bench import denoised
+    except ModuleNotFoundError as error:
+        _needs_checkout(error)
+    return denoised(argv)
+
+
 def bench_switch(argv):
     """``bench switch ARGS``: what an artist waits for while the node path's graphs are made
     and switched (``bench.switch``, its own options); returns the exit code."""

@@ -1,0 +1,171 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What ``bench denoised`` writes from its numbers: the tables it prints as it measures (and
+again from ``--from-json``) and the page ``--markdown`` writes (how it was measured, what
+the converted arm does today, a summary, each scene's tables followed by its plot). The
+JSON is ``renders_report``'s (``jsonable``, ``restored``)."""
+
+import io
+import os
+
+from .config import PIXEL_FILTER
+from .denoised_masks import REGION_NAMES
+from .denoised_scenes import BOUNCES
+from .metrics import DENOISE_KEY, result_of
+from .renders_report import command_text, config_of, header_line, machine_text, write_page
+from .scenes import BAND_NAMES, SVM_LINEAR
+from .tables import sci, table
+
+#: The regions whose ratios the page's summary shows.
+SUMMARY_REGIONS = ("frame", "interior")
+#: Marks an equal-time ratio whose Blender NMSE is extrapolated beyond its ladder.
+EXTRAPOLATED = "†"
+
+
+def labels_of(case):
+    """(Blender's label, the converted arm's) in a scene's results."""
+    converted = next(label for label in case["results"] if label != SVM_LINEAR.label)
+    return SVM_LINEAR.label, converted
+
+
+def settings_of(report):
+    return (False, True) if report.get("denoiser_available", True) else (False,)
+
+
+def ratio_text(ratio):
+    return "—" if ratio is None else f"{ratio:.2f}"
+
+
+def equal_time_text(entry):
+    if entry["ratio"] is None:
+        return "—"
+    return f"{entry['ratio']:.2f}{EXTRAPOLATED if entry['how'].startswith('extrapolated') else ''}"
+
+
+def print_case(out, args, name, case, settings=(False, True)):
+    """One scene's tables: NMSE and time per method, spp and denoiser setting; the
+    converted/Blender ratios at equal samples and at equal time; each band's bias."""
+    blender, converted = labels_of(case)
+    results, summary = case["results"], case["summary"]
+    pixels = ", ".join(f"{region} {case['pixels'][region]}" for region in REGION_NAMES)
+    print(f"\n### {name}\n\n{case['about']}. {args.res}², {PIXEL_FILTER}, {BOUNCES} bounces, "
+          f"adaptive sampling off; NMSE against {args.ref_spp} spp of {blender} (denoiser off, "
+          f"another seed); render s the median of {args.repeats}. Pixels per region: "
+          f"{pixels}.\n", file=out)
+    rows = []
+    for denoise in settings:
+        for label in (blender, converted):
+            for spp in args.spp:
+                result = result_of(results, label, spp, denoise)
+                rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}"]
+                            + [sci(result["nmse"][region]) for region in REGION_NAMES])
+    print(table(["method", "spp", "denoiser", "s"] + list(REGION_NAMES), rows), file=out)
+    print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\": the render "
+          "times' ratio) and at equal time (its NMSE over Blender's at its render time, "
+          "log-log between Blender's spp points; "
+          f"{EXTRAPOLATED}: outside them, NMSE ∝ 1/time from the nearest):\n", file=out)
+    rows = []
+    for denoise in settings:
+        for spp in args.spp:
+            seconds = (result_of(results, converted, spp, denoise)["seconds"]
+                       / result_of(results, blender, spp, denoise)["seconds"])
+            rows.append(["equal samples", str(spp), DENOISE_KEY[denoise], f"{seconds:.2f}"]
+                        + [ratio_text(summary["equal_samples"][region][spp][denoise])
+                           for region in REGION_NAMES])
+    for denoise in settings:
+        for spp in args.spp:
+            rows.append(["equal time", str(spp), DENOISE_KEY[denoise], ""]
+                        + [equal_time_text(summary["equal_time"][region][spp][denoise])
+                           for region in REGION_NAMES])
+    print(table(["ratio", "spp", "denoiser", "s"] + list(REGION_NAMES), rows), file=out)
+    print("\nMean of each band below the horizon (interior pixels) over the reference's, "
+          "less 1:\n", file=out)
+    rows = [[label, str(spp)] + [f"{result_of(results, label, spp, d)['bias'][band]:+.2%}"
+                                 if band in result_of(results, label, spp, d)["bias"] else "—"
+                                 for d in settings for band in BAND_NAMES]
+            for label in (blender, converted) for spp in args.spp]
+    print(table(["method", "spp"] + [f"{band}, denoiser {DENOISE_KEY[d]}" for d in settings
+                                     for band in BAND_NAMES], rows), file=out)
+
+
+def print_report(out, report):
+    """Every table of a run, as the run printed them while it measured."""
+    args = config_of(report)
+    print(header_line(report), file=out)
+    for name, case in report["scenes"].items():
+        print_case(out, args, name, case, settings_of(report))
+
+
+def summary(report):
+    """The page's headline: per scene and denoiser setting, the ratios over the frame and
+    the interior at every spp, at equal samples and at equal time."""
+    args = config_of(report)
+    rows = []
+    for name, case in report["scenes"].items():
+        for denoise in settings_of(report):
+            for kind, key, text in (("equal samples", "equal_samples", ratio_text),
+                                    ("equal time", "equal_time", equal_time_text)):
+                rows.append([name, DENOISE_KEY[denoise], kind] + [
+                    " / ".join(text(case["summary"][key][region][spp][denoise])
+                               for region in SUMMARY_REGIONS) for spp in args.spp])
+    return table(["scene", "denoiser", "ratio"] + [f"{spp} spp" for spp in args.spp], rows)
+
+
+def measured_text(report):
+    """How the run measured, from its own settings."""
+    args = config_of(report)
+    seeds = report["seeds"]
+    return (
+        f"Measured in one Blender (bpy {report['bpy']}) process by `python -m "
+        f"ewa_texture_filter bench denoised`: Cycles on the CPU, {args.res}² pixels, Cycles' "
+        f"default pixel filter ({PIXEL_FILTER}), {BOUNCES} bounces, adaptive sampling off, "
+        f"{', '.join(map(str, args.spp))} spp, each with the denoiser off and on "
+        "(OpenImageDenoise on the CPU, its albedo and normal guides and prefilter as Cycles "
+        f"leaves them). Two arms: Blender's own node ({SVM_LINEAR.label}: the Image Texture "
+        f"node, Linear, SVM) and the same scene converted with the {args.preset} preset "
+        "through the public API (`api.convert_scene`, `api.bake_scene`). Every render is a "
+        "plain `bpy.ops.render.render(write_still=True)`, its frame read back from the file "
+        "it wrote; its time is that call's wall time (whatever the add-on does inside it "
+        f"counted), the median of {args.repeats} after a warm-up render"
+        + (" (BENCHMARK asks for at least 3)" if args.repeats < 3 else "")
+        + f". The reference: {args.ref_spp} spp of Blender's node (the look the converted "
+        f"node keeps), denoiser off, seed {seeds['references']} (test renders: seed "
+        f"{seeds['tests']}). NMSE over RGB. Regions, from renders of the same camera at "
+        f"{args.ref_spp} spp (`bench.denoised_masks`): *interior*, pixels every sample of "
+        "which hits the ground; *silhouettes*, partly ball and partly ground; *shadow*, "
+        "interior pixels the ball keeps some sunlight from; *reflection*, pixels the ball "
+        "alone covers (the ground they show is the mirror's secondary hit); BENCHMARK's "
+        "bands below the horizon over the interior; *frame*, every pixel. The sun lights the "
+        "ground alone (light linking): its mirror image in the ball would outweigh the rest "
+        f"of the frame. Machine: {machine_text(report)}; the whole run took "
+        f"{report['seconds'] / 60:.1f} min. " + command_text(report))
+
+
+#: What the page says of the converted arm: the baseline the texture pass is judged on.
+TODAY = (
+    "What the converted arm does today: at 1 spp the node path's filter (probes along each "
+    "pixel's footprint, the scene's pixel filter as the kernel); from 2 spp on the converted "
+    "scene renders Blender's own read (its samples integrate the pixel). So beyond 1 spp its "
+    "ratios to Blender's node are about 1 at equal samples, and its time is Blender's plus "
+    "what the add-on adds to a render: this is the baseline a texture pass (a 1-spp render "
+    "of the converted textures combined with the N-spp beauty inside the same render call) "
+    "is judged against. This bench measures whatever the public API renders, so it needs no "
+    "change when that lands: run it again.")
+
+
+def write_markdown(path, report, plots):
+    """The whole page, each scene's tables followed by its plot (linked relative to it)."""
+    args = config_of(report)
+    folder = os.path.dirname(os.path.abspath(path))
+    out = io.StringIO()
+    print("# Denoised renders at the sample counts people use (BENCHMARK test 6)\n", file=out)
+    print(measured_text(report), file=out)
+    print(f"\n{TODAY}", file=out)
+    print("\n## Summary\n\nThe converted scene's NMSE over Blender's node's, frame / interior "
+          f"({EXTRAPOLATED}: Blender's NMSE extrapolated beyond its ladder):\n", file=out)
+    print(summary(report), file=out)
+    print("\n## Scenes", file=out)
+    for name, case in report["scenes"].items():
+        print_case(out, args, name, case, settings_of(report))
+        link = os.path.relpath(plots[name], folder).replace(os.sep, "/")
+        print(f"\n![NMSE against render time per region, {name}]({link})", file=out)
+    write_page(path, out.getvalue())
