@@ -16,7 +16,7 @@ from .denoised_masks import REGION_NAMES, counts, regions
 from .denoised_report import print_case
 from .denoised_scenes import (GROUNDS, build_coverage, build_ground, build_sunlight,
                               converted_method, ground_textures)
-from .errors import ConversionFailed
+from .errors import BenchError, ConversionFailed
 from .metrics import band_bias, denoise_settings_of, summarise_denoised
 from .progress import elapsed, progress
 from .renders_measure import (cached_render, denoiser_available, load, render_still, run_case,
@@ -59,7 +59,11 @@ def measured_regions(repeats, truth, masks):
     bands = {name: masks[name] for name in BAND_NAMES if masks[name].any()}
 
     def measured(scene, path):
+        if os.path.exists(path):
+            os.remove(path)  # the frame read back is these renders', never an earlier one's
         result = time_renders(scene, path, repeats, render_still)
+        if not os.path.exists(path):
+            raise BenchError(f"render(write_still=True) wrote no {path}")
         image = load(path)
         return {"nmse": region_errors(image, truth, masks), **result,
                 "bias": band_bias(image, truth, bands)}

@@ -6,11 +6,12 @@ JSON is ``renders_report``'s (``jsonable``, ``restored``)."""
 
 import io
 import os
+import statistics
 
 from .config import PIXEL_FILTER
 from .denoised_masks import REGION_NAMES
 from .denoised_scenes import BOUNCES
-from .metrics import DENOISE_KEY, result_of
+from .metrics import DENOISE_KEY, denoise_settings_of, result_of
 from .renders_report import command_text, config_of, header_line, machine_text, write_page
 from .scenes import BAND_NAMES, SVM_LINEAR
 from .tables import sci, table
@@ -27,10 +28,6 @@ def labels_of(case):
     return SVM_LINEAR.label, converted
 
 
-def settings_of(report):
-    return (False, True) if report.get("denoiser_available", True) else (False,)
-
-
 def ratio_text(ratio):
     return "—" if ratio is None else f"{ratio:.2f}"
 
@@ -41,7 +38,13 @@ def equal_time_text(entry):
     return f"{entry['ratio']:.2f}{EXTRAPOLATED if entry['how'].startswith('extrapolated') else ''}"
 
 
-def print_case(out, args, name, case, settings=(False, True)):
+def cpu_seconds(result):
+    """The median CPU seconds of a point's renders (this process's threads): what other
+    work sharing the cores inflates least."""
+    return statistics.median(result["cpu"])
+
+
+def print_case(out, args, name, case, settings):
     """One scene's tables: NMSE and time per method, spp and denoiser setting; the
     converted/Blender ratios at equal samples and at equal time; each band's bias."""
     blender, converted = labels_of(case)
@@ -56,27 +59,32 @@ def print_case(out, args, name, case, settings=(False, True)):
         for label in (blender, converted):
             for spp in args.spp:
                 result = result_of(results, label, spp, denoise)
-                rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}"]
+                rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}",
+                             f"{cpu_seconds(result):.3f}"]
                             + [sci(result["nmse"][region]) for region in REGION_NAMES])
-    print(table(["method", "spp", "denoiser", "s"] + list(REGION_NAMES), rows), file=out)
-    print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\": the render "
-          "times' ratio) and at equal time (its NMSE over Blender's at its render time, "
-          "log-log between Blender's spp points; "
+    print(table(["method", "spp", "denoiser", "s", "CPU s"] + list(REGION_NAMES), rows),
+          file=out)
+    print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\" and \"CPU s\": "
+          "the render times' ratios) and at equal time (its NMSE over Blender's at its render "
+          "time, log-log between Blender's spp points; "
           f"{EXTRAPOLATED}: outside them, NMSE ∝ 1/time from the nearest):\n", file=out)
     rows = []
     for denoise in settings:
         for spp in args.spp:
-            seconds = (result_of(results, converted, spp, denoise)["seconds"]
-                       / result_of(results, blender, spp, denoise)["seconds"])
-            rows.append(["equal samples", str(spp), DENOISE_KEY[denoise], f"{seconds:.2f}"]
+            mine, theirs = (result_of(results, label, spp, denoise)
+                            for label in (converted, blender))
+            rows.append(["equal samples", str(spp), DENOISE_KEY[denoise],
+                         f"{mine['seconds'] / theirs['seconds']:.2f}",
+                         f"{cpu_seconds(mine) / cpu_seconds(theirs):.2f}"]
                         + [ratio_text(summary["equal_samples"][region][spp][denoise])
                            for region in REGION_NAMES])
     for denoise in settings:
         for spp in args.spp:
-            rows.append(["equal time", str(spp), DENOISE_KEY[denoise], ""]
+            rows.append(["equal time", str(spp), DENOISE_KEY[denoise], "", ""]
                         + [equal_time_text(summary["equal_time"][region][spp][denoise])
                            for region in REGION_NAMES])
-    print(table(["ratio", "spp", "denoiser", "s"] + list(REGION_NAMES), rows), file=out)
+    print(table(["ratio", "spp", "denoiser", "s", "CPU s"] + list(REGION_NAMES), rows),
+          file=out)
     print("\nMean of each band below the horizon (interior pixels) over the reference's, "
           "less 1:\n", file=out)
     rows = [[label, str(spp)] + [f"{result_of(results, label, spp, d)['bias'][band]:+.2%}"
@@ -92,7 +100,7 @@ def print_report(out, report):
     args = config_of(report)
     print(header_line(report), file=out)
     for name, case in report["scenes"].items():
-        print_case(out, args, name, case, settings_of(report))
+        print_case(out, args, name, case, denoise_settings_of(report["denoiser_available"]))
 
 
 def summary(report):
@@ -101,7 +109,7 @@ def summary(report):
     args = config_of(report)
     rows = []
     for name, case in report["scenes"].items():
-        for denoise in settings_of(report):
+        for denoise in denoise_settings_of(report["denoiser_available"]):
             for kind, key, text in (("equal samples", "equal_samples", ratio_text),
                                     ("equal time", "equal_time", equal_time_text)):
                 rows.append([name, DENOISE_KEY[denoise], kind] + [
@@ -165,7 +173,7 @@ def write_markdown(path, report, plots):
     print(summary(report), file=out)
     print("\n## Scenes", file=out)
     for name, case in report["scenes"].items():
-        print_case(out, args, name, case, settings_of(report))
+        print_case(out, args, name, case, denoise_settings_of(report["denoiser_available"]))
         link = os.path.relpath(plots[name], folder).replace(os.sep, "/")
         print(f"\n![NMSE against render time per region, {name}]({link})", file=out)
     write_page(path, out.getvalue())

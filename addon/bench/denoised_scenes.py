@@ -7,10 +7,12 @@ camera's mask scenes (coverage, the sun's light with and without the ball's shad
 Grounds: "gravel" (scikit-image's gravel as the base colour, sRGB, with its roughness the
 same photo, Non-Color), "gravel-constant" (roughness a constant 0.5), "marks" (scikit-image's
 page, dark print on light paper, tinted, as the colour; the grass photo as the roughness;
-a lower camera and a lower sun, so the ball's shadow is long and near the horizon) and
+a lower camera, so more of the ground lies towards the horizon, and a lower sun) and
 "marks-constant". The sky is a gradient of two Background shaders mixed by the ray's
-height, which renders the same on Blender 4.2, 5.0 and 5.2 (the sky texture's models
-changed in 5.0).
+height, which renders the same on Blender 4.2, 5.0 and 5.2 (the Sky Texture's Nishita model
+of 4.2 is gone from 5.0, whose single- and multiple-scattering models 4.2 lacks). Measured
+at 64² and 64 spp: each scene's mean within 0.05 % across the three, 4.2's and 5.2's
+renders equal to 3e-7 in NMSE, 5.0's differing from both by its sampling noise alone.
 """
 
 import math
@@ -98,7 +100,7 @@ def sun_rotation(azimuth_deg, elevation_deg):
     return towards.to_track_quat("Z", "Y").to_euler()
 
 
-def add_sky(scene, strength=1.0):
+def add_sky(scene):
     """The gradient sky: the horizon's colour below, the zenith's straight up."""
     import bpy
     world = bpy.data.worlds.new("sky")
@@ -117,7 +119,6 @@ def add_sky(scene, strength=1.0):
     for slot, colour in ((1, SKY_HORIZON), (2, SKY_ZENITH)):
         background = tree.nodes.new("ShaderNodeBackground")
         background.inputs["Color"].default_value = (*colour, 1.0)
-        background.inputs["Strength"].default_value = strength
         tree.links.new(background.outputs["Background"], mix.inputs[slot])
     output = tree.nodes.new("ShaderNodeOutputWorld")
     tree.links.new(mix.outputs["Shader"], output.inputs["Surface"])
@@ -132,11 +133,11 @@ def add_black_world(scene):
     world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
 
 
-def add_sun(scene, ground, receivers=None):
-    """The sun; with ``receivers`` (objects) it lights those alone (light linking, Blender
-    4.0 on): the chrome ball is left out, or the mirror image of the sun's 0.5-degree disc
-    (radiances near 1e3 in a pixel) would outweigh the rest of the frame in every NMSE.
-    The ball still casts its shadow, and the ground it mirrors is still sunlit."""
+def add_sun(scene, ground, receivers):
+    """The sun, lighting ``receivers`` (objects) alone (light linking, Blender 4.0 on): the
+    chrome ball is left out, or the mirror image of the sun's 0.5-degree disc (up to 800 in
+    a pixel at 16 spp) would outweigh the rest of the frame in every NMSE. The ball still
+    casts its shadow, and the ground it mirrors is still sunlit."""
     import bpy
     light = bpy.data.lights.new("sun", "SUN")
     light.energy = SUN_STRENGTH
@@ -144,11 +145,10 @@ def add_sun(scene, ground, receivers=None):
     sun = bpy.data.objects.new("sun", light)
     scene.collection.objects.link(sun)
     sun.rotation_euler = sun_rotation(*ground.sun)
-    if receivers:
-        lit = bpy.data.collections.new("sunlit")
-        for obj in receivers:
-            lit.objects.link(obj)
-        sun.light_linking.receiver_collection = lit
+    lit = bpy.data.collections.new("sunlit")
+    for obj in receivers:
+        lit.objects.link(obj)
+    sun.light_linking.receiver_collection = lit
 
 
 def add_ground_and_ball(scene, ground):

@@ -139,14 +139,15 @@ def check_conversion(args, textures, methods):
 
 def run_case(methods, spps, build, measured, workdir, tag, warm_denoise=False,
              denoise_settings=(False,), render_call=render):
-    """Every method at every spp: build the scene as a user would (the spp set before
-    converting), warm up, then ``measured(scene, path)`` for each denoiser setting (its
-    renders into ``path`` timed, their errors taken).
+    """Every method at every spp, one spp at a time for all methods (on a shared machine
+    a change of load then falls between spp, not between methods): build the scene as a
+    user would (the spp set before converting), warm up, then ``measured(scene, path)``
+    for each denoiser setting (its renders into ``path`` timed, their errors taken).
     Returns {label: {"spp": {spp: {denoise: result}}, "convert_seconds": {spp: s}}}."""
     results = {}
-    for method in (m for m in methods if m.other_bpy is None):
-        entry = results.setdefault(method.label, {"spp": {}, "convert_seconds": {}})
-        for spp in spps:
+    for spp in spps:
+        for method in (m for m in methods if m.other_bpy is None):
+            entry = results.setdefault(method.label, {"spp": {}, "convert_seconds": {}})
             progress(f"{tag}: {method.label}, {spp} spp")
             scene, convert_seconds = build(method, spp)
             if convert_seconds is not None:
