@@ -45,10 +45,11 @@ def test_regions_from_known_coverage_and_sunlight():
 
 
 def _results(blender, converted):
-    """Two arms' results over spp 1 and 4, denoiser off: {spp: (seconds, frame NMSE)}."""
+    """Two arms' results over spp 1 and 4, denoiser off: {spp: (seconds, frame NMSE)}, the
+    CPU seconds twice the wall seconds (two cores busy)."""
     def arm(points):
-        return {"spp": {spp: {False: {"seconds": seconds, "nmse": {"frame": error,
-                                                                   "shadow": None}}}
+        return {"spp": {spp: {False: {"seconds": seconds, "cpu_seconds": 2 * seconds,
+                                      "nmse": {"frame": error, "shadow": None}}}
                         for spp, (seconds, error) in points.items()}}
     return {"SVM Linear": arm(blender), "EWA Production": arm(converted)}
 
@@ -64,6 +65,8 @@ def test_ratios_at_equal_samples_and_at_equal_time_from_known_numbers():
     assert at_time["blender_nmse"] == pytest.approx(10 ** -2.5)
     assert at_time["ratio"] == pytest.approx(4e-3 / 10 ** -2.5)
     assert at_time["how"] == "interpolated 1-4 spp"
+    # both arms' clocks scaled alike: the same comparison
+    assert summary["equal_cpu_time"]["frame"][1][False] == pytest.approx(at_time)
     # beyond Blender's ladder, NMSE ∝ 1/time from its last point: 1e-3 * 0.4 / 0.8
     beyond = summary["equal_time"]["frame"][4][False]
     assert beyond["ratio"] == pytest.approx(5e-4 / 5e-4) and beyond["how"].startswith("extra")

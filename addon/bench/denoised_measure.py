@@ -6,6 +6,7 @@ node and the converted scene at every sample count, denoiser off and on, each a 
 ``render(write_still=True)`` timed after a warm-up and read back from the file it wrote."""
 
 import os
+import statistics
 import sys
 import tempfile
 
@@ -54,8 +55,9 @@ def region_errors(image, truth, masks):
 
 
 def measured_regions(repeats, truth, masks):
-    """``run_case``'s measure: the renders timed, the last one's file read back, its NMSE
-    over every region and each band's mean over the reference's, less 1."""
+    """``run_case``'s measure: the renders timed (wall and CPU seconds, the medians of
+    ``repeats``), the last one's file read back, its NMSE over every region and each band's
+    mean over the reference's, less 1."""
     bands = {name: masks[name] for name in BAND_NAMES if masks[name].any()}
 
     def measured(scene, path):
@@ -66,6 +68,7 @@ def measured_regions(repeats, truth, masks):
             raise BenchError(f"render(write_still=True) wrote no {path}")
         image = load(path)
         return {"nmse": region_errors(image, truth, masks), **result,
+                "cpu_seconds": statistics.median(result["cpu"]),
                 "bias": band_bias(image, truth, bands)}
     return measured
 

@@ -6,12 +6,11 @@ JSON is ``renders_report``'s (``jsonable``, ``restored``)."""
 
 import io
 import os
-import statistics
 
 from .config import PIXEL_FILTER
 from .denoised_masks import REGION_NAMES
 from .denoised_scenes import BOUNCES
-from .metrics import DENOISE_KEY, denoise_settings_of, result_of
+from .metrics import DENOISE_KEY, EQUAL_TIME_CLOCKS, denoise_settings_of, result_of
 from .renders_report import command_text, config_of, header_line, machine_text, write_page
 from .scenes import BAND_NAMES, SVM_LINEAR
 from .tables import sci, table
@@ -20,6 +19,9 @@ from .tables import sci, table
 SUMMARY_REGIONS = ("frame", "interior")
 #: Marks an equal-time ratio whose Blender NMSE is extrapolated beyond its ladder.
 EXTRAPOLATED = "†"
+#: How the tables name each comparison of the summary.
+KIND_TEXT = {"equal_samples": "equal samples", "equal_time": "equal time",
+             "equal_cpu_time": "equal CPU time"}
 
 
 def labels_of(case):
@@ -38,12 +40,6 @@ def equal_time_text(entry):
     return f"{entry['ratio']:.2f}{EXTRAPOLATED if entry['how'].startswith('extrapolated') else ''}"
 
 
-def cpu_seconds(result):
-    """The median CPU seconds of a point's renders (this process's threads): what other
-    work sharing the cores inflates least."""
-    return statistics.median(result["cpu"])
-
-
 def print_case(out, args, name, case, settings):
     """One scene's tables: NMSE and time per method, spp and denoiser setting; the
     converted/Blender ratios at equal samples and at equal time; each band's bias."""
@@ -60,13 +56,13 @@ def print_case(out, args, name, case, settings):
             for spp in args.spp:
                 result = result_of(results, label, spp, denoise)
                 rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}",
-                             f"{cpu_seconds(result):.3f}"]
+                             f"{result['cpu_seconds']:.3f}"]
                             + [sci(result["nmse"][region]) for region in REGION_NAMES])
     print(table(["method", "spp", "denoiser", "s", "CPU s"] + list(REGION_NAMES), rows),
           file=out)
     print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\" and \"CPU s\": "
-          "the render times' ratios) and at equal time (its NMSE over Blender's at its render "
-          "time, log-log between Blender's spp points; "
+          "the render times' ratios) and at equal time, wall or CPU (its NMSE over Blender's "
+          "at its render time, log-log between Blender's spp points; "
           f"{EXTRAPOLATED}: outside them, NMSE ∝ 1/time from the nearest):\n", file=out)
     rows = []
     for denoise in settings:
@@ -75,14 +71,15 @@ def print_case(out, args, name, case, settings):
                             for label in (converted, blender))
             rows.append(["equal samples", str(spp), DENOISE_KEY[denoise],
                          f"{mine['seconds'] / theirs['seconds']:.2f}",
-                         f"{cpu_seconds(mine) / cpu_seconds(theirs):.2f}"]
+                         f"{mine['cpu_seconds'] / theirs['cpu_seconds']:.2f}"]
                         + [ratio_text(summary["equal_samples"][region][spp][denoise])
                            for region in REGION_NAMES])
-    for denoise in settings:
-        for spp in args.spp:
-            rows.append(["equal time", str(spp), DENOISE_KEY[denoise], "", ""]
-                        + [equal_time_text(summary["equal_time"][region][spp][denoise])
-                           for region in REGION_NAMES])
+    for kind in EQUAL_TIME_CLOCKS:
+        for denoise in settings:
+            for spp in args.spp:
+                rows.append([KIND_TEXT[kind], str(spp), DENOISE_KEY[denoise], "", ""]
+                            + [equal_time_text(summary[kind][region][spp][denoise])
+                               for region in REGION_NAMES])
     print(table(["ratio", "spp", "denoiser", "s", "CPU s"] + list(REGION_NAMES), rows),
           file=out)
     print("\nMean of each band below the horizon (interior pixels) over the reference's, "
@@ -110,10 +107,10 @@ def summary(report):
     rows = []
     for name, case in report["scenes"].items():
         for denoise in denoise_settings_of(report["denoiser_available"]):
-            for kind, key, text in (("equal samples", "equal_samples", ratio_text),
-                                    ("equal time", "equal_time", equal_time_text)):
-                rows.append([name, DENOISE_KEY[denoise], kind] + [
-                    " / ".join(text(case["summary"][key][region][spp][denoise])
+            for kind in KIND_TEXT:
+                text = ratio_text if kind == "equal_samples" else equal_time_text
+                rows.append([name, DENOISE_KEY[denoise], KIND_TEXT[kind]] + [
+                    " / ".join(text(case["summary"][kind][region][spp][denoise])
                                for region in SUMMARY_REGIONS) for spp in args.spp])
     return table(["scene", "denoiser", "ratio"] + [f"{spp} spp" for spp in args.spp], rows)
 
@@ -135,7 +132,11 @@ def measured_text(report):
         "it wrote; its time is that call's wall time (whatever the add-on does inside it "
         f"counted), the median of {args.repeats} after a warm-up render"
         + (" (BENCHMARK asks for at least 3)" if args.repeats < 3 else "")
-        + f". The reference: {args.ref_spp} spp of Blender's node (the look the converted "
+        + ", and beside it the CPU time of the process's threads in that call (other work "
+        "sharing the cores inflates it least, but it counts a phase both cores run twice, so "
+        "it weighs serial work, such as the add-on's Python, at half its share of the wall "
+        "time on an idle 2-core machine); each spp is measured for both arms before the next. "
+        f"The reference: {args.ref_spp} spp of Blender's node (the look the converted "
         f"node keeps), denoiser off, seed {seeds['references']} (test renders: seed "
         f"{seeds['tests']}). NMSE over RGB. Regions, from renders of the same camera at "
         f"{args.ref_spp} spp (`bench.denoised_masks`): *interior*, pixels every sample of "

@@ -81,14 +81,15 @@ def result_of(results, label, spp, denoise=False):
     return results[label]["spp"][spp][denoise]
 
 
-def ladder(results, label, spps, denoise=False, region=None):
+def ladder(results, label, spps, denoise=False, region=None, clock="seconds"):
     """The method's (seconds, nmse) points along the spp ladder (with ``region``, results
-    whose "nmse" is {region: nmse}: that region's)."""
+    whose "nmse" is {region: nmse}: that region's; ``clock``, the result's key of the
+    seconds)."""
     points = []
     for spp in spps:
         result = result_of(results, label, spp, denoise)
         error = result["nmse"] if region is None else result["nmse"][region]
-        points.append((result["seconds"], error))
+        points.append((result[clock], error))
     return points
 
 
@@ -186,25 +187,33 @@ def summarise_lit(results, methods, spps, denoise_settings):
     return {"time_ratio_to_svm_linear": ratios, "nmse_at_equal_time": equal_time}
 
 
+#: Test 6's comparisons at equal time, each on its clock (a result's key): the render call's
+#: wall seconds, and its CPU seconds (this process's threads), which other work sharing the
+#: cores inflates least.
+EQUAL_TIME_CLOCKS = {"equal_time": "seconds", "equal_cpu_time": "cpu_seconds"}
+
+
 def summarise_denoised(results, blender, converted, spps, denoise_settings, regions):
     """Test 6: the converted scene's NMSE over Blender's, per region, spp and denoiser
-    setting, at equal samples and at equal time (Blender's NMSE at the converted render's
-    time, from Blender's ladder: ``nmse_at``); None where a region has no pixels.
-    Returns {"equal_samples": {region: {spp: {denoise: ratio}}},
-    "equal_time": {region: {spp: {denoise: {"ratio", "blender_nmse", "how"}}}}}."""
-    equal_samples, equal_time = {}, {}
+    setting, at equal samples and at equal time on each of ``EQUAL_TIME_CLOCKS`` (Blender's
+    NMSE at the converted render's time, from Blender's ladder: ``nmse_at``); None where a
+    region has no pixels. Returns {"equal_samples": {region: {spp: {denoise: ratio}}},
+    kind: {region: {spp: {denoise: {"ratio", "blender_nmse", "how"}}}} for each clock}."""
+    summary = {"equal_samples": {}, **{kind: {} for kind in EQUAL_TIME_CLOCKS}}
     for region in regions:
         for denoise in denoise_settings:
-            points = ladder(results, blender, spps, denoise, region)
-            empty = any(error is None for _, error in points)
-            for spp, (_, theirs) in zip(spps, points):
+            theirs = [error for _, error in ladder(results, blender, spps, denoise, region)]
+            empty = None in theirs
+            for spp, their_error in zip(spps, theirs):
                 mine = result_of(results, converted, spp, denoise)
-                ratio, at_time = None, {"ratio": None, "blender_nmse": None, "how": "no pixels"}
-                if not empty:
-                    ratio = mine["nmse"][region] / theirs
-                    value, how = nmse_at(points, mine["seconds"], spps)
-                    at_time = {"ratio": mine["nmse"][region] / value, "blender_nmse": value,
-                               "how": how}
-                equal_samples.setdefault(region, {}).setdefault(spp, {})[denoise] = ratio
-                equal_time.setdefault(region, {}).setdefault(spp, {})[denoise] = at_time
-    return {"equal_samples": equal_samples, "equal_time": equal_time}
+                summary["equal_samples"].setdefault(region, {}).setdefault(spp, {})[denoise] = (
+                    None if empty else mine["nmse"][region] / their_error)
+                for kind, clock in EQUAL_TIME_CLOCKS.items():
+                    entry = {"ratio": None, "blender_nmse": None, "how": "no pixels"}
+                    if not empty:
+                        value, how = nmse_at(ladder(results, blender, spps, denoise, region,
+                                                    clock), mine[clock], spps)
+                        entry = {"ratio": mine["nmse"][region] / value, "blender_nmse": value,
+                                 "how": how}
+                    summary[kind].setdefault(region, {}).setdefault(spp, {})[denoise] = entry
+    return summary
