@@ -274,3 +274,14 @@ def test_what_the_texture_cache_job_imports_needs_only_numpy():
                             text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "ok"
+
+
+def test_cycles_status_lines_give_their_memory_in_megabytes():
+    """``bench``'s memory column reads Cycles' status line (``render_stats``), whatever the
+    unit it prints, and nothing from a line without one."""
+    from ewa_texture_filter.bench.renders_measure import megabytes
+    assert megabytes("Mem: 2M | Sample 1/2") == 2.0
+    assert megabytes("Remaining: 00:01.00 | Mem: 12.5M | Sample 3/16") == 12.5
+    assert megabytes("Mem: 1.25G | Finished") == 1250.0
+    assert megabytes("Mem: 512K | Finished") == 0.512
+    assert megabytes("Finished") is None

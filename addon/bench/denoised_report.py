@@ -40,6 +40,11 @@ def equal_time_text(entry):
     return f"{entry['ratio']:.2f}{EXTRAPOLATED if entry['how'].startswith('extrapolated') else ''}"
 
 
+def megabytes_text(mb):
+    """Cycles' peak device memory as the table shows it ("" where not measured)."""
+    return "" if mb is None else f"{mb:.0f}"
+
+
 def print_case(out, args, name, case, settings):
     """One scene's tables: NMSE and time per method, spp and denoiser setting; the
     converted/Blender ratios at equal samples and at equal time; each band's bias."""
@@ -47,7 +52,9 @@ def print_case(out, args, name, case, settings):
     results, summary = case["results"], case["summary"]
     pixels = ", ".join(f"{region} {case['pixels'][region]}" for region in REGION_NAMES)
     print(f"\n### {name}\n\n{case['about']}. {args.res}², {PIXEL_FILTER}, {BOUNCES} bounces, "
-          f"adaptive sampling off; NMSE against {args.ref_spp} spp of {blender} (denoiser off, "
+          "adaptive sampling off; MB: the most device memory Cycles reported (its status "
+          "line's Mem, every view layer's); "
+          f"NMSE against {args.ref_spp} spp of {blender} (denoiser off, "
           f"another seed); render s the median of {args.repeats}. Pixels per region: "
           f"{pixels}.\n", file=out)
     rows = []
@@ -56,9 +63,9 @@ def print_case(out, args, name, case, settings):
             for spp in args.spp:
                 result = result_of(results, label, spp, denoise)
                 rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}",
-                             f"{result['cpu_seconds']:.3f}"]
+                             f"{result['cpu_seconds']:.3f}", megabytes_text(result.get("memory_mb"))]
                             + [sci(result["nmse"][region]) for region in REGION_NAMES])
-    print(table(["method", "spp", "denoiser", "s", "CPU s"] + list(REGION_NAMES), rows),
+    print(table(["method", "spp", "denoiser", "s", "CPU s", "MB"] + list(REGION_NAMES), rows),
           file=out)
     print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\" and \"CPU s\": "
           "the render times' ratios) and at equal time, wall or CPU (its NMSE over Blender's "

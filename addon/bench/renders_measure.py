@@ -6,6 +6,7 @@ measured by a bpy 5.2 process (``texture_cache_job.py``)."""
 
 import json
 import os
+import re
 import statistics
 import sys
 import tempfile
@@ -67,12 +68,41 @@ def warm_up(scene, path, denoise, same_samples=False, render_call=render):
     scene.cycles.samples, scene.cycles.use_denoising = samples, denoising
 
 
+def megabytes(stats):
+    """The device memory in a Cycles status line ("Mem: 12.34M | Sample 3/16"), in MB;
+    None where the line has none."""
+    found = re.search(r"Mem:\s*([0-9.]+)([KMGT])", stats)
+    if found is None:
+        return None
+    return float(found.group(1)) * {"K": 1e-3, "M": 1.0, "G": 1e3, "T": 1e6}[found.group(2)]
+
+
+def peak_memory(call):
+    """(``call()``'s result, the most device memory Cycles reported during it in MB): the
+    render's textures, geometry and film as Cycles holds them, every view layer's."""
+    import bpy
+    seen = []
+
+    def record(stats, *_):
+        mb = megabytes(str(stats))
+        if mb is not None:
+            seen.append(mb)
+    bpy.app.handlers.render_stats.append(record)
+    try:
+        result = call()
+    finally:
+        bpy.app.handlers.render_stats.remove(record)
+    return result, max(seen, default=None)
+
+
 def time_renders(scene, path, repeats, render_call=render):
     """``repeats`` renders of the scene (the same seed renders the same image) into
-    ``path``: the median wall seconds, and every render's wall and CPU seconds."""
-    times = [render_call(scene, path) for _ in range(repeats)]
+    ``path``: the median wall seconds, every render's wall and CPU seconds, and the most
+    device memory Cycles reported (MB)."""
+    times, memory = peak_memory(lambda: [render_call(scene, path) for _ in range(repeats)])
     walls = [wall for wall, _ in times]
-    return {"seconds": statistics.median(walls), "wall": walls, "cpu": [cpu for _, cpu in times]}
+    return {"seconds": statistics.median(walls), "wall": walls, "cpu": [cpu for _, cpu in times],
+            "memory_mb": memory}
 
 
 def timed(scene, path, repeats, reference, mask, bands=None):
