@@ -81,10 +81,22 @@ def result_of(results, label, spp, denoise=False):
     return results[label]["spp"][spp][denoise]
 
 
-def ladder(results, label, spps, denoise=False):
-    """The method's (seconds, nmse) points along the spp ladder."""
-    return [(result_of(results, label, spp, denoise)["seconds"],
-             result_of(results, label, spp, denoise)["nmse"]) for spp in spps]
+def ladder(results, label, spps, denoise=False, region=None, clock="seconds"):
+    """The method's (seconds, nmse) points along the spp ladder (with ``region``, results
+    whose "nmse" is {region: nmse}: that region's; ``clock``, the result's key of the
+    seconds)."""
+    points = []
+    for spp in spps:
+        result = result_of(results, label, spp, denoise)
+        error = result["nmse"] if region is None else result["nmse"][region]
+        points.append((result[clock], error))
+    return points
+
+
+def band_bias(image, reference, bands):
+    """Each band's ({name: mask}) mean over the reference's, less 1 (RGB)."""
+    return {name: float(image[..., :3][band].mean() / reference[..., :3][band].mean() - 1.0)
+            for name, band in bands.items()}
 
 
 def time_to(points, threshold):
@@ -173,3 +185,35 @@ def summarise_lit(results, methods, spps, denoise_settings):
                     entry["built_ins"][built_in.label] = {"nmse": value, "how": how}
                 equal_time.setdefault(method.label, {}).setdefault(spp, {})[DENOISE_KEY[d]] = entry
     return {"time_ratio_to_svm_linear": ratios, "nmse_at_equal_time": equal_time}
+
+
+#: Test 6's comparisons at equal time, each on its clock (a result's key): the render call's
+#: wall seconds, and its CPU seconds (this process's threads), which other work sharing the
+#: cores inflates least.
+EQUAL_TIME_CLOCKS = {"equal_time": "seconds", "equal_cpu_time": "cpu_seconds"}
+
+
+def summarise_denoised(results, blender, converted, spps, denoise_settings, regions):
+    """Test 6: the converted scene's NMSE over Blender's, per region, spp and denoiser
+    setting, at equal samples and at equal time on each of ``EQUAL_TIME_CLOCKS`` (Blender's
+    NMSE at the converted render's time, from Blender's ladder: ``nmse_at``); None where a
+    region has no pixels. Returns {"equal_samples": {region: {spp: {denoise: ratio}}},
+    kind: {region: {spp: {denoise: {"ratio", "blender_nmse", "how"}}}} for each clock}."""
+    summary = {"equal_samples": {}, **{kind: {} for kind in EQUAL_TIME_CLOCKS}}
+    for region in regions:
+        for denoise in denoise_settings:
+            theirs = [error for _, error in ladder(results, blender, spps, denoise, region)]
+            empty = None in theirs
+            for spp, their_error in zip(spps, theirs):
+                mine = result_of(results, converted, spp, denoise)
+                summary["equal_samples"].setdefault(region, {}).setdefault(spp, {})[denoise] = (
+                    None if empty else mine["nmse"][region] / their_error)
+                for kind, clock in EQUAL_TIME_CLOCKS.items():
+                    entry = {"ratio": None, "blender_nmse": None, "how": "no pixels"}
+                    if not empty:
+                        value, how = nmse_at(ladder(results, blender, spps, denoise, region,
+                                                    clock), mine[clock], spps)
+                        entry = {"ratio": mine["nmse"][region] / value, "blender_nmse": value,
+                                 "how": how}
+                    summary[kind].setdefault(region, {}).setdefault(spp, {})[denoise] = entry
+    return summary
