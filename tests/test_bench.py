@@ -285,3 +285,14 @@ def test_cycles_status_lines_give_their_memory_in_megabytes():
     assert megabytes("Mem: 1.25G | Finished") == 1250.0
     assert megabytes("Mem: 512K | Finished") == 0.512
     assert megabytes("Finished") is None
+
+
+def test_test2_regions_are_the_frame_and_the_partly_covered_pixels():
+    from ewa_texture_filter.bench.renders_measure import test2_regions
+    reference = np.zeros((2, 3, 4))
+    reference[..., 3] = [[1.0, 0.5, 0.0], [0.9995, 0.0005, 1.0]]
+    regions = test2_regions(reference)
+    assert regions["frame"].all() and regions["frame"].shape == (2, 3)
+    assert regions["silhouettes"].tolist() == [[False, True, False], [False, False, False]]
+    reference[..., 3] = 1.0  # a frame the surface fills has no silhouettes to measure
+    assert list(test2_regions(reference)) == ["frame"]

@@ -105,15 +105,31 @@ def time_renders(scene, path, repeats, render_call=render):
             "memory_mb": memory}
 
 
-def timed(scene, path, repeats, reference, mask, bands=None):
-    """NMSE (RGB, over ``mask``) and timings of `repeats` renders, and with ``bands``
-    ({name: mask}) each band's mean over the reference's, less 1."""
+def timed(scene, path, repeats, reference, mask, bands=None, regions=None):
+    """NMSE (RGB, over ``mask``) and timings of `repeats` renders; with ``bands``
+    ({name: mask}) each band's mean over the reference's, less 1; with ``regions``
+    ({name: mask}) the NMSE over each."""
     timing = time_renders(scene, path, repeats)
     image = load(path)
     result = {"nmse": nmse(image[..., :3], reference[..., :3], mask), **timing}
     if bands:
         result["bias"] = band_bias(image, reference, bands)
+    if regions:
+        result["regions"] = {name: nmse(image[..., :3], reference[..., :3], region)
+                             for name, region in regions.items()}
     return result
+
+
+def test2_regions(reference):
+    """Test 2's regions besides the covered pixels: the whole frame, and the silhouettes
+    (pixels the surface covers in part: its edges against the transparent film), where the
+    frame has any."""
+    alpha = reference[..., 3]
+    silhouettes = (alpha > 1.0 - COVERED_ALPHA) & (alpha <= COVERED_ALPHA)
+    regions = {"frame": np.ones(alpha.shape, dtype=bool)}
+    if silhouettes.any():
+        regions["silhouettes"] = silhouettes
+    return regions
 
 
 def reference_path(name):
@@ -205,15 +221,19 @@ def run_test2(args, textures, methods, workdir, out):
                 return build_test2(scene_name, textures[texture_name], method, args.res, spp,
                                    TEST_SEED)
 
+            regions = test2_regions(reference)
             results = run_case(methods, args.spp, build,
-                               lambda scene, path, reference=reference, mask=mask: timed(
-                                   scene, path, args.repeats, reference, mask),
+                               lambda scene, path, reference=reference, mask=mask,
+                               regions=regions: timed(scene, path, args.repeats, reference,
+                                                      mask, regions=regions),
                                workdir, tag)
             if TEXTURE_CACHE in methods:
                 results[TEXTURE_CACHE.label] = texture_cache_results(
                     args, scene_name, texture_name, textures, results, tag)
             key = f"{scene_name}/{texture_name}"
-            case = {"covered_pixels": int(mask.sum()), "results": results,
+            case = {"covered_pixels": int(mask.sum()),
+                    "region_pixels": {name: int(region.sum()) for name, region in regions.items()},
+                    "results": results,
                     "summary": summarise_test2(results, methods, args.spp)}
             print_test2_case(out, args, key, case, methods)
             out.flush()

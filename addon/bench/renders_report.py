@@ -115,6 +115,7 @@ def print_test2(out, name, title, results, summary, methods, spps):
                      else "not reached", ""]
     rows.append(best_row)
     print(table(header, rows), file=out)
+    print_test2_regions(out, results, methods, spps)
     parts = []
     for label, by_spp in summary["plateau"].items():
         for spp, ratio in by_spp.items():
@@ -123,6 +124,31 @@ def print_test2(out, name, title, results, summary, methods, spps):
     if parts:
         print("\nPlateau (preset NMSE / SVM Linear NMSE at equal spp, target ≤ "
               f"{PLATEAU_TARGET}): " + "; ".join(parts), file=out)
+
+
+def print_test2_regions(out, results, methods, spps):
+    """NMSE over the whole frame and over the silhouettes, each method's and each preset's
+    over SVM Linear's at equal samples (where the run measured them)."""
+    measured = [method for method in methods
+                if "regions" in result_of(results, method.label, spps[0])]
+    if not measured:
+        return
+    names = list(result_of(results, measured[0].label, spps[0])["regions"])
+    print(f"\nNMSE over the {' and over the '.join(names)} (partly covered pixels); "
+          "× SVM Linear: at equal samples\n", file=out)
+    header = ["method"] + [f"{spp} spp {name}" for spp in spps for name in names]
+    rows = []
+    linear = SVM_LINEAR.label if any(m.label == SVM_LINEAR.label for m in measured) else None
+    for method in measured:
+        regions = [result_of(results, method.label, spp)["regions"] for spp in spps]
+        rows.append([method.label] + [f"{by_region[name]:.2e}" for by_region in regions
+                                      for name in names])
+        if method.is_ewa and linear:
+            theirs = [result_of(results, linear, spp)["regions"] for spp in spps]
+            rows.append([f"{method.label} × SVM Linear"] + [
+                f"{mine[name] / base[name]:.2f}" for mine, base in zip(regions, theirs)
+                for name in names])
+    print(table(header, rows), file=out)
 
 
 def test2_title(args, scene_name, texture_name, covered_pixels):
