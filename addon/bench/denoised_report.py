@@ -53,7 +53,9 @@ def print_case(out, args, name, case, settings):
     pixels = ", ".join(f"{region} {case['pixels'][region]}" for region in REGION_NAMES)
     print(f"\n### {name}\n\n{case['about']}. {args.res}², {PIXEL_FILTER}, {BOUNCES} bounces, "
           "adaptive sampling off; MB: the most device memory Cycles reported (its status "
-          "line's Mem, every view layer's); "
+          "line's Mem, every view layer's); +RSS MB: the process's peak resident memory "
+          "during the timed renders above what it held before them (the render result, "
+          "compositor and add-on besides); "
           f"NMSE against {args.ref_spp} spp of {blender} (denoiser off, "
           f"another seed); render s the median of {args.repeats}. Pixels per region: "
           f"{pixels}.\n", file=out)
@@ -63,9 +65,12 @@ def print_case(out, args, name, case, settings):
             for spp in args.spp:
                 result = result_of(results, label, spp, denoise)
                 rows.append([label, str(spp), DENOISE_KEY[denoise], f"{result['seconds']:.3f}",
-                             f"{result['cpu_seconds']:.3f}", megabytes_text(result.get("memory_mb"))]
+                             f"{result['cpu_seconds']:.3f}",
+                             megabytes_text(result.get("memory_mb")),
+                             megabytes_text(result.get("process_peak_mb"))]
                             + [sci(result["nmse"][region]) for region in REGION_NAMES])
-    print(table(["method", "spp", "denoiser", "s", "CPU s", "MB"] + list(REGION_NAMES), rows),
+    print(table(["method", "spp", "denoiser", "s", "CPU s", "MB", "+RSS MB"]
+                + list(REGION_NAMES), rows),
           file=out)
     print(f"\n{converted} over {blender}, at equal samples (NMSE ratio; \"s\" and \"CPU s\": "
           "the render times' ratios) and at equal time, wall or CPU (its NMSE over Blender's "

@@ -77,11 +77,37 @@ def megabytes(stats):
     return float(found.group(1)) * {"K": 1e-3, "M": 1.0, "G": 1e3, "T": 1e6}[found.group(2)]
 
 
+def _process_status_mb(field):
+    """A /proc/self/status field (VmRSS, VmHWM) in MB; None off Linux."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _reset_peak_rss():
+    """Start the process's peak resident memory (VmHWM) again from what it holds now
+    (Linux: /proc/self/clear_refs); False where it cannot."""
+    try:
+        with open("/proc/self/clear_refs", "w") as refs:
+            refs.write("5")
+        return True
+    except OSError:
+        return False
+
+
 def peak_memory(call):
-    """(``call()``'s result, the most device memory Cycles reported during it in MB): the
-    render's textures, geometry and film as Cycles holds them, every view layer's."""
+    """(``call()``'s result, the most device memory Cycles reported during it in MB, the
+    process's peak resident memory during it above what it held before, in MB or None):
+    Cycles' is the render's textures, geometry and film as it holds them, every view
+    layer's; the process's adds Blender's render result, compositor and the add-on."""
     import bpy
     seen = []
+    before = _process_status_mb("VmRSS") if _reset_peak_rss() else None
 
     def record(stats, *_):
         mb = megabytes(str(stats))
@@ -92,17 +118,19 @@ def peak_memory(call):
         result = call()
     finally:
         bpy.app.handlers.render_stats.remove(record)
-    return result, max(seen, default=None)
+    peak = _process_status_mb("VmHWM") if before is not None else None
+    return result, max(seen, default=None), (None if peak is None else peak - before)
 
 
 def time_renders(scene, path, repeats, render_call=render):
     """``repeats`` renders of the scene (the same seed renders the same image) into
-    ``path``: the median wall seconds, every render's wall and CPU seconds, and the most
-    device memory Cycles reported (MB)."""
-    times, memory = peak_memory(lambda: [render_call(scene, path) for _ in range(repeats)])
+    ``path``: the median wall seconds, every render's wall and CPU seconds, the most
+    device memory Cycles reported and the process's peak above its memory before (MB)."""
+    times, memory, process = peak_memory(
+        lambda: [render_call(scene, path) for _ in range(repeats)])
     walls = [wall for wall, _ in times]
     return {"seconds": statistics.median(walls), "wall": walls, "cpu": [cpu for _, cpu in times],
-            "memory_mb": memory}
+            "memory_mb": memory, "process_peak_mb": process}
 
 
 def timed(scene, path, repeats, reference, mask, bands=None, regions=None):
