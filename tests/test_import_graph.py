@@ -25,3 +25,19 @@ def test_the_package_imports_without_a_circle():
     assert len(graph) > 30 and graph[f"{PACKAGE}.core.weightmap"], "the reader found no modules"
     cycle = find_cycle(graph)
     assert cycle is None, "import circle: " + " -> ".join(cycle)
+
+
+#: The most lines a module of the package may have: a room a newcomer can hold in mind.
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_is_longer_than_a_room():
+    modules = package_modules()
+    assert len(modules) > 30, "the reader found no modules"
+    long = {}
+    for name, path in modules.items():
+        with open(path, encoding="utf-8") as source:
+            lines = sum(1 for _ in source)
+        if lines > MAX_MODULE_LINES:
+            long[name] = lines
+    assert not long, f"modules over {MAX_MODULE_LINES} lines: {long}"
