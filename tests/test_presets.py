@@ -413,7 +413,8 @@ def test_every_field_is_written_in_its_table_and_reads_back(tmp_path, weight_map
     """Every field off its default, a weight map's too: the file puts each in its section's
     table ([filter], [nodes], [osl], [weight_map]) and reads back the same flat settings."""
     settings = preset_schema.validate(dict({
-        "path": "osl", "node_probes": 7, "texture_pass": "off", "kernel_source": "gaussian",
+        "path": "osl", "node_probes": 7, "texture_pass": "off", "texture_pass_max_samples": 16,
+        "kernel_source": "gaussian",
         "sample_scale": 0.25,
         "sigma": 0.3, "cutoff": 2.75, "min_minor_sigma": 1.5, "max_anisotropy": 24.0,
         "texel_budget": 4096, "max_subsamples": 4, "fold": "pairs", "weight_source": "map"},

@@ -72,6 +72,9 @@ def test_an_unlit_render_takes_the_exact_colour_where_one_surface_covers(tmp_pat
     assert found["after"] == found["before"]
     assert found["installed"] == ["ground"]
     assert found["off_why"] == "off: the preset's Texture Pass field"
+    # above the preset's Pass Up To, Blender's own read (its samples finer than the pass)
+    assert found["capped_why"].startswith("off above 7 spp"), found["capped_why"]
+    assert np.array_equal(read(found["capped"]), off)
     assert found["blurred_why"].startswith("off: motion blur")
 
 

@@ -16,9 +16,10 @@ by which of the two paths reads it (``path``):
   texels with and the node path's probes sample (``node_filter.probes``), so they are
   not the script's alone; ``sample_scale`` shrinks that kernel per sample on both;
   ``max_anisotropy`` clamps the footprint in the script and in the node graph.
-- ``[nodes]``, the node path only: ``node_probes`` (``node_path.probe_count``) and
+- ``[nodes]``, the node path only: ``node_probes`` (``node_path.probe_count``),
   ``texture_pass`` (whether renders of more than one sample take the converted colour
-  textures from the exact one-sample texture pass: ``addon/texture_pass``).
+  textures from the exact one-sample texture pass: ``addon/texture_pass``) and
+  ``texture_pass_max_samples`` (the most samples it runs at).
 - ``[osl]``, the OSL script only: ``min_minor_sigma`` (its mip level), ``texel_budget``,
   ``max_subsamples``, ``fold`` and ``weight_source`` are shader inputs the node graph never
   reads; the bake makes a weight map for the script only.
@@ -107,6 +108,10 @@ FIELDS = (
           description="Node path: bring the exact one-sample colour textures into renders "
                       "of more samples (a second, one-sample view layer and the compositor)",
           section="nodes"),
+    Field("texture_pass_max_samples", "int", 64, 2, 1 << 24, label="Pass Up To",
+          description="Node path: the most samples a render takes the texture pass at; "
+                      "beyond, Blender's own samples are finer than the pass's exact colour "
+                      "(docs/user-renders-denoised.md)", section="nodes"),
     Field("kernel_source", "enum", "pixel_filter",
           choices=(("pixel_filter", "Scene's Pixel Filter",
                     "The render's own pixel filter (Blackman-Harris, Gaussian or Box, and its "

@@ -79,6 +79,10 @@ def decide(scene, spec, groups, viewport=False):
         return Decision(False, "off: the preset's Texture Pass field")
     if spec.samples <= 1:
         return Decision(False, "not needed at 1 spp: the render is exact itself")
+    most = spec.settings["texture_pass_max_samples"]
+    if spec.samples > most:
+        return Decision(False, f"off above {most} spp (the preset's Pass Up To): Blender's "
+                               "own samples are finer there")
     broken = _premise_broken(scene)
     if broken:
         return Decision(False, f"off: {broken}")

@@ -179,6 +179,10 @@ def case_renders(args):
     found["off"] = render(scene, "off", args["spp"])
     found["off_why"] = render_settings.sync(scene).why
     scene.ewa_texture_filter.texture_pass = "auto"
+    scene.ewa_texture_filter.texture_pass_max_samples = args["spp"] - 1
+    found["capped_why"] = render_settings.sync(scene).why
+    found["capped"] = render(scene, "capped", args["spp"])
+    scene.ewa_texture_filter.texture_pass_max_samples = args["spp"]
     if args.get("motion_blur"):
         scene.render.use_motion_blur = True
         found["blurred_why"] = render_settings.sync(scene).why
