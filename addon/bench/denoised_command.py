@@ -16,6 +16,7 @@ at equal samples and at equal time; each band's mean over the reference's.
         --markdown docs/user-renders-denoised.md                   # the whole run
     python -m ewa_texture_filter bench denoised --res 512 --spp 1,16,64 --scenes gravel
     python -m ewa_texture_filter bench denoised --from-json out.json --markdown page.md
+    python -m ewa_texture_filter bench denoised --spp 64,256 --pass-up-to 256  # past the cap
 
 Tables go to stdout, progress to stderr. References, masks and textures are cached under
 ``$TMPDIR/bench_user_render`` (with ``bench renders``'); delete it after changing how they
@@ -46,6 +47,9 @@ def parse_args(argv):
     parser.add_argument("--scenes", help=f"comma list of {','.join(GROUNDS)} ({defaults['scenes']})")
     parser.add_argument("--preset", help="the preset the converted arm converts with "
                                          f"({defaults['preset']}, the add-on's default)")
+    parser.add_argument("--pass-up-to", type=int, metavar="SPP",
+                        help="the converted scene's Pass Up To (the preset's, 64, if not "
+                             "given): the texture pass measured beyond where it stops")
     add_output_options(parser, "write the tables and plots as a page")
     parser.add_argument("--quick", action="store_true",
                         help="res 24, spp 1,4, ref 16, 1 repeat, the gravel scene")
@@ -54,6 +58,8 @@ def parse_args(argv):
         args.spp = sorted({int(spp) for spp in args.spp.split(",")})
     except ValueError:
         parser.error(f"--spp: not a comma list of whole numbers: {args.spp!r}")
+    if args.pass_up_to is not None and args.pass_up_to < 2:
+        parser.error("--pass-up-to: 2 samples or more")
     if args.spp[0] < 1 or args.ref_spp < 1 or args.res < 8 or args.repeats < 1:
         parser.error("--spp and --ref-spp need 1 sample or more, --res 8 pixels or more, "
                      "--repeats 1 or more")

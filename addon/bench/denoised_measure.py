@@ -101,7 +101,7 @@ def measure(args, out):
     from .. import register
     register()
     textures = make_textures(ground_textures())
-    methods = [SVM_LINEAR, converted_method(args.preset)]
+    methods = [SVM_LINEAR, converted_method(args.preset, args.pass_up_to)]
     denoise = denoiser_available()
     if not denoise:
         progress("OpenImageDenoise is not in this build: the denoiser off only")

@@ -64,9 +64,13 @@ BOUNCES = 4
 PAPER, INK = (0.92, 0.86, 0.74), (0.12, 0.07, 0.05)
 
 
-def converted_method(preset):
-    """The converted arm: the ground's Image Texture nodes converted with ``preset``."""
-    return UserMethod(f"EWA {preset}", preset=preset)
+def converted_method(preset, pass_up_to=None):
+    """The converted arm: the ground's Image Texture nodes converted with ``preset``
+    (with ``pass_up_to``, its *Pass Up To* set to that many samples in the scene)."""
+    if pass_up_to is None:
+        return UserMethod(f"EWA {preset}", preset=preset)
+    return UserMethod(f"EWA {preset}, pass up to {pass_up_to}", preset=preset,
+                      settings=(("texture_pass_max_samples", pass_up_to),))
 
 
 def marks_texture():

@@ -193,6 +193,9 @@ class UserMethod(NamedTuple):
     #: measured in a process of this other bpy (``--bpy52``), its time carried over as its
     #: ratio to SVM Linear's measured in that process
     other_bpy: str | None = None
+    #: ((field, value), ...): the preset's fields changed in the scene's settings after
+    #: converting, as a user sets them in the sidebar
+    settings: tuple = ()
 
     @property
     def is_ewa(self):
@@ -425,6 +428,8 @@ def apply_method(scene, method):
                                       else method.preset, report=say)
         if not converted:
             raise ConversionFailed("convert_scene converted no node")
+        for name, value in method.settings:
+            setattr(scene.ewa_texture_filter, name, value)
         api.bake_scene(scene, report=say)
     except api.EWAError as error:
         raise ConversionFailed(str(error)) from None
