@@ -161,16 +161,18 @@ def measured_text(report):
         f"{report['seconds'] / 60:.1f} min. " + command_text(report))
 
 
-#: What the page says of the converted arm: the baseline the texture pass is judged on.
-TODAY = (
-    "What the converted arm does today: at 1 spp the node path's filter (probes along each "
-    "pixel's footprint, the scene's pixel filter as the kernel); from 2 spp on the converted "
-    "scene renders Blender's own read (its samples integrate the pixel). So beyond 1 spp its "
-    "ratios to Blender's node are about 1 at equal samples, and its time is Blender's plus "
-    "what the add-on adds to a render: this is the baseline a texture pass (a 1-spp render "
-    "of the converted textures combined with the N-spp beauty inside the same render call) "
-    "is judged against. This bench measures whatever the public API renders, so it needs no "
-    "change when that lands: run it again.")
+def converted_text(args):
+    """What the page says the converted arm renders at each sample count."""
+    up_to = getattr(args, "pass_up_to", None)
+    cap = (f"its Pass Up To set to {up_to} spp for this run" if up_to is not None
+           else "up to the preset's Pass Up To, 64 spp")
+    return (
+        "What the converted arm renders: at 1 spp the node path's filter (probes along each "
+        "pixel's footprint, the scene's pixel filter as the kernel); from 2 spp, "
+        f"{cap}, the render with its texture pass (a 1-spp view layer of the converted "
+        "colour textures, combined in the compositor with the render's own light passes "
+        "where the ground alone covers a pixel, then denoised: docs/math.md §9), its "
+        "time counted in the render call; above that, Blender's own read (ratios 1).")
 
 
 def write_markdown(path, report, plots):
@@ -180,7 +182,7 @@ def write_markdown(path, report, plots):
     out = io.StringIO()
     print("# Denoised renders at the sample counts people use (BENCHMARK test 6)\n", file=out)
     print(measured_text(report), file=out)
-    print(f"\n{TODAY}", file=out)
+    print(f"\n{converted_text(args)}", file=out)
     print("\n## Summary\n\nThe converted scene's NMSE over Blender's node's, frame / interior "
           f"({EXTRAPOLATED}: Blender's NMSE extrapolated beyond its ladder):\n", file=out)
     print(summary(report), file=out)
