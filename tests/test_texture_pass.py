@@ -115,3 +115,36 @@ def test_the_interface_is_locked_while_renders_may_run_the_pass(tmp_path):
     texture = write_png(tmp_path / "texture.png", 7)
     found = run("lock", {"res": 16, "spp": 1, "texture": texture}, tmp_path)
     assert found["seen"] == [False, True, True, False]
+
+
+#: A script's loop of new scenes (a benchmark's): each the same plane and camera, made
+#: after ``read_homefile``, so that scenes and objects may come back at the same addresses
+#: and names; the pass's frame share is asked of each.
+NEW_SCENES = r"""
+import bpy
+from ewa_texture_filter.node_path import camera
+
+for _ in range(40):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    mesh = bpy.data.meshes.new("plane")
+    mesh.from_pydata([(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0)], [], [(0, 1, 2, 3)])
+    plane = bpy.data.objects.new("plane", mesh)
+    scene.collection.objects.link(plane)
+    plane.data.materials.append(bpy.data.materials.new("ground"))
+    eye = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(eye)
+    scene.camera = eye
+    eye.location = (0, 0, 3)
+    print("share", camera.share(scene, [plane.data.materials[0]]))
+"""
+
+
+def test_the_frame_share_is_cast_again_for_a_new_scene_of_the_same_names():
+    """The camera's cast is kept per scene while nothing it saw moved; a scene made anew
+    (same names, maybe the same addresses) is cast again, never answered from the dead
+    one's objects (a benchmark's 23rd scene raised ReferenceError before)."""
+    result = subprocess.run([sys.executable, "-c", NEW_SCENES], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    shares = [line for line in result.stdout.splitlines() if line.startswith("share")]
+    assert shares == ["share 0.9375"] * 40

@@ -176,7 +176,7 @@ def _hits(scene):
         return None
     key = _key(scene)
     kept = _CAST.get(scene.as_pointer())
-    if kept is not None and kept[0] == key:
+    if kept is not None and kept[0] == key and _alive(kept[1]):
         return kept[1]
     depsgraph = bpy.context.evaluated_depsgraph_get()
     hits = _cast(scene, depsgraph)
@@ -184,9 +184,20 @@ def _hits(scene):
     return hits
 
 
+def _alive(hits):
+    """Whether every object the kept hits name still exists: a scene deleted and another
+    made (a script's, a benchmark's) can reuse its address and its objects' names."""
+    try:
+        for _, original, _, _, _ in hits.objects:
+            original.name
+    except ReferenceError:
+        return False
+    return True
+
+
 def _key(scene):
     camera, render = scene.camera, scene.render
-    objects = tuple((obj.name, tuple(map(tuple, obj.matrix_world)))
+    objects = tuple((obj.as_pointer(), obj.name, tuple(map(tuple, obj.matrix_world)))
                     for obj in scan.rendered_objects(scene) if obj.type == "MESH")
     return (tuple(map(tuple, camera.matrix_world)), camera.data.type, camera.data.lens,
             camera.data.ortho_scale, camera.data.sensor_width, camera.data.sensor_height,
