@@ -206,6 +206,8 @@ def bake_scene(scene, progress=None, report=print):
         raise EWAError(f"cannot bake {name}: {message}{more}")
     for note in result.notes:
         _say(report, note)
+    for warning in result.warnings:
+        _say(report, f"warning: {warning}")
     _say(report, f"baked {len(result.baked)}, cached {len(result.cached)} file(s) in {result.folder}")
     return result
 

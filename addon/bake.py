@@ -37,6 +37,7 @@ class BakeReport:
     cached: list = dataclasses.field(default_factory=list)  #: asset paths already there
     failed: list = dataclasses.field(default_factory=list)  #: (image name, message)
     notes: list = dataclasses.field(default_factory=list)  #: what the user should know
+    warnings: list = dataclasses.field(default_factory=list)  #: what changed the texels
     folder: str = ""
 
 
@@ -319,11 +320,21 @@ def bake_steps(scene, report, context=None, texture_progress=None, groups=None):
             path.bind(texture, None, folder, inputs)
         else:
             (report.baked if asset.baked else report.cached).append(asset.path)
+            if asset.baked:
+                report.warnings.extend(non_finite_warnings(asset.meta))
             path.bind(texture, asset, folder, inputs)
         done += 1
     # the per-texture inputs (a data texture's point read) and the node paths the bake bound
     render_settings.sync(scene)
     yield done, total, "done"
+
+
+def non_finite_warnings(meta):
+    """One line per source file of a bake (a UDIM image's: per tile) whose NaN or infinite
+    texels were baked as transparent black (``core.source_image.finite_texels``)."""
+    return [f"{entry['source']}: {entry['non_finite_texels']} texel(s) hold NaN or infinite "
+            "values; baked as transparent black (0), as Blender's read shows NaN texels"
+            for entry in meta.get("tiles") or [meta] if entry.get("non_finite_texels")]
 
 
 def bake_scene(scene, context=None, progress=None, groups=None):

@@ -74,9 +74,11 @@ def ensure_assets(scene, depsgraph=None):
         print(f"EWA Texture Filter: warning: {warning}", file=sys.stderr, flush=True)
     if preferences.get().auto_bake:
         try:
-            api.bake_scene(scene, report=None)
+            baked = api.bake_scene(scene, report=None)
         except api.EWAError as error:
             _fail(str(error))
+        for warning in baked.warnings:
+            print(f"EWA Texture Filter: warning: {warning}", file=sys.stderr, flush=True)
     else:
         missing = bake.missing_assets(scene)
         if missing:

@@ -137,6 +137,8 @@ class EWA_OT_bake(bpy.types.Operator):
         except api.EWAError as error:
             self.report({"ERROR"}, str(error))
             return {"CANCELLED"}
+        for warning in result.warnings:
+            self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"baked {len(result.baked)}, cached {len(result.cached)} file(s)")
         return {"FINISHED"}
 
@@ -168,6 +170,8 @@ class EWA_OT_bake(bpy.types.Operator):
             self._finish(context)
             for image, message in self._report.failed:
                 self.report({"ERROR"}, f"{image}: {message}")
+            for warning in self._report.warnings:
+                self.report({"WARNING"}, warning)
             self.report({"INFO"}, f"baked {len(self._report.baked)}, cached "
                                   f"{len(self._report.cached)} file(s) in {self._report.folder}")
             return {"FINISHED"} if not self._report.failed else {"CANCELLED"}

@@ -372,7 +372,9 @@ def test_a_16384_texture_bakes_correctly_within_a_memory_bound(tmp_path):
 
 def test_values_the_atlas_cannot_hold_are_clamped_and_counted(tmp_path):
     """A float texture with NaN, inf and values beyond half range bakes a finite atlas
-    (one bad texel would poison every footprint touching it) and says how many."""
+    (one bad texel would poison every footprint touching it) and says how many: the
+    NaN and inf texels read as transparent black (``source_image.finite_texels``), the
+    finite values beyond half range are clamped to it."""
     pixels = np.full((8, 8, 3), 0.5, dtype=np.float32)
     pixels[0, 0] = np.nan
     pixels[1, 1] = np.inf
@@ -384,5 +386,6 @@ def test_values_the_atlas_cannot_hold_are_clamped_and_counted(tmp_path):
     meta = osl_atlas.bake_mip(str(source), str(tmp_path / "atlas.exr"), "repeat")
     levels, _ = osl_atlas.read_mip(str(tmp_path / "atlas.exr"))
     assert all(np.isfinite(level).all() for level in levels)
-    assert meta["clamped_values"] == 9
-    assert levels[0][0, 0, 0] == 0.0 and levels[0][2, 2, 0] == np.float16(65504)
+    assert meta["clamped_values"] == 3 and meta["non_finite_texels"] == 2
+    assert (levels[0][0, 0] == 0.0).all() and (levels[0][1, 1] == 0.0).all()
+    assert (levels[0][2, 2] == np.float16(65504)).all()

@@ -10,6 +10,7 @@ add-on's Blender modules are imported inside the functions, after ``start()``.
 import contextlib
 import os
 import re
+import sys
 
 from .atomic import replacing
 from .console import blender_output_hidden, progress_bar, say
@@ -143,14 +144,18 @@ def check_textures(scene):
 
 
 def bake(scene, verbose):
-    """``api.bake_scene`` with a progress bar; one line for any failure."""
+    """``api.bake_scene`` with a progress bar; one line for any failure, one warning line
+    on stderr for each source whose texels the bake changed."""
     from .. import api
 
     with progress_bar("baking") as bar, blender_output_hidden(verbose):
         try:
-            return api.bake_scene(scene, progress=bar, report=None)
+            report = api.bake_scene(scene, progress=bar, report=None)
         except api.EWAError as error:
             raise CliError(str(error)) from None
+    for warning in report.warnings:
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
+    return report
 
 
 def write_frame(scene, path):

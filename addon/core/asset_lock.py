@@ -5,13 +5,15 @@ A bake holds an OS lock on ``.<name>.lock`` beside its asset: a second process w
 the same asset waits, then finds the first one's file. The OS drops the lock of a
 killed process, so a lock file left behind never blocks anyone; ``clean_leftovers``
 removes such files, and the temporary files of killed bakes, once no one holds their
-asset's lock.
+asset's lock (the cache runs it before each bake of a folder).
 """
 
 import contextlib
 import errno
 import os
 import time
+
+from . import exr
 
 try:
     import fcntl
@@ -115,18 +117,47 @@ def locked(target, timeout=None):
         os.close(handle)
 
 
+def _holder(path):
+    """The pid written in a lock file whose lock someone holds, else None (free, gone,
+    or not yet written by its new holder, who then has no temporary file yet)."""
+    folder, name = os.path.split(path)
+    try:
+        with locked(os.path.join(folder, name[1:-len(_LOCK_SUFFIX)]), timeout=0.0):
+            return None
+    except LockError:
+        pass
+    try:
+        with open(path, encoding="ascii", errors="replace") as handle:
+            text = handle.read().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
 def clean_leftovers(folder):
     """Remove lock files, and temporary files of killed bakes, whose asset no one is
-    baking; returns their paths."""
+    baking; returns their paths.
+
+    A temporary file (``exr.temporary_prefix``: ``.<target>.tmp-<pid>-…``) is a running
+    bake's while its target's lock is held or its pid holds any lock of the folder (a
+    bake writes its tables and tiles under its atlas's lock); otherwise its writer died.
+    The folder is listed before the locks are asked, so a file that appears meanwhile is
+    not seen.
+    """
+    entries = [entry for entry in sorted(os.scandir(folder), key=lambda e: e.name)
+               if entry.name.startswith(".") and entry.is_file()]
+    locks = [entry.path for entry in entries if entry.name.endswith(_LOCK_SUFFIX)]
+    holders = {pid for pid in map(_holder, locks) if pid is not None}
     removed = []
-    for entry in sorted(os.scandir(folder), key=lambda e: e.name):
+    for entry in entries:
         name = entry.name
-        if not name.startswith(".") or not entry.is_file():
-            continue
         if name.endswith(_LOCK_SUFFIX):
             target = name[1:-len(_LOCK_SUFFIX)]
-        elif ".tmp-" in name and name.endswith(".exr"):
-            target = name[1:name.rindex(".tmp-")]  # exr.temporary_prefix's pattern
+        elif exr.TEMPORARY_MARK in name and name.endswith(".exr"):
+            target, _, rest = name[1:].rpartition(exr.TEMPORARY_MARK)
+            pid = rest.split("-", 1)[0]
+            if pid.isdigit() and int(pid) in holders:
+                continue  # written under another asset's lock, which its writer holds
         else:
             continue
         try:

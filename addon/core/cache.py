@@ -12,9 +12,10 @@ else under the name -- a truncated copy, a foreign or older file -- is baked ove
 A UDIM image's baked tiles share one atlas, keyed by each tile's number and content,
 with its tile table beside it (``<name>-tiles.exr``, same key).
 
-Bakes are atomic (temporary file + rename, ``exr.write``) and serialised per asset
-(``asset_lock``): a second process wanting the same asset waits, then finds the first
-one's file.
+Bakes are atomic (temporary file + rename, ``exr.write``; an atlas and its table
+together, ``exr.Batch``) and serialised per asset (``asset_lock``): a second process
+wanting the same asset waits, then finds the first one's file. Each bake first removes
+what killed bakes left in its folder (``asset_lock.clean_leftovers``).
 """
 
 import contextlib
@@ -145,7 +146,8 @@ def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression):
     """What every atlas's content depends on besides its source pixels."""
     return {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
             "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
-            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression}
+            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression,
+            "non_finite": source_image.NON_FINITE_TEXELS}
 
 
 def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
@@ -420,6 +422,8 @@ def _ensure(folder, name, kind, key, bake, progress, started, complete=None):
             with asset_lock.locked(target):
                 meta = cached()  # another process may have baked it
                 if meta is None:
+                    with contextlib.suppress(OSError):  # a killed bake's files go first
+                        asset_lock.clean_leftovers(folder)
                     try:
                         meta = bake(target)
                     except OSError as error:

@@ -7,6 +7,7 @@ to a temporary file beside the target and are renamed into place, so a failed or
 interrupted write never leaves a half-written file under the final name.
 """
 
+import contextlib
 import hashlib
 import json
 import os
@@ -19,6 +20,8 @@ import OpenEXR
 from . import constants
 
 META_KEY = "ewa:meta"
+#: What stands between a temporary file's target and its writer's pid (``temporary_prefix``).
+TEMPORARY_MARK = ".tmp-"
 
 _COMPRESSION = {
     "none": OpenEXR.NO_COMPRESSION,
@@ -48,37 +51,71 @@ def write(path, pixels, meta, compression="zip"):
     Channels are named Y, RGB or RGBA by count. ``meta`` must be JSON-serialisable;
     the format version and the pixel content hash are added to it.
     """
-    pixels = np.ascontiguousarray(pixels)
-    if pixels.dtype not in (np.float16, np.float32):
-        raise ValueError(f"EXR pixels must be float16 or float32, got {pixels.dtype}")
-    if pixels.ndim == 2:
-        pixels = pixels[:, :, None]
-    if pixels.ndim != 3 or pixels.shape[2] not in (1, 3, 4) or min(pixels.shape[:2]) < 1:
-        raise ValueError(f"cannot store an array of shape {pixels.shape} as an EXR image")
-    names = {1: "Y", 3: "RGB", 4: "RGBA"}[pixels.shape[2]]
-    channels = {names: pixels[:, :, 0] if names == "Y" else pixels}
-    full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
-                     content_hash=content_hash(pixels))
-    header = {
-        "compression": _COMPRESSION[compression],
-        "type": OpenEXR.scanlineimage,
-        META_KEY: json.dumps(full_meta, sort_keys=True),
-    }
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr", dir=folder)
-    os.close(handle)
-    try:
+    with Batch() as batch:
+        return batch.write(path, pixels, meta, compression)
+
+
+class Batch:
+    """Files written together: each to a temporary file beside it, all renamed into place
+    when the ``with`` block ends well (in the order written), none when anything in it
+    fails (the temporary files are removed). A bake of an atlas and its table thus
+    leaves both files or neither: a full disk while the second is written leaves no
+    stray first one."""
+
+    def __init__(self):
+        self._pending = []  # (temporary, path) in the order written
+
+    def write(self, path, pixels, meta, compression="zip"):
+        """``write``'s arguments; returns the metadata written. The file is in place once
+        the batch ends."""
+        pixels = np.ascontiguousarray(pixels)
+        if pixels.dtype not in (np.float16, np.float32):
+            raise ValueError(f"EXR pixels must be float16 or float32, got {pixels.dtype}")
+        if pixels.ndim == 2:
+            pixels = pixels[:, :, None]
+        if pixels.ndim != 3 or pixels.shape[2] not in (1, 3, 4) or min(pixels.shape[:2]) < 1:
+            raise ValueError(f"cannot store an array of shape {pixels.shape} as an EXR image")
+        names = {1: "Y", 3: "RGB", 4: "RGBA"}[pixels.shape[2]]
+        channels = {names: pixels[:, :, 0] if names == "Y" else pixels}
+        full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
+                         content_hash=content_hash(pixels))
+        header = {
+            "compression": _COMPRESSION[compression],
+            "type": OpenEXR.scanlineimage,
+            META_KEY: json.dumps(full_meta, sort_keys=True),
+        }
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr",
+                                             dir=folder)
+        os.close(handle)
+        self._pending.append((temporary, path))
         OpenEXR.File(header, channels).write(temporary)
         # mkstemp makes the file private (0600); baked files are shared (render farms)
         os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return full_meta
+        return full_meta
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, error, traceback):
+        placed = []
+        try:
+            if kind is None:
+                for temporary, path in self._pending:
+                    os.replace(temporary, path)
+                    placed.append(path)
+        except BaseException:
+            for path in placed:  # all or none: a rename that failed takes the others back
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(path)
+            raise
+        finally:
+            for temporary, _ in self._pending:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(temporary)
+        return False
 
 
 def _umask():
@@ -89,9 +126,10 @@ def _umask():
 
 
 def temporary_prefix(path):
-    """Name start of the temporary files written for ``path`` (hidden, and naming the
-    target, so that a cleaner can tell whose leftover a killed writer's file is)."""
-    return f".{os.path.basename(os.fspath(path))}.tmp-"
+    """Name start of the temporary files written for ``path``: hidden, naming the target
+    and the writing process, so that a cleaner can tell a killed writer's leftover from a
+    running bake's file (``asset_lock.clean_leftovers``)."""
+    return f".{os.path.basename(os.fspath(path))}{TEMPORARY_MARK}{os.getpid()}-"
 
 
 def read(path, kind=None):

@@ -7,7 +7,6 @@ one level table: Cycles' Image Texture node picks a tile's file by the tile the 
 adds to its atlas coordinates, so the tiles share one layout.
 """
 
-import contextlib
 import os
 
 import numpy as np
@@ -66,6 +65,20 @@ def table_path(atlas_path):
     return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
 
 
+def _half_range(levels):
+    """Clamp the levels to what a float16 atlas holds (beyond it a value would become an
+    infinity, which poisons every footprint it touches: a texel above 65504, or the
+    B-spline coefficients of bright texels); returns how many values were clamped."""
+    limit = float(np.finfo(np.float16).max)
+    clamped = 0
+    for level in levels:
+        beyond = np.abs(level) > limit
+        if beyond.any():
+            clamped += int(np.count_nonzero(beyond))
+            np.clip(level, -limit, limit, out=level)
+    return clamped
+
+
 def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
     """(atlas float16, level table, its metadata) of the image at ``path``."""
     texture = source_image.load_texture(path, colorspace=colorspace, ocio_config=ocio_config,
@@ -73,31 +86,35 @@ def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
     pixels = texture.pixels
     height, width, channels = pixels.shape
     levels = bake_levels(pixels, wrap, report=report)
-    del pixels, texture
+    del pixels
+    clamped = _half_range(levels)
     atlas, table = build_atlas(levels, wrap, dtype=np.float16)
     meta = {"kind": KIND, "width": width, "height": height, "channels": channels,
             "levels": len(table), "gutter": constants.ATLAS_GUTTER, "wrap": wrap,
             "atlas_width": atlas.shape[1], "atlas_height": atlas.shape[0],
-            "source": os.fspath(path)}
+            "source": os.fspath(path), "clamped_values": clamped,
+            "non_finite_texels": texture.non_finite_texels}
     return atlas, table, meta
 
 
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
                compression=ATLAS_COMPRESSION, progress=None, extra_meta=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
-    table beside it (``table_path``), both written atomically, the table first. Returns
-    the atlas metadata. The source is read as ``source_image.load_texture`` reads it (scene
-    linear, premultiplied alpha)."""
+    table beside it (``table_path``), written together (``exr.Batch``: both or neither).
+    Returns the atlas metadata. The source is read as ``source_image.load_texture`` reads
+    it (scene linear, premultiplied alpha)."""
     check_wrap(wrap)
     report = progress or (lambda fraction: None)
     report(0.0)
     atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config,
                                    lambda done, total: report(0.8 * done / total))
-    table_meta = exr.write(table_path(out_path), table[None, :, :],
-                           with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
-    meta["table_hash"] = table_meta["content_hash"]
-    report(0.9)
-    written = exr.write(out_path, atlas, with_extra(meta, extra_meta), compression=compression)
+    with exr.Batch() as batch:  # both files or neither
+        table_meta = batch.write(table_path(out_path), table[None, :, :],
+                                 with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
+        meta["table_hash"] = table_meta["content_hash"]
+        report(0.9)
+        written = batch.write(out_path, atlas, with_extra(meta, extra_meta),
+                              compression=compression)
     report(1.0)
     return written
 
@@ -122,8 +139,8 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
     (written last, its metadata naming every tile). Cycles picks a tile's file where the
     graph adds the tile's column and row to its atlas coordinates, so the tiles must share
-    one layout: one size (``TileSizeError`` otherwise, before anything is written); a tile
-    that fails to bake takes the tiles written before it away. Returns the table's
+    one layout: one size (``TileSizeError`` otherwise, before anything is written); the
+    files are written together (``exr.Batch``): a tile that fails to bake leaves none. Returns the table's
     metadata, which carries what the graph is built from (size, levels, wrap, channels:
     the largest)."""
     check_wrap(wrap)
@@ -140,27 +157,23 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     report = progress or (lambda fraction: None)
     report(0.0)
     table, described = None, []
-    try:
+    with exr.Batch() as batch:  # every tile's atlas and the table, or none of them
         for k, number in enumerate(numbers):
             atlas, table, meta = _atlas_of(
                 tiles[number], wrap, colorspace, alpha, ocio_config,
                 lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
-            exr.write(tile_atlas_path(template, number), atlas,
-                      with_extra(dict(meta, tile=number), extra_meta), compression=compression)
+            batch.write(tile_atlas_path(template, number), atlas,
+                        with_extra(dict(meta, tile=number), extra_meta), compression=compression)
             described.append({"number": number, "channels": meta["channels"],
-                              "source": meta["source"]})
+                              "source": meta["source"],
+                              "non_finite_texels": meta["non_finite_texels"]})
             del atlas
-    except BaseException:
-        for tile in described:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tile_atlas_path(template, tile["number"]))
-        raise
-    width, height = sizes[numbers[0]]
-    layout = atlas_layout(width, height)
-    written = exr.write(out_table, table[None, :, :], with_extra({
-        "kind": TABLE_KIND, "width": width, "height": height,
-        "channels": max(tile["channels"] for tile in described), "levels": len(table),
-        "wrap": wrap, "atlas_width": layout.width, "atlas_height": layout.height,
-        "tiles": described}, extra_meta), compression="none")
+        width, height = sizes[numbers[0]]
+        layout = atlas_layout(width, height)
+        written = batch.write(out_table, table[None, :, :], with_extra({
+            "kind": TABLE_KIND, "width": width, "height": height,
+            "channels": max(tile["channels"] for tile in described), "levels": len(table),
+            "wrap": wrap, "atlas_width": layout.width, "atlas_height": layout.height,
+            "tiles": described}, extra_meta), compression="none")
     report(1.0)
     return written

@@ -97,18 +97,20 @@ def _bake_into(source, atlas, layout, wrap, channels, report):
     at ``layout``, build its levels from the strips, place them with their gutters;
     returns how many values the atlas could not hold (clamped). ``report(fraction)``
     hears how far level 0 is."""
-    # What the atlas cannot hold (NaN, inf, beyond half range, e.g. a premultiplied
-    # file whose colour exceeds its alpha) would poison every footprint it touches.
+    # Values beyond what the atlas holds (half range: e.g. a premultiplied file whose
+    # colour exceeds its alpha) would become infinities there, and poison every
+    # footprint they touch; the source's NaN and inf texels arrive as zero already
+    # (``source_image.finite_texels``).
     limit = float(np.finfo(np.float16).max) if atlas.dtype == np.float16 else 1e30
     builder = LevelBuilder(source.width, source.height, channels)
     x, y, width, height = layout.rects[0]
     clamped = 0
     for first_row, rows in source.strips():
         rows = _promote(rows, channels)
-        bad = ~(np.abs(rows) <= limit)
+        bad = np.abs(rows) > limit
         if bad.any():
             clamped += int(bad.sum())
-            rows = np.clip(np.nan_to_num(rows, nan=0.0), -limit, limit)
+            rows = np.clip(rows, -limit, limit)
         atlas[y + first_row:y + first_row + rows.shape[0], x:x + width] = rows
         builder.add(first_row, rows)
         report((first_row + rows.shape[0]) / height)
@@ -157,7 +159,7 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
         clamped = _bake_into(source, atlas, layout, wrap, source.channels,
                              lambda fraction: report(0.6 * fraction))
     report(0.7)
-    meta["clamped_values"] = clamped
+    meta.update(clamped_values=clamped, non_finite_texels=source.non_finite_texels)
     written = exr.write(out_path, atlas, meta, compression=compression)
     report(1.0)
     return written
@@ -171,7 +173,7 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
 
     Each tile's atlas is what ``bake_mip`` makes of its file (``atlas_layout``); they
     stand side by side as ``udim.pack`` places them, and the table (float32, written
-    first) says where each one is and its level-0 size. Tiles share one channel count:
+    with it: both or neither) says where each one is and its level-0 size. Tiles share one channel count:
     the largest (grey becomes RGB, RGB gains an opaque alpha beside RGBA tiles). The
     other arguments are ``bake_mip``'s; ``extra_meta`` goes into both files.
     """
@@ -201,24 +203,26 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
                               "height": source.height, "levels": len(layout.rects),
                               "channels": source.channels, "colorspace": source.colorspace,
                               "source_alpha": source.alpha, "source": source.path,
-                              "source_hash": source.source_hash, "clamped_values": clamped})
+                              "source_hash": source.source_hash, "clamped_values": clamped,
+                              "non_finite_texels": source.non_finite_texels})
     report(0.75)
-    table = exr.write(table_path, udim.table_pixels(entries),
-                      with_extra({"kind": TABLE_KIND, "atlas": os.path.basename(out_path)},
-                                     extra_meta), compression="zip")
-    meta = with_extra({
-        "kind": TILES_KIND,
-        "width": width,
-        "height": height,
-        "channels": channels,
-        "gutter": gutter,
-        "wrap": wrap,
-        "alpha": "premultiplied" if channels == 4 else "none",
-        "tiles": described,
-        "table": os.path.basename(table_path),
-        "table_hash": table["content_hash"],
-    }, extra_meta)
-    written = exr.write(out_path, atlas, meta, compression=compression)
+    with exr.Batch() as batch:  # the table and the atlas, or neither
+        table = batch.write(table_path, udim.table_pixels(entries),
+                            with_extra({"kind": TABLE_KIND, "atlas": os.path.basename(out_path)},
+                                       extra_meta), compression="zip")
+        meta = with_extra({
+            "kind": TILES_KIND,
+            "width": width,
+            "height": height,
+            "channels": channels,
+            "gutter": gutter,
+            "wrap": wrap,
+            "alpha": "premultiplied" if channels == 4 else "none",
+            "tiles": described,
+            "table": os.path.basename(table_path),
+            "table_hash": table["content_hash"],
+        }, extra_meta)
+        written = batch.write(out_path, atlas, meta, compression=compression)
     report(1.0)
     return written
 

@@ -31,10 +31,31 @@ _ALIASES = {
     "raw": "Raw",
 }
 _FLOAT_TYPES = (oiio.FLOAT, oiio.HALF, oiio.DOUBLE)
+#: What a texel holding a NaN or an infinity reads as (``finite_texels``); part of the
+#: cache key, so atlases baked under another rule are baked again.
+NON_FINITE_TEXELS = "transparent black"
 
 
 class TextureError(ValueError):
     """A source image that cannot be used as a texture; the message names the file."""
+
+
+def finite_texels(rows):
+    """``rows`` (float32 n x W x C, as read: scene linear, alpha premultiplied) with every
+    texel that holds a NaN or an infinity in any channel made transparent black (all its
+    channels 0), and how many texels that was.
+
+    One such texel would otherwise spread over every footprint and level touching it
+    (NaN and inf survive any weighted sum). Zero is Cycles' own answer for a float file's
+    NaN texel (its loader zeroes the texel), and its film zeroes an infinite channel, so
+    no filtered pixel exceeds what Blender's read shows (docs/addon.md, "Non-finite
+    texels"). Changes ``rows`` in place.
+    """
+    bad = ~np.isfinite(rows).all(axis=2)
+    count = int(np.count_nonzero(bad))
+    if count:
+        rows[bad] = 0.0
+    return rows, count
 
 
 @dataclass(frozen=True)
@@ -47,6 +68,7 @@ class Texture:
     colorspace: str  #: colour space the file was read as ("Raw": not converted)
     alpha: str  #: how the file's alpha was read: straight, premultiplied or none
     source_channels: int  #: channel count stored in the file
+    non_finite_texels: int = 0  #: texels read as transparent black (``finite_texels``)
 
     @property
     def height(self):
@@ -109,6 +131,7 @@ class SourceImage:
             raise TextureError(f"{path}: file is empty (0 bytes)")
         self.path = path
         self.source_hash = _file_hash(path)
+        self.non_finite_texels = 0  #: read so far as transparent black (``finite_texels``)
         hint = oiio.ImageSpec()
         hint.attribute("oiio:UnassociatedAlpha", 1)
         self._input = oiio.ImageInput.open(path, hint)
@@ -213,7 +236,9 @@ class SourceImage:
                 rows = self._convert(rows)
             if self.channels == 4 and self.alpha == "straight":
                 rows[:, :, :3] *= rows[:, :, 3:4]
-            yield y0, np.ascontiguousarray(rows, dtype=np.float32)
+            rows, bad = finite_texels(np.ascontiguousarray(rows, dtype=np.float32))
+            self.non_finite_texels += bad
+            yield y0, rows
 
     def _convert(self, rows):
         """Colour-convert one strip with OCIO inside OIIO (a fresh buffer carries no
@@ -297,7 +322,9 @@ def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
     (OIIO's ``oiio:UnassociatedAlpha`` hint: OIIO would otherwise premultiply
     sRGB-encoded 8-bit values before the colour conversion), converted, and then
     premultiplied in linear, which is what area averaging needs. Grey + alpha becomes
-    RGBA. Raises TextureError naming the file for anything that cannot be read.
+    RGBA. A texel holding a NaN or an infinity reads as transparent black
+    (``finite_texels``; ``Texture.non_finite_texels`` counts them). Raises TextureError
+    naming the file for anything that cannot be read.
     """
     with SourceImage(path, colorspace, ocio_config, alpha) as source:
         pixels = np.empty((source.height, source.width, source.channels), dtype=np.float32)
@@ -305,4 +332,5 @@ def load_texture(path, colorspace=None, ocio_config=None, alpha=None):
             pixels[y0:y0 + rows.shape[0]] = rows
     return Texture(pixels=pixels, path=source.path, source_hash=source.source_hash,
                    colorspace=source.colorspace, alpha=source.alpha,
-                   source_channels=source.source_channels)
+                   source_channels=source.source_channels,
+                   non_finite_texels=source.non_finite_texels)
