@@ -260,7 +260,8 @@ def scene_info(scene):
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
         entry["path"] = path.status(group, spec, cached=entry["cached"],
-                                    own_read=schedule.own_read_reason(group, copied, usages))
+                                    own_read=schedule.own_read_reason(group, copied, usages),
+                                    scene=scene)
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

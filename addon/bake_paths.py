@@ -210,9 +210,9 @@ class OslPath:
             wanted.append(values["weight_map"])
         return any(not path or not os.path.isfile(bpy.path.abspath(path)) for path in wanted)
 
-    def status(self, group, spec, cached=None, own_read=None):
+    def status(self, group, spec, cached=None, own_read=None, scene=None):
         """One line for the sidebar and ``info`` (``policy.status``'s OSL lines: the script
-        reads its atlas whether or not it is ``cached``)."""
+        reads its atlas whether or not it is ``cached``, under any camera)."""
         return policy.status(group, spec, own_read=own_read)
 
 
@@ -288,10 +288,11 @@ class NodePath:
             return False
         return not binding.files_exist(group)
 
-    def status(self, group, spec, cached=None, own_read=None):
+    def status(self, group, spec, cached=None, own_read=None, scene=None):
         """One line for the sidebar and ``info`` (``policy.status``); ``cached``: whether
-        the group's atlas is in the cache, when known (a render binds it itself)."""
-        return policy.status(group, spec, baked=cached, own_read=own_read)
+        the group's atlas is in the cache, when known (a render binds it itself);
+        ``scene``: the render's (its camera)."""
+        return policy.status(group, spec, baked=cached, own_read=own_read, scene=scene)
 
 
 #: The paths by the preset's ``path`` value.

@@ -70,7 +70,7 @@ class EWA_PT_texture_filter(bpy.types.Panel):
                                                 {node.node_tree.as_pointer(): found})
                 spec = render_settings.resolve(scene)
                 box.label(text=bake_paths.chosen(spec).status(node.node_tree, spec,
-                                                              own_read=own))
+                                                              own_read=own, scene=scene))
             except preset_schema.PresetError:
                 pass  # the settings' error is shown above
 

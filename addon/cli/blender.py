@@ -143,6 +143,79 @@ def check_textures(scene):
             raise CliError(f"texture {image.name!r}: {path}: no such file")
 
 
+def _same(path, other):
+    """True when two paths name one file (a link or another spelling of it too)."""
+    if os.path.normcase(os.path.realpath(path)) == os.path.normcase(os.path.realpath(other)):
+        return True
+    try:
+        return os.path.samefile(path, other)
+    except OSError:
+        return False
+
+
+def _reads(image, path):
+    """True when ``image`` reads the file ``path`` (a sequence any of its frames, a UDIM
+    image any of its tiles)."""
+    import bpy
+
+    from ..core import frames, udim
+
+    if image.packed_file is not None or image.source not in ("FILE", "SEQUENCE", "TILED"):
+        return False
+    own = os.path.normpath(bpy.path.abspath(image.filepath, library=image.library))
+    if image.source == "TILED":
+        try:
+            return any(_same(udim.tile_path(own, tile.number), path) for tile in image.tiles)
+        except ValueError:
+            return _same(own, path)
+    if image.source == "SEQUENCE":
+        digits = re.findall(r"\d+", os.path.splitext(os.path.basename(path))[0])
+        if digits and _same(frames.frame_path(own, int(digits[-1])), path):
+            return True
+    return _same(own, path)
+
+
+def read_by_scene(path, blend_path):
+    """Why the open .blend's render reads ``path`` (one phrase), or None: the .blend
+    itself, a library it links, an image it holds, a file in its bake folder."""
+    import bpy
+
+    from .. import bake as bake_module
+
+    if _same(blend_path, path):
+        return "it is the .blend being rendered"
+    for library in bpy.data.libraries:
+        if _same(bpy.path.abspath(library.filepath), path):
+            return f"the .blend links library {library.name!r} from it"
+    for image in bpy.data.images:
+        if _reads(image, path):
+            return f"it is image {image.name!r}'s file"
+    folder = bake_module.asset_folder()[1]
+    inside = os.path.relpath(os.path.realpath(path), os.path.realpath(folder))
+    if os.path.isfile(path) and not inside.startswith(os.pardir):
+        return f"it is in the bake folder {folder}, which holds the baked atlases"
+    return None
+
+
+def check_outputs(paths, blend_path):
+    """Stop before any work when a render's output cannot be written, or would overwrite
+    a file the scene reads: one line naming the file and why."""
+    for path in paths:
+        path = os.path.abspath(path)
+        why = read_by_scene(path, blend_path)
+        if why:
+            raise CliError(f"{path}: the render reads this file ({why}); write it elsewhere")
+        if os.path.isdir(path):
+            raise CliError(f"{path}: is a folder, not a file to write")
+        parent = os.path.dirname(path)
+        while not os.path.exists(parent):
+            parent = os.path.dirname(parent)
+        if not os.path.isdir(parent):
+            raise CliError(f"{path}: cannot write: {parent} is a file, not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise CliError(f"{path}: cannot write in {parent} (permission denied)")
+
+
 def bake(scene, verbose):
     """``api.bake_scene`` with a progress bar; one line for any failure, one warning line
     on stderr for each source whose texels the bake changed."""
@@ -162,7 +235,11 @@ def write_frame(scene, path):
     """Save the render result to ``path`` through a temporary file in the same folder."""
     import bpy
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as error:
+        raise CliError(f"{path}: cannot create the folder {folder} ({error.strerror})") from None
     with replacing(path) as temporary:
         try:
             bpy.data.images["Render Result"].save_render(filepath=temporary, scene=scene)

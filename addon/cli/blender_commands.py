@@ -12,8 +12,8 @@ import re
 import time
 
 from .atomic import stop_at_once_on_interrupt
-from .blender import (addon_registered, bake, blender_message, check_textures, image_file,
-                      image_texture_nodes, open_blend, prepare_scene, render_frame,
+from .blender import (addon_registered, bake, blender_message, check_outputs, check_textures,
+                      image_file, image_texture_nodes, open_blend, prepare_scene, render_frame,
                       write_frame)
 from .console import blender_output_hidden, progress_bar, say
 from .errors import CliError
@@ -99,6 +99,7 @@ def run_render(args):
         if not frames:
             raise CliError(f"{args.scene}: the scene's frame range is empty")
         plan, file_format = output_plan(args.output, args.scene, scene, frames)
+        check_outputs([path for _, path in plan], args.scene)
         converted = prepare_scene(scene, args.convert, args.preset, args.library)
         if args.convert:
             say(f"converted {len(converted)} Image Texture node(s) to EWA nodes")

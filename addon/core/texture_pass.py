@@ -95,6 +95,24 @@ def one_surface():
     return E.mul(E.mul(covered, alone), same)
 
 
+#: Beyond this magnitude a beauty AOV's value is taken for an infinity (float32 reaches
+#: 3.4e38).
+HUGE = 1e30
+
+
+def finite(x):
+    """(``x`` where it is finite, else 0; 1 where it is finite, else 0). The beauty's AOVs
+    hold Blender's read, which is not finite around a float file's infinite texel, where
+    the film zeroes that channel of what was shaded: such a pixel's channel is left as the
+    beauty rendered it (measured: 65 non-finite pixels of a 16-spp render without this).
+    The constant stands first: the compositor's MINIMUM and MAXIMUM are ``std::min`` and
+    ``std::max``, which give their first operand when the second is NaN (the NumPy
+    mirror's ``fmin``/``fmax`` ignore a NaN either way)."""
+    clamped = E.maximum(-HUGE, E.minimum(HUGE, x))
+    is_finite = E.math("LESS_THAN", E.math("ABSOLUTE", x), HUGE)
+    return E.mul(clamped, is_finite), is_finite
+
+
 def _weight(colour_pass, read, clamp):
     """How much of the read colour the closure's colour pass carries, as the beauty
     measured it: pass / max(read, DARK), clamped to [0, 1] for the diffuse closure."""
@@ -127,10 +145,12 @@ def combination(denoised):
         def p(name, c=c):
             return _input(pass_input(name, c))
 
-        diffuse = E.mul(_weight(b("DiffCol"), b(AOV_DIFFUSE), clamp=True),
-                        E.sub(p(AOV_DIFFUSE), b(AOV_DIFFUSE)))
-        emission = E.mul(_emission_weight(b("Emit"), b(AOV_EMISSION)),
-                         E.sub(p(AOV_EMISSION), b(AOV_EMISSION)))
+        read_diffuse, diffuse_finite = finite(b(AOV_DIFFUSE))
+        read_emission, emission_finite = finite(b(AOV_EMISSION))
+        diffuse = E.mul(E.mul(diffuse_finite, _weight(b("DiffCol"), read_diffuse, clamp=True)),
+                        E.sub(p(AOV_DIFFUSE), read_diffuse))
+        emission = E.mul(E.mul(emission_finite, _emission_weight(b("Emit"), read_emission)),
+                         E.sub(p(AOV_EMISSION), read_emission))
         light = E.add(b("DiffDir"), b("DiffInd"))
         image = E.madd(mask, E.madd(diffuse, light, emission), b("Image"))
         if not denoised:

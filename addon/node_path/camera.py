@@ -67,6 +67,19 @@ def _count(hits, places, size, kernel_variance, recon_variance, probes_of, cap, 
                                          max_anisotropy)
 
 
+def no_footprint(scene):
+    """Why the render camera gives the graphs no footprint, or None: with none (``values``'
+    EWA Footprint 0) a filtered group renders the converted node's own read."""
+    camera = scene.camera
+    if camera is None:
+        return "the scene has no camera"
+    if camera.type != "CAMERA":
+        return f"the scene's camera is a {camera.type.lower()} object"
+    if camera.data.type not in ("PERSP", "ORTHO"):
+        return "a panoramic camera gives no footprint"
+    return None
+
+
 def values(scene):
     """The graphs' camera Value nodes for ``scene``'s render camera."""
     camera = scene.camera

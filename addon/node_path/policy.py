@@ -32,6 +32,8 @@ def probe_counts(scene, spec, groups):
     textures on the node path): the preset's count at most, as many as the footprints
     the camera sees on each need (``camera``); none beyond one sample."""
     cap = probe_count(spec)
+    if camera.no_footprint(scene):  # the filter would return the node's read, at its cost
+        return {}
     filtered = [tree for tree in groups if cap and binding.files_exist(tree)]
     if not filtered:
         return {}
@@ -101,12 +103,13 @@ def built(tree):
     return 0
 
 
-def status(tree, spec, baked=None, own_read=None):
+def status(tree, spec, baked=None, own_read=None, scene=None):
     """Which path the group renders on for ``spec``, and why: one line for the sidebar
     and ``info``. ``baked``: whether its atlas is in the cache, when known (a render
     binds a cached atlas itself); by default, whether the group is bound to one.
     ``own_read``: why it renders Blender's read at every sample count
-    (``schedule.own_read_reason``)."""
+    (``schedule.own_read_reason``). ``scene``: the render's, whose camera may give no
+    footprint (``camera.no_footprint``)."""
     if jittered(spec, own_read):
         return schedule.JITTER_READ
     if spec.settings["path"] == "osl":
@@ -127,6 +130,9 @@ def status(tree, spec, baked=None, own_read=None):
             return "Blender's read: the baked files are missing (bake again)"
     elif not baked:
         return "Blender's read until baked"
+    unfiltered = camera.no_footprint(scene) if scene is not None else None
+    if unfiltered:
+        return f"Blender's read: {unfiltered}"
     count = probe_count(spec)
     if wiring.state(tree) == "pass":
         return (f"Texture pass: the node path, {built(tree)} probes, in a 1-spp layer; "

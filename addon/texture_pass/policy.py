@@ -48,6 +48,9 @@ def _premise_broken(scene):
     if scene.render.use_motion_blur:
         return "motion blur is on (the pass has one time, the samples many)"
     camera_object = scene.camera
+    unfiltered = camera.no_footprint(scene)
+    if unfiltered:
+        return f"{unfiltered} (the node path filters nothing: no pass to take)"
     if camera_object is not None and camera_object.type == "CAMERA" and \
             camera_object.data.dof.use_dof:
         return "depth of field is on (the pass sees from one point, the samples from many)"
