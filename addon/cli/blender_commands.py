@@ -135,12 +135,14 @@ def _plain(value):
 
 
 def _tree_state(tree):
-    nodes = tuple(
+    """A tree's nodes (by name: a node taken out and put back is no change), links and
+    properties."""
+    nodes = tuple(sorted(
         (node.name, node.bl_idname, node.mute,
          tuple((socket.identifier, _plain(getattr(socket, "default_value", None)))
                for socket in node.inputs if not socket.is_linked),
          tuple(sorted((k, repr(node[k])) for k in node.keys())))
-        for node in tree.nodes)
+        for node in tree.nodes))
     links = tuple(sorted((link.from_node.name, link.from_socket.identifier,
                           link.to_node.name, link.to_socket.identifier) for link in tree.links))
     return nodes, links, tuple(sorted((k, repr(tree[k])) for k in tree.keys()))
@@ -185,11 +187,32 @@ def save_blend(path, verbose):
             raise CliError(f"{path}: cannot save: {blender_message(error)}") from None
 
 
+def stored_state(path, verbose):
+    """Open ``path``; returns its scene and its ``node_state`` as the file stores it, taken
+    before the add-on's load handler syncs the nodes to this machine (a group whose baked
+    files are missing is rewired to Blender's read, which the bake undoes: comparing with
+    the synced state would call an unchanged file changed)."""
+    import bpy
+
+    stored = []
+
+    @bpy.app.handlers.persistent  # else the load drops it before it runs
+    def remember(*_args):
+        stored.append(node_state(bpy.context.scene))
+
+    bpy.app.handlers.load_post.insert(0, remember)
+    try:
+        with blender_output_hidden(verbose):
+            scene = open_blend(path)
+    finally:
+        if remember in bpy.app.handlers.load_post:
+            bpy.app.handlers.load_post.remove(remember)
+    return scene, stored[0] if stored else node_state(scene)
+
+
 def run_bake(args):
     with addon_registered():
-        with blender_output_hidden(args.verbose):
-            scene = open_blend(args.scene)
-        before = node_state(scene)
+        scene, before = stored_state(args.scene, args.verbose)
         converted = prepare_scene(scene, args.convert, args.preset, args.library)
         if args.convert:
             say(f"converted {len(converted)} Image Texture node(s) to EWA nodes")
