@@ -187,13 +187,13 @@ def read_by_scene(path, blend_path):
     for library in bpy.data.libraries:
         if _same(bpy.path.abspath(library.filepath), path):
             return f"the .blend links library {library.name!r} from it"
-    for image in bpy.data.images:
-        if _reads(image, path):
-            return f"it is image {image.name!r}'s file"
-    folder = bake_module.asset_folder()[1]
+    folder = bake_module.asset_folder()[1]  # first: the add-on's own images read it too
     inside = os.path.relpath(os.path.realpath(path), os.path.realpath(folder))
     if os.path.isfile(path) and not inside.startswith(os.pardir):
         return f"it is in the bake folder {folder}, which holds the baked atlases"
+    for image in bpy.data.images:
+        if _reads(image, path):
+            return f"it is image {image.name!r}'s file"
     return None
 
 

@@ -139,10 +139,11 @@ def clean_leftovers(folder):
     baking; returns their paths.
 
     A temporary file (``exr.temporary_prefix``: ``.<target>.tmp-<pid>-…``) is a running
-    bake's while its target's lock is held or its pid holds any lock of the folder (a
-    bake writes its tables and tiles under its atlas's lock); otherwise its writer died.
-    The folder is listed before the locks are asked, so a file that appears meanwhile is
-    not seen.
+    bake's while its pid holds a lock of the folder (a bake writes its atlas, tables and
+    tiles under its atlas's lock, this process's own too); otherwise its writer died. One
+    without a pid (an earlier version's) is a running bake's while its target's lock is
+    held. The folder is listed before the locks are asked, so a file that appears
+    meanwhile is not seen.
     """
     entries = [entry for entry in sorted(os.scandir(folder), key=lambda e: e.name)
                if entry.name.startswith(".") and entry.is_file()]
@@ -156,8 +157,12 @@ def clean_leftovers(folder):
         elif exr.TEMPORARY_MARK in name and name.endswith(".exr"):
             target, _, rest = name[1:].rpartition(exr.TEMPORARY_MARK)
             pid = rest.split("-", 1)[0]
-            if pid.isdigit() and int(pid) in holders:
-                continue  # written under another asset's lock, which its writer holds
+            if pid.isdigit():  # its writer bakes under a lock it holds, or is gone
+                if int(pid) not in holders:
+                    with contextlib.suppress(FileNotFoundError):
+                        os.unlink(entry.path)
+                    removed.append(entry.path)
+                continue
         else:
             continue
         try:
