@@ -259,9 +259,16 @@ def scene_info(scene):
                     entry["cached"] = entry["atlas"] is not None
             except Exception as error:  # reported per texture, as a bake would
                 entry["problem"] = str(error).splitlines()[0]
+                baked = path.baked_asset(group)
+                if baked and entry["source"] and not os.path.isfile(entry["source"]):
+                    # a render-farm node given the .blend and its bake folder: as the bake
+                    entry.update(problem=None, cached=True, atlas=baked,
+                                 note="source missing, using the atlas baked before")
         entry["path"] = path.status(group, spec, cached=entry["cached"],
                                     own_read=schedule.own_read_reason(group, copied, usages),
                                     scene=scene)
+        if entry["problem"] and preferences.get().auto_bake:
+            entry["path"] = "Blender's read, or none: its bake fails (a background render stops)"
         found = usages[group.as_pointer()]
         entry["usage"] = {"class": found.kind, "set_by_hand": found.overridden,
                           "feeds": list(found.uses)}

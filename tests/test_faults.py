@@ -353,3 +353,26 @@ def test_a_rebake_after_the_bake_folder_is_deleted_needs_no_save(project):
     result = succeeded(cli("bake", blend))
     assert result.stdout.splitlines()[-1] == f"{blend} is up to date: nothing to save"
     assert digest(blend) == saved and (project / "ewa_textures").is_dir()
+
+
+def test_info_says_what_a_render_does_when_the_source_is_missing(project):
+    """A lost source with no bake: the render's bake fails, which ``info`` says; a lost
+    source beside its bake (a render-farm node): the render reads the atlas baked before."""
+    blend = project / "scene.blend"
+    texture = project / "textures" / "brick.png"
+    moved = project / "brick.png"
+    os.replace(texture, moved)
+    info = json.loads(succeeded(cli("info", blend, "--convert", "--json")).stdout)
+    entry = info["textures"][0]
+    assert entry["problem"].endswith("texture file not found") and not entry["cached"]
+    assert entry["path"] == "Blender's read, or none: its bake fails (a background render stops)"
+    os.replace(moved, texture)
+    succeeded(cli("bake", blend, "--convert", "--save"))
+    os.unlink(texture)
+    info = json.loads(succeeded(cli("info", blend, "--json")).stdout)
+    entry = info["textures"][0]
+    assert entry["problem"] is None and entry["cached"], entry
+    assert entry["note"] == "source missing, using the atlas baked before"
+    assert entry["path"].startswith(("Node path, ", "Texture pass: the node path")), entry["path"]
+    text = succeeded(cli("info", blend)).stdout
+    assert "    note: source missing, using the atlas baked before" in text

@@ -276,6 +276,8 @@ def _describe(info):
                              f"{t['extension'].lower()}]: {where}")
                 if t.get("path"):
                     lines.append(f"    renders: {t['path']}")
+                if t.get("note"):
+                    lines.append(f"    note: {t['note']}")
                 if t.get("usage"):
                     u = t["usage"]
                     lines.append(f"    use: {u['class']}{' (set by hand)' if u['set_by_hand'] else ''}"
