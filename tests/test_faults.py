@@ -22,7 +22,8 @@ import OpenImageIO as oiio
 import pytest
 
 from ewa_texture_filter.core import asset_lock, cache, exr, node_atlas, osl_atlas, source_image
-from test_cli_blender import cli, digest, made_scene, one_line_error, project, succeeded  # noqa: F401
+from test_cli_blender import (cli, digest, made_scene, one_line_error, project,  # noqa: F401
+                              succeeded)
 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "fault_job.py")
 
@@ -337,9 +338,11 @@ def test_info_and_the_pass_say_blenders_read_under_a_panoramic_camera(tmp_path):
                                            "PANO:FISHEYE_EQUISOLID", "ORTHO"]}, tmp_path)
     for name in ("PERSP", "ORTHO"):
         assert found[name][0].startswith("Node path, "), found
+        assert found[f"{name} wired"] == ["filter"], found
         assert found[f"{name} at 16 spp"].startswith("Texture pass on:"), found
     for name in ("PANO:EQUIRECTANGULAR", "PANO:FISHEYE_EQUISOLID"):
         assert found[name] == ["Blender's read: a panoramic camera gives no footprint"], found
+        assert found[f"{name} wired"] == ["blender"], found  # what it says, at its cost
         assert found[f"{name} at 16 spp"] == (
             "Texture pass off: a panoramic camera gives no footprint (the node path filters "
             "nothing: no pass to take)"), found

@@ -140,9 +140,9 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     (written last, its metadata naming every tile). Cycles picks a tile's file where the
     graph adds the tile's column and row to its atlas coordinates, so the tiles must share
     one layout: one size (``TileSizeError`` otherwise, before anything is written); the
-    files are written together (``exr.Batch``): a tile that fails to bake leaves none. Returns the table's
-    metadata, which carries what the graph is built from (size, levels, wrap, channels:
-    the largest)."""
+    files are written together (``exr.Batch``): a tile that fails to bake leaves none.
+    Returns the table's metadata, which carries what the graph is built from (size,
+    levels, wrap, channels: the largest)."""
     check_wrap(wrap)
     numbers = tile_numbers(tiles)
     if TILE_TOKEN not in os.fspath(template):

@@ -172,10 +172,10 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
     ``out_path`` and their tile table at ``table_path``; returns the atlas metadata.
 
     Each tile's atlas is what ``bake_mip`` makes of its file (``atlas_layout``); they
-    stand side by side as ``udim.pack`` places them, and the table (float32, written
-    with it: both or neither) says where each one is and its level-0 size. Tiles share one channel count:
-    the largest (grey becomes RGB, RGB gains an opaque alpha beside RGBA tiles). The
-    other arguments are ``bake_mip``'s; ``extra_meta`` goes into both files.
+    stand side by side as ``udim.pack`` places them, and the table (float32, written with
+    it: both or neither) says where each one is and its level-0 size. Tiles share one
+    channel count: the largest (grey becomes RGB, RGB gains an opaque alpha beside RGBA
+    tiles). The other arguments are ``bake_mip``'s; ``extra_meta`` goes into both files.
     """
     _check_bake(wrap, dtype)
     numbers = tile_numbers(tiles)

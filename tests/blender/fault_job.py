@@ -14,6 +14,11 @@ import addon_case
 import texture_pass_job
 from addon_case import api
 
+render_settings = addon_case.importlib.import_module(".render_settings",
+                                                     addon_case.ewa_texture_filter.__name__)
+wiring = addon_case.importlib.import_module(".node_path.wiring",
+                                            addon_case.ewa_texture_filter.__name__)
+
 
 def render(scene, name, spp):
     return texture_pass_job.render(scene, name, spp)
@@ -56,6 +61,8 @@ def case_status(args):
                 camera.cycles.panorama_type = panorama
         bpy.context.view_layer.update()
         found[name] = [texture["path"] for texture in api.scene_info(scene)["textures"]]
+        render_settings.sync(scene)  # as before a render
+        found[f"{name} wired"] = [wiring.state(group) for group in addon_case.scan.ewa_trees(scene)]
         scene.cycles.samples = 16
         found[f"{name} at 16 spp"] = api.texture_pass_status(scene)
         scene.cycles.samples = 1
