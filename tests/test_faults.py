@@ -21,6 +21,7 @@ import OpenEXR
 import OpenImageIO as oiio
 import pytest
 
+from conftest import bpy42_python, bpy52_python
 from ewa_texture_filter.core import asset_lock, cache, exr, node_atlas, osl_atlas, source_image
 from test_cli_blender import (cli, digest, made_scene, one_line_error, project,  # noqa: F401
                               succeeded)
@@ -28,12 +29,16 @@ from test_cli_blender import (cli, digest, made_scene, one_line_error, project, 
 JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "fault_job.py")
 
 
-def run_job(case, args, folder):
+def run_job(case, args, folder, python=None, extension_zip=None):
     path = os.path.join(folder, f"{case}.json")
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(args, handle)
-    result = subprocess.run([sys.executable, JOB, case, path], capture_output=True, text=True,
-                            cwd=folder)
+    env = dict(os.environ)
+    if extension_zip is not None:
+        env.update(EWA_EXTENSION_ZIP=extension_zip,
+                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
+    result = subprocess.run([python or sys.executable, JOB, case, path], capture_output=True,
+                            text=True, cwd=folder, env=env)
     if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
         raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
     return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
@@ -116,7 +121,17 @@ def test_node_atlas_clamps_what_half_floats_cannot_hold(tmp_path):
     assert (atlas[2 + 4, 2 + 4] == np.float16(65504)).all()
 
 
-def test_renders_of_non_finite_texels_stay_finite_and_below_blenders_read(tmp_path):
+@pytest.fixture(params=["5.0", "4.2", "5.2"])
+def blender(request):
+    """The repository's add-on on bpy 5.0, the built extension on 4.2 and 5.2 (their
+    compositors differ in how Math nodes meet a NaN)."""
+    if request.param == "5.0":
+        return {}
+    python = {"4.2": bpy42_python, "5.2": bpy52_python}[request.param]()
+    return {"python": python, "extension_zip": request.getfixturevalue("package")}
+
+
+def test_renders_of_non_finite_texels_stay_finite_and_below_blenders_read(tmp_path, blender):
     """The rule of docs/addon.md ("Non-finite texels") as renders show it: both paths at
     1, 16 and 64 spp (the node path's texture pass from 2 on) have no NaN or inf and no
     pixel above the largest Blender's own read gives at any of them; the bake says once,
@@ -124,7 +139,7 @@ def test_renders_of_non_finite_texels_stay_finite_and_below_blenders_read(tmp_pa
     pixels, bad = hostile_texels()
     texture = write_float(tmp_path / "hostile.exr", pixels)
     found = run_job("non_finite", {"res": 24, "texture": texture, "spps": [1, 16, 64]},
-                    tmp_path)
+                    tmp_path, **blender)
     blender = {spp: read(path)[..., :3] for spp, path in found["blender"].items()}
     assert all(np.isfinite(image).all() for image in blender.values())  # the film's doing
     ceiling = max(image.max() for image in blender.values())

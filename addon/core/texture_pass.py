@@ -105,10 +105,10 @@ def finite(x):
     hold Blender's read, which is not finite around a float file's infinite texel, where
     the film zeroes that channel of what was shaded: such a pixel's channel is left as the
     beauty rendered it (measured: 65 non-finite pixels of a 16-spp render without this).
-    The constant stands first: the compositor's MINIMUM and MAXIMUM are ``std::min`` and
-    ``std::max``, which give their first operand when the second is NaN (the NumPy
-    mirror's ``fmin``/``fmax`` ignore a NaN either way)."""
-    clamped = E.maximum(-HUGE, E.minimum(HUGE, x))
+    The compositor's MINIMUM gives one operand or the other for a NaN by version
+    (``std::min`` on 5.x, C's ``a < b ? a : b`` before), so a NaN meets it on each side:
+    either way the result is finite (the NumPy mirror's ``fmin`` ignores a NaN)."""
+    clamped = E.maximum(E.minimum(HUGE, E.minimum(x, HUGE)), -HUGE)
     is_finite = E.math("LESS_THAN", E.math("ABSOLUTE", x), HUGE)
     return E.mul(clamped, is_finite), is_finite
 

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Faults met as a user meets them, in a bpy process: ``python fault_job.py CASE ARGS.json``
-(the repository's add-on, as ``addon_case`` imports it). Scenes are
+(the add-on as ``addon_case`` imports it: the repository's, or the extension zip of
+``EWA_EXTENSION_ZIP``). Scenes are
 ``texture_pass_job.build``'s grazing plane, written into the working folder; one line
 ``CASE-RESULT {json}`` tells the test what was found."""
 
@@ -76,7 +77,8 @@ def main():
     case = sys.argv[1]
     with open(sys.argv[2], encoding="utf-8") as handle:
         args = json.load(handle)
-    addon_case.ewa_texture_filter.register()
+    if not addon_case.INSTALLED:  # the extension zip's is enabled by its install
+        addon_case.ewa_texture_filter.register()
     result = CASES[case](args)
     print("CASE-RESULT " + json.dumps(result))
 
