@@ -62,7 +62,8 @@ def write_float(path, pixels, kind=oiio.FLOAT):
 
 def hostile_texels(channels=3, seed=7):
     """A 32^2 float texture in [0.05, 1] with NaN, +inf and -inf texels (one channel, or
-    all of them) and a block of negative ones; returns (pixels, the non-finite texels)."""
+    all of them; +inf beside -inf) and a block of negative ones; returns (pixels, the
+    non-finite texels)."""
     pixels = np.random.default_rng(seed).uniform(0.05, 1.0, (32, 32, channels)).astype(np.float32)
     if channels == 4:
         pixels[..., 3] = 1.0
@@ -70,8 +71,9 @@ def hostile_texels(channels=3, seed=7):
     pixels[10, 11, 1] = np.inf
     pixels[20, 5, 2] = -np.inf
     pixels[25, 25, :3] = [np.inf, np.nan, -np.inf]
+    pixels[14, 16:18, 0] = [np.inf, -np.inf]  # Blender's Linear read between them: NaN
     pixels[5:9, 20:23] = -0.5
-    return pixels, [(3, 4), (10, 11), (20, 5), (25, 25)]
+    return pixels, [(3, 4), (10, 11), (20, 5), (25, 25), (14, 16), (14, 17)]
 
 
 # --- non-finite texels ---------------------------------------------------------

@@ -102,13 +102,13 @@ HUGE = 1e30
 
 def finite(x):
     """(``x`` where it is finite, else 0; 1 where it is finite, else 0). The beauty's AOVs
-    hold Blender's read, which is not finite around a float file's infinite texel, where
-    the film zeroes that channel of what was shaded: such a pixel's channel is left as the
-    beauty rendered it (measured: 65 non-finite pixels of a 16-spp render without this).
-    The compositor's MINIMUM gives one operand or the other for a NaN by version
-    (``std::min`` on 5.x, C's ``a < b ? a : b`` before), so a NaN meets it on each side:
-    either way the result is finite (the NumPy mirror's ``fmin`` ignores a NaN)."""
-    clamped = E.maximum(E.minimum(HUGE, E.minimum(x, HUGE)), -HUGE)
+    hold Blender's read, which is not finite around a float file's infinite texel (NaN
+    where +inf meets -inf), where the film zeroes that channel of what was shaded: such a
+    pixel's channel is left as the beauty rendered it (measured: 65 non-finite pixels of
+    a 16-spp render without this). The compositor's MINIMUM of the constant and a NaN is
+    the constant on 4.2, 5.0 and 5.2 (tests/test_faults.py renders a beauty AOV with NaN
+    pixels on each), as the NumPy mirror's ``fmin`` is."""
+    clamped = E.maximum(-HUGE, E.minimum(HUGE, x))
     is_finite = E.math("LESS_THAN", E.math("ABSOLUTE", x), HUGE)
     return E.mul(clamped, is_finite), is_finite
 
