@@ -106,8 +106,9 @@ def finite(x):
     where +inf meets -inf), where the film zeroes that channel of what was shaded: such a
     pixel's channel is left as the beauty rendered it (measured: 65 non-finite pixels of
     a 16-spp render without this). The compositor's MINIMUM of the constant and a NaN is
-    the constant on 4.2, 5.0 and 5.2 (tests/test_faults.py renders a beauty AOV with NaN
-    pixels on each), as the NumPy mirror's ``fmin`` is."""
+    the constant, as the NumPy mirror's ``fmin``: tests/test_faults.py's texture gives the
+    beauty's AOV NaN pixels (15 at 16 spp on 5.0) and its renders stay finite on 4.2, 5.0
+    and 5.2."""
     clamped = E.maximum(-HUGE, E.minimum(HUGE, x))
     is_finite = E.math("LESS_THAN", E.math("ABSOLUTE", x), HUGE)
     return E.mul(clamped, is_finite), is_finite
