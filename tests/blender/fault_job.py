@@ -6,7 +6,6 @@
 ``CASE-RESULT {json}`` tells the test what was found."""
 
 import json
-import os
 import sys
 
 import bpy
