@@ -15,7 +15,8 @@ Modules: ``config`` (what each mode measures), ``errors``, ``scenes``, ``methods
 them (through the public API, against every built-in), is ``renders_command`` (its
 command line), ``renders_measure`` (in this Blender; ``texture_cache_job`` in a bpy 5.2
 one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in the
-modules above; ``bench switch`` is ``graph_switch``.
+modules above; ``bench switch`` is ``graph_switch``,
+``bench srgb`` ``srgb_levels``.
 """
 
 import json
@@ -39,6 +40,13 @@ def switch(argv):
     switched (``graph_switch``, its own command-line options); returns the exit code."""
     from . import graph_switch
     return graph_switch.main(argv)
+
+
+def srgb(argv):
+    """``bench srgb``: 8-bit sRGB textures' 1-spp filter against what their node converges
+    to (``srgb_levels``, its own command-line options); returns the exit code."""
+    from . import srgb_levels
+    return srgb_levels.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

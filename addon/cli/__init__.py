@@ -38,6 +38,10 @@ def main(argv=None):
             from .commands import bench_switch
 
             return bench_switch(argv[2:])
+        if argv[:2] == ["bench", "srgb"]:  # its own options (``bench.srgb``)
+            from .commands import bench_srgb
+
+            return bench_srgb(argv[2:])
         if _command_name(argv) in BLENDER_COMMANDS:
             from . import blender
 

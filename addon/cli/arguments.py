@@ -286,7 +286,8 @@ def parser():
                     "public API, every built-in including Blender 5.2's texture cache; "
                     "docs/user-renders.md); `bench switch [--help]` times what an artist "
                     "waits for while the node path's graphs are made and switched "
-                    "(docs/addon.md). Runs from a source checkout only: the extension "
+                    "(docs/addon.md); `bench srgb [--help]` checks that 8-bit sRGB textures "
+                    "converge where their node does (docs/math.md §8). Runs from a source checkout only: the extension "
                     "zip leaves the benchmark out.")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", dest="mode", action="store_const", const="quick",

@@ -105,6 +105,17 @@ def bench_switch(argv):
     return switch(argv)
 
 
+def bench_srgb(argv):
+    """``bench srgb ARGS``: whether the converted material at 1 spp converges where its
+    node does for 8-bit sRGB textures (``bench.srgb``, its own options); returns the exit
+    code."""
+    try:
+        from ..bench import srgb
+    except ModuleNotFoundError as error:
+        _needs_checkout(error)
+    return srgb(argv)
+
+
 # -- presets ----------------------------------------------------------------------------
 
 def _preset_sources(args):
