@@ -234,7 +234,7 @@ def scene_info(scene):
             entry["problem"] = "no image"
         else:
             try:
-                space, alpha, wrap = bake.texture_settings(image, group)
+                space, alpha, wrap, blend = bake.texture_settings(image, group)
                 key = None
                 if bake.is_udim(image):
                     numbers = bake.tile_numbers(image, reach.get(group.as_pointer()))
@@ -242,16 +242,16 @@ def scene_info(scene):
                     if image.packed_file is None:
                         entry["source"] = bake.udim_template(group)
                         key = path.cache_key(bake.tile_sources(image, folder, numbers), space,
-                                             alpha, wrap, config)
+                                             alpha, wrap, config, blend)
                 elif bake.in_memory(image):  # baked from its pixels: cached if written
                     source, alpha = bake.memory_source(image, folder, write=False)
                     if os.path.isfile(source):
-                        key = path.cache_key(source, space, alpha, wrap, config)
+                        key = path.cache_key(source, space, alpha, wrap, config, blend)
                 elif image.packed_file is None:
                     entry["source"] = (
                         bake.frame_source(image, group, scene.frame_current)
                         if bake.is_sequence(image) else bake.image_source(image, folder))
-                    key = path.cache_key(entry["source"], space, alpha, wrap, config)
+                    key = path.cache_key(entry["source"], space, alpha, wrap, config, blend)
                 if key is not None:
                     entry["atlas"] = cached.get(key)
                     entry["cached"] = entry["atlas"] is not None

@@ -18,7 +18,7 @@ import bpy
 import numpy as np
 
 from . import bake_paths, nodes, preferences, render_settings, scan
-from .core import exr, frames, probe, source_image, udim
+from .core import encoded_texels, exr, frames, probe, source_image, udim
 
 #: Blender's alpha modes -> how ``core.source_image`` reads the file's alpha. Channel-packed
 #: alpha is data: read as is, never multiplied into the colour.
@@ -185,14 +185,28 @@ def tile_sources(image, folder, numbers):
 
 
 def texture_settings(image, group):
-    """(colour space, alpha mode, wrap) the bake reads ``image`` with for ``group``."""
+    """(colour space, alpha mode, wrap, encoded blend) the bake reads ``image`` with for
+    ``group``; the last is ``encoded_blend``'s."""
     space = "Non-Color" if image.colorspace_settings.is_data else image.colorspace_settings.name
     alpha = ALPHA_MODES.get(image.alpha_mode, "straight")
-    return space, alpha, nodes.bound_extension(group).lower()
+    return space, alpha, nodes.bound_extension(group).lower(), encoded_blend(image, group, space)
+
+
+def encoded_blend(image, group, space):
+    """The reconstruction ("linear", "cubic") with which Cycles blends ``image``'s texels
+    still sRGB-encoded for ``group``'s node, or None (it blends linear values, or reads
+    one texel: Closest). Cycles keeps every sRGB image encoded and decodes after the
+    blend (ImageMetaData::detect_colorspace); Blender hands it float images already
+    linear."""
+    if space != bake_paths.SRGB or image.is_float:
+        return None
+    kind = nodes.INTERPOLATIONS[nodes.bound_interpolation(group)]
+    return kind if kind in encoded_texels.BLENDING else None
 
 
 def _textures(groups, folder, reach, scene_frame):
-    """Group trees by what they read: (source, colour space, alpha, wrap), one bake each
+    """Group trees by what they read: (source, colour space, alpha, wrap, encoded blend),
+    one bake each
     (a ``bake_paths.Texture``). A single image's source is its file (a sequence's: the
     file of ``scene_frame``); a UDIM image's the tuple of (tile, file) pairs of the tiles
     any of its groups reads (``reach``: ``scan.tile_reach``). Returns the textures, the
@@ -218,7 +232,7 @@ def _textures(groups, folder, reach, scene_frame):
         try:
             if in_memory(image):
                 source, alpha = memory_source(image, folder)
-                settings = (settings[0], alpha, settings[2])
+                settings = (settings[0], alpha) + settings[2:]
             elif is_sequence(image):
                 source = frame_source(image, group, scene_frame)
             else:
@@ -238,10 +252,11 @@ def _textures(groups, folder, reach, scene_frame):
         jobs.setdefault((tuple(sorted(sources.items())),) + settings, []).extend(members)
         notes.append(_udim_note(image, reached, numbers))
     textures = []
-    for (source, space, alpha, wrap), members in jobs.items():
+    for (source, space, alpha, wrap, blend), members in jobs.items():
         name = os.path.basename(udim_template(members[0]) if isinstance(source, tuple)
                                 else source)
-        textures.append(bake_paths.Texture(name, source, space, alpha, wrap, config, members))
+        textures.append(bake_paths.Texture(name, source, space, alpha, wrap, config, members,
+                                           blend))
     return textures, failed, notes
 
 

@@ -53,8 +53,9 @@ class Folder:
 @dataclasses.dataclass
 class Texture:
     """One bake: a texture's source (a file; a UDIM image's ((tile, file), ...)), what it
-    is read with (colour space, alpha mode, wrap, OCIO config), its name in the report
-    and the EWA groups that show it."""
+    is read with (colour space, alpha mode, wrap, OCIO config), its name in the report,
+    the EWA groups that show it and the reconstruction their node blends its texels
+    with still sRGB-encoded (``bake.encoded_blend``; the node path's levels follow it)."""
 
     name: str
     source: object
@@ -63,6 +64,7 @@ class Texture:
     wrap: str
     config: object
     members: list
+    encoded_blend: object = None
 
     @property
     def tiles(self):
@@ -91,15 +93,17 @@ def _udim_stem(name):
     return stem.strip("._-") or "udim"
 
 
-def _ensure(ensure_tiles, ensure_atlas, texture, folder, progress):
+def _ensure(ensure_tiles, ensure_atlas, texture, folder, progress, **settings):
     """The cached asset of ``texture``: ``ensure_tiles`` for a UDIM image's tiles, else
-    ``ensure_atlas`` of its file (a path's two cache functions)."""
+    ``ensure_atlas`` of its file (a path's two cache functions; ``settings``: what only
+    that path's take)."""
     if texture.tiles:
         return ensure_tiles(texture.tiles, folder, texture.wrap, colorspace=texture.space,
                             alpha=texture.alpha, ocio_config=texture.config, progress=progress,
-                            stem=_udim_stem(texture.name))
+                            stem=_udim_stem(texture.name), **settings)
     return ensure_atlas(texture.source, folder, texture.wrap, colorspace=texture.space,
-                        alpha=texture.alpha, ocio_config=texture.config, progress=progress)
+                        alpha=texture.alpha, ocio_config=texture.config, progress=progress,
+                        **settings)
 
 
 def _complete(paths):
@@ -129,9 +133,9 @@ class OslPath:
     name = "osl"
     summary = ("OSL script: the exact texel walk", "OSL shading on: Cycles on the CPU or OptiX")
 
-    def cache_key(self, source, space, alpha, wrap, config):
+    def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's mip atlas (``source`` a file, or a UDIM image's
-        {tile: file})."""
+        {tile: file}); the OSL script blends encoded texels itself (``encoded_blend``)."""
         if isinstance(source, dict):
             return cache.tiles_key(source, space, alpha, wrap, config)
         return cache.texture_key(source, space, alpha, wrap, config)
@@ -223,12 +227,12 @@ class NodePath:
     summary = ("Node path: Cycles' own nodes, OSL off, every device",
                "Probes at 1 spp; beyond, Blender's read (the samples filter)")
 
-    def cache_key(self, source, space, alpha, wrap, config):
+    def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's node atlas (``source`` a file, or a UDIM image's
         {tile: file})."""
         if isinstance(source, dict):
-            return cache.node_tiles_key(source, space, alpha, wrap, config)
-        return cache.node_atlas_key(source, space, alpha, wrap, config)
+            return cache.node_tiles_key(source, space, alpha, wrap, config, encoded_blend)
+        return cache.node_atlas_key(source, space, alpha, wrap, config, encoded_blend)
 
     def shared_bakes(self, spec):
         """Nothing: the node path weighs its probes itself."""
@@ -249,7 +253,7 @@ class NodePath:
                              "only (the Reference preset); the node path shows Blender's own read")
         try:
             return _ensure(cache.ensure_node_tiles, cache.ensure_node_atlas, texture,
-                           folder.path, progress)
+                           folder.path, progress, encoded_blend=texture.encoded_blend)
         except node_atlas.TileSizeError as error:
             raise Unfiltered(f"{texture.name}: {error}; the node path shows Blender's own read "
                              "(the Reference preset's OSL path filters them)",

@@ -28,7 +28,10 @@ from .tables import table
 KINDS = ("random", "text", "brick")
 #: Texels per pixel: magnified, near 1:1, minified.
 SCALES = (0.5, 1.5, 4.0)
-SPACES = ("sRGB", "Non-Color")
+#: How the case reads its texture: the 8-bit file as sRGB, the same file as Non-Color
+#: (the issue's control), and its decoded texels as a float EXR, Linear (the filter's own
+#: error on the very values the sRGB file holds: its floor).
+SPACES = ("sRGB", "Non-Color", "Linear float")
 
 
 def texture(kind):
@@ -101,6 +104,8 @@ def build(path, space, texels_per_pixel, width, res, spp, seed, interpolation="L
     scene.collection.objects.link(plane)
     tree = scenes.new_material(plane)
     image = scenes.image_node(tree, path, interpolation, non_color=space == "Non-Color")
+    if space == "Linear float":
+        image.image.colorspace_settings.name = "Linear Rec.709"
     emission = tree.nodes.new("ShaderNodeEmission")
     output = tree.nodes.new("ShaderNodeOutputMaterial")
     tree.links.new(image.outputs["Color"], emission.inputs["Color"])
@@ -122,11 +127,15 @@ def measure_case(folder, kind, space, texels_per_pixel, res, ref_spp, preset=Non
     """{nmse, node_nmse, mean_ratio} of one case (``measure``)."""
     from .. import api
     from ..core.metrics import nmse
-    from ..core.source_image import save_pixels
+    from ..core.source_image import load_texture, save_pixels
     pixels = texture(kind)
     path = os.path.join(folder, f"{kind}.png")
     if not os.path.exists(path):
         save_pixels(path, pixels)
+    if space == "Linear float":
+        path = os.path.join(folder, f"{kind}-decoded.exr")
+        if not os.path.exists(path):
+            save_pixels(path, load_texture(os.path.join(folder, f"{kind}.png")).pixels)
     width = pixels.shape[1]
     tag = f"{kind}-{space}-{texels_per_pixel:g}-{interpolation}"
     args = (path, space, texels_per_pixel, width, res)
@@ -164,15 +173,16 @@ def report(results, args, out):
     rows = []
     for kind in args.kinds:
         for scale in args.scales:
-            srgb, data = results[kind, scale, "sRGB"], results[kind, scale, "Non-Color"]
+            srgb, data, floor = (results[kind, scale, space] for space in SPACES)
             rows.append([kind, f"{scale:g}", f"{srgb['nmse']:.2e}", f"{data['nmse']:.2e}",
-                         f"{srgb['nmse'] / data['nmse']:.2f}",
+                         f"{srgb['nmse'] / data['nmse']:.2f}", f"{floor['nmse']:.2e}",
+                         f"{srgb['nmse'] / floor['nmse']:.2f}",
                          f"{100 * (srgb['mean_ratio'] - 1):+.2f} %",
                          f"{100 * (data['mean_ratio'] - 1):+.2f} %",
                          f"{srgb['node_nmse']:.2e}"])
-    out.write(table(["texture", "texels/px", "EWA 1 spp, sRGB", "EWA 1 spp, Non-Color",
-                     "sRGB / Non-Color", "mean, sRGB", "mean, Non-Color",
-                     "node 1 spp, sRGB"], rows) + "\n")
+    out.write(table(["texture", "texels/px", "EWA 1 spp, sRGB", "EWA, Non-Color",
+                     "sRGB / Non-Color", "EWA, decoded float", "sRGB / float",
+                     "mean, sRGB", "mean, Non-Color", "node 1 spp, sRGB"], rows) + "\n")
 
 
 def main(argv):

@@ -211,42 +211,45 @@ def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
         **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
 
 
-def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a texture's node-path atlas."""
     _check_settings(wrap, alpha)
     return _node_key(_file_hash(os.path.abspath(os.fspath(source_path)), "texture file"),
-                     colorspace, alpha, wrap, ocio_config)
+                     colorspace, alpha, wrap, ocio_config, encoded_blend)
 
 
-def _node_fields(colorspace, alpha, wrap, ocio_config):
-    return {"spacing": constants.NODE_PROBE_SPACING,
-            "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
-                                gaussian_pyramid.GAUSSIAN_VARIANCE],
-            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
+def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend):
+    fields = {"spacing": constants.NODE_PROBE_SPACING,
+              "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
+                                  gaussian_pyramid.GAUSSIAN_VARIANCE],
+              **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
+    if encoded_blend:  # absent otherwise: those atlases keep their keys
+        fields["encoded_blend"] = encoded_blend
+    return fields
 
 
-def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
+def _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": node_atlas.KIND, "source_sha256": source_hash,
-                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
 
 
 def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None):
+                      progress=None, encoded_blend=None):
     """The cached node-path atlas of a texture and its level table
     (``node_atlas.table_path``), baked into ``folder`` first if need be; as
-    ``ensure_atlas``."""
+    ``ensure_atlas``, ``encoded_blend`` as ``node_atlas.bake_atlas``."""
     started = time.perf_counter()
     source_path = os.path.abspath(os.fspath(source_path))
     _check_settings(wrap, alpha)
     source_hash = _file_hash(source_path, "texture file")
-    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = os.path.splitext(os.path.basename(source_path))[0] + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_atlas(source_path, target, wrap, colorspace=colorspace,
                                      alpha=alpha, ocio_config=ocio_config,
                                      compression=NODE_ATLAS_COMPRESSION, progress=progress,
-                                     extra_meta={KEY_FIELD: key})
+                                     extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         if _file_hash(source_path, "texture file") != source_hash:
             _remove(target)
             _remove(node_atlas.table_path(target))
@@ -262,20 +265,21 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
                    started, table_matches)
 
 
-def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a UDIM image's node-path atlases."""
     _check_settings(wrap, alpha)
-    return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
+    return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config,
+                           encoded_blend)
 
 
-def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": node_atlas.TABLE_KIND,
                     "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
-                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
 
 
 def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None, stem=None):
+                      progress=None, stem=None, encoded_blend=None):
     """The cached node-path atlases of a UDIM image's tiles ({tile number: image path})
     and their level table, baked into ``folder`` first if need be
     (``node_atlas.bake_tile_atlases``). The Asset is the table: its meta holds what the
@@ -286,14 +290,14 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
     tiles, hashes = _tile_files(tiles)
-    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_tile_atlases(
             tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
             alpha=alpha, ocio_config=ocio_config, compression=NODE_ATLAS_COMPRESSION,
-            progress=progress, extra_meta={KEY_FIELD: key})
+            progress=progress, extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         changed = [n for n, path in tiles.items() if _file_hash(path, "tile file") != hashes[n]]
         if changed:
             _remove(target)

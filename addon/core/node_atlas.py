@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from . import constants, exr, source_image
+from . import constants, encoded_texels, exr, source_image
 from .atlas import Layout, pack_levels, tile_numbers, with_extra
 from .gaussian_pyramid import bake_levels, level_sizes
 from .wrap import check as check_wrap
@@ -66,11 +66,15 @@ def table_path(atlas_path):
     return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
 
 
-def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
-    """(atlas float16, level table, its metadata) of the image at ``path``."""
+def _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend, report):
+    """(atlas float16, level table, its metadata) of the image at ``path``; levels of
+    ``encoded_texels.node_texels`` when Cycles blends it encoded (``encoded_blend``: the
+    node's reconstruction)."""
     texture = source_image.load_texture(path, colorspace=colorspace, ocio_config=ocio_config,
                                         alpha=alpha)
     pixels = texture.pixels
+    if encoded_blend:
+        pixels = encoded_texels.node_texels(pixels, encoded_blend, wrap)
     height, width, channels = pixels.shape
     levels = bake_levels(pixels, wrap, report=report)
     del pixels, texture
@@ -78,20 +82,23 @@ def _atlas_of(path, wrap, colorspace, alpha, ocio_config, report):
     meta = {"kind": KIND, "width": width, "height": height, "channels": channels,
             "levels": len(table), "gutter": constants.ATLAS_GUTTER, "wrap": wrap,
             "atlas_width": atlas.shape[1], "atlas_height": atlas.shape[0],
-            "source": os.fspath(path)}
+            "source": os.fspath(path), "encoded_blend": encoded_blend or ""}
     return atlas, table, meta
 
 
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
-               compression=ATLAS_COMPRESSION, progress=None, extra_meta=None):
+               compression=ATLAS_COMPRESSION, progress=None, extra_meta=None,
+               encoded_blend=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
     table beside it (``table_path``), both written atomically, the table first. Returns
     the atlas metadata. The source is read as ``source_image.load_texture`` reads it (scene
-    linear, premultiplied alpha)."""
+    linear, premultiplied alpha); ``encoded_blend`` ("linear", "cubic" or None): the
+    reconstruction Cycles' node blends the file's sRGB-encoded texels with, which the
+    levels then integrate (``encoded_texels``)."""
     check_wrap(wrap)
     report = progress or (lambda fraction: None)
     report(0.0)
-    atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config,
+    atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend,
                                    lambda done, total: report(0.8 * done / total))
     table_meta = exr.write(table_path(out_path), table[None, :, :],
                            with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
@@ -117,7 +124,7 @@ def tile_atlas_path(template, number):
 
 def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=None,
                       ocio_config=None, compression=ATLAS_COMPRESSION, progress=None,
-                      extra_meta=None):
+                      extra_meta=None, encoded_blend=None):
     """Bake the node-path atlas of each UDIM tile ({tile number: image path}) into
     ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
     (written last, its metadata naming every tile). Cycles picks a tile's file where the
@@ -125,7 +132,7 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     one layout: one size (``TileSizeError`` otherwise, before anything is written); a tile
     that fails to bake takes the tiles written before it away. Returns the table's
     metadata, which carries what the graph is built from (size, levels, wrap, channels:
-    the largest)."""
+    the largest). ``encoded_blend`` as for ``bake_atlas``."""
     check_wrap(wrap)
     numbers = tile_numbers(tiles)
     if TILE_TOKEN not in os.fspath(template):
@@ -143,7 +150,7 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     try:
         for k, number in enumerate(numbers):
             atlas, table, meta = _atlas_of(
-                tiles[number], wrap, colorspace, alpha, ocio_config,
+                tiles[number], wrap, colorspace, alpha, ocio_config, encoded_blend,
                 lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
             exr.write(tile_atlas_path(template, number), atlas,
                       with_extra(dict(meta, tile=number), extra_meta), compression=compression)

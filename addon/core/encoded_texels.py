@@ -1,0 +1,153 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The texels the levels are built from when Cycles blends a texture encoded.
+
+Cycles keeps an sRGB integer image encoded and decodes *after* its Linear or Cubic
+interpolation (ImageMetaData::detect_colorspace, svm_image_texture), so the image its
+node shows is ``decode(blend(encoded texels))``: wherever neighbours differ, darker than
+the blend of the decoded texels the levels would otherwise average (sRGB's decode is
+convex). ``node_texels`` returns linear texels whose blend has the node's image's cell
+averages: each texel moved by the mean over its cell of (the node's image minus the
+decoded texels' blend), by Gauss-Legendre quadrature on each half of the cell (the
+blends are smooth between texel centres). Level 0 and every coarser level built from
+them integrate to what the node converges to; a texture without differences between
+neighbours is unchanged, and so is every data, linear or float image (docs/math.md §8,
+"What the levels are built from").
+"""
+
+import numpy as np
+
+from . import reconstruction
+from .wrap import wrap_index
+
+#: Gauss-Legendre points per half cell (offsets from the texel centre, in texels):
+#: 2 per half, 4 per axis, 16 per texel; exact for cubics on each half.
+_HALF = 0.25 / np.sqrt(3.0)
+OFFSETS = (-0.25 - _HALF, -0.25 + _HALF, 0.25 - _HALF, 0.25 + _HALF)
+
+#: The reconstructions that blend texels (Closest reads one: decoding it is the texel).
+BLENDING = ("linear", "cubic")
+
+
+def _blend_axis(values, offset, kind, axis, wrap):
+    """The ``kind`` reconstruction of ``values`` along ``axis`` at each texel centre +
+    ``offset`` texels (wrapped per ``wrap``; Clip reads transparent black outside)."""
+    size = values.shape[axis]
+    first, weights = reconstruction.weights(np.array([0.5 + offset]), kind)
+    shape = [1] * values.ndim
+    shape[axis] = size
+    out = np.zeros(values.shape, dtype=np.float32)
+    for k, weight in enumerate(weights[0]):
+        index = wrap_index(np.arange(size) + int(first[0]) + k, size, wrap)
+        picked = np.take(values, np.maximum(index, 0), axis=axis)
+        out += np.float32(weight) * picked * (index >= 0).reshape(shape)
+    return out
+
+
+def _decode(encoded):
+    """Cycles' color_srgb_to_linear, float32."""
+    return reconstruction.srgb_decode(encoded).astype(np.float32, copy=False)
+
+
+def node_texels(pixels, kind, wrap):
+    """Linear texels (H, W, C float32; alpha premultiplied when C = 4, as
+    ``source_image`` reads them) whose ``kind`` blend has the cell means of Cycles'
+    encoded blend of the same texels, decoded. The source must be one Cycles blends
+    encoded (sRGB): ``pixels`` are its decoded texels, encoded again here (the sRGB
+    curve is exact both ways to float32). Alpha is not encoded and keeps its texels;
+    with it, as Cycles reads an RGBA image, colour is blended premultiplied in encoded
+    space and unpremultiplied before the decode. In strips of rows, so the peak is a
+    few strips beside the texels."""
+    reconstruction.check(kind)
+    pixels = np.asarray(pixels, dtype=np.float32)
+    if kind not in BLENDING:
+        return pixels
+    height, width = pixels.shape[:2]
+    out = pixels.copy()
+    step = max(1, STRIP_TEXELS // width)
+    for y0 in range(0, height, step):
+        y1 = min(y0 + step, height)
+        rows = wrap_index(np.arange(y0 - HALO, y1 + HALO), height, wrap)
+        block = np.take(pixels, np.maximum(rows, 0), axis=0) * (rows >= 0)[:, None, None]
+        out[y0:y1] += _shift(block, kind, wrap)[HALO:HALO + y1 - y0]
+    return out
+
+
+#: Texels per strip, and the rows read beyond it on each side: the Cubic read's reach,
+#: and one more for the moments' stencils.
+STRIP_TEXELS = 1 << 20
+HALO = reconstruction.REACH["cubic"] + 1
+#: Whether the cell's difference keeps its first and second moments (else: its mean).
+MOMENTS = True
+
+
+def _shift(block, kind, wrap):
+    """What ``node_texels`` adds to the colour of a strip of rows (its first and last
+    ``HALO`` rows only read): per cell, the difference between the node's read and the
+    linear blend, as a mass on the texel and its neighbours with the difference's
+    mean, first and second moments (less the reconstruction's variance, which the
+    levels add again)."""
+    height, width, channels = block.shape
+    colours = 3 if channels >= 3 else channels
+    alpha = block[:, :, 3] if channels == 4 else None
+    inside = "extend"  # along the rows, the strip's halo holds the wrapped texels
+    weight = np.float32(1.0 / len(OFFSETS))  # per axis
+    blended_alpha = None
+    if alpha is not None:
+        blended_alpha = [[_blend_axis(_blend_axis(alpha, fx, kind, 1, wrap), fy, kind, 0, inside)
+                          for fy in OFFSETS] for fx in OFFSETS]
+    shift = np.zeros(block.shape, dtype=np.float32)
+    variance = reconstruction.variance(kind)
+    for c in range(colours):
+        linear = block[:, :, c]
+        if alpha is None:
+            encoded = reconstruction.srgb_encode(linear).astype(np.float32)
+        else:  # Cycles' texels: encoded straight colour times alpha
+            straight = np.divide(linear, alpha, out=np.zeros_like(linear), where=alpha > 0)
+            encoded = reconstruction.srgb_encode(straight).astype(np.float32) * alpha
+        m = {key: np.zeros((height, width), dtype=np.float32)
+             for key in ("0", "x", "y", "xx", "yy", "xy")}
+        for i, fx in enumerate(OFFSETS):
+            encoded_x = _blend_axis(encoded, fx, kind, 1, wrap)
+            linear_x = _blend_axis(linear, fx, kind, 1, wrap)
+            along = [np.zeros((height, width), dtype=np.float32) for _ in range(3)]
+            for j, fy in enumerate(OFFSETS):
+                blend = _blend_axis(encoded_x, fy, kind, 0, inside)
+                if alpha is None:
+                    node = _decode(blend)
+                else:
+                    a = blended_alpha[i][j]
+                    node = a * _decode(np.divide(blend, a, out=np.zeros_like(blend), where=a > 0))
+                diff = (node - _blend_axis(linear_x, fy, kind, 0, inside)) * (weight * weight)
+                along[0] += diff
+                along[1] += np.float32(fy) * diff
+                along[2] += np.float32(fy * fy) * diff
+            fx = np.float32(fx)
+            m["0"] += along[0]
+            m["x"] += fx * along[0]
+            m["xx"] += fx * fx * along[0]
+            m["y"] += along[1]
+            m["xy"] += fx * along[1]
+            m["yy"] += along[2]
+        if not MOMENTS:
+            shift[:, :, c] = m["0"]
+            continue
+        shift[:, :, c] = (m["0"] + _spread(m["x"], m["y"], m["xx"] - variance * m["0"],
+                                           m["yy"] - variance * m["0"], m["xy"], wrap, inside))
+    return shift
+
+
+def _spread(mx, my, sxx, syy, mxy, wrap, inside):
+    """Masses on the texel grid (zero sum) with first moments ``mx``, ``my``, second
+    moments ``sxx``, ``syy`` and cross moment ``mxy`` about each texel: the central
+    differences of a point mass's derivatives."""
+    def at(values, dy, dx):  # values[j + dy, i + dx] moved onto texel (j, i)
+        if dx:
+            values = _blend_axis(values, float(dx), "closest", 1, wrap)
+        if dy:
+            values = _blend_axis(values, float(dy), "closest", 0, inside)
+        return values
+    out = 0.5 * (at(mx, 0, -1) - at(mx, 0, 1)) + 0.5 * (at(my, -1, 0) - at(my, 1, 0))
+    out += 0.5 * (at(sxx, 0, -1) + at(sxx, 0, 1)) - sxx
+    out += 0.5 * (at(syy, -1, 0) + at(syy, 1, 0)) - syy
+    out += 0.25 * (at(mxy, -1, -1) + at(mxy, 1, 1) - at(mxy, -1, 1) - at(mxy, 1, -1))
+    return out
