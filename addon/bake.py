@@ -196,9 +196,8 @@ def encoded_blend(image, group, space):
     """The reconstruction ("linear", "cubic") with which Cycles blends ``image``'s texels
     still sRGB-encoded for ``group``'s node, or None (it blends linear values, or reads
     one texel: Closest). Cycles keeps every sRGB image encoded and decodes after the
-    blend (ImageMetaData::detect_colorspace); Blender hands it float images already
-    linear."""
-    if space != bake_paths.SRGB or image.is_float:
+    blend (``bake_paths.blended_encoded``)."""
+    if not bake_paths.blended_encoded(image, space):
         return None
     kind = nodes.INTERPOLATIONS[nodes.bound_interpolation(group)]
     return kind if kind in encoded_texels.BLENDING else None

@@ -29,9 +29,21 @@ from .node_path import binding, policy
 #: What a node whose texture failed to bake reads on the OSL path: no such file, which
 #: Cycles renders pink, as it does any missing texture, rather than a plausible black.
 MISSING_ATLAS = "//ewa_textures/bake failed: {name}.exr"
-#: The colour space whose integer images Cycles keeps encoded and interpolates encoded
-#: (ImageMetaData::detect_colorspace), so magnified reconstructions blend encoded values.
+#: The colour space whose images Cycles keeps encoded and interpolates encoded
+#: (ImageMetaData::detect_colorspace), so its reconstructions blend encoded values.
 SRGB = "sRGB"
+
+
+def blended_encoded(image, space):
+    """Whether Cycles blends ``image``'s texels sRGB-encoded, read as ``space``: every
+    sRGB file it reads itself (8-, 16-bit or float: measured, SVM and OSL alike), and an
+    sRGB byte buffer Blender hands it (generated, painted or packed images); Blender's
+    float buffers are linear already."""
+    if space != SRGB:
+        return False
+    reads_file = (image.source in ("FILE", "TILED") and image.packed_file is None
+                  and not image.is_dirty)
+    return reads_file or not image.is_float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,8 +201,7 @@ class OslPath:
             image = nodes.bound_image(group)
             nodes.set_inputs(group, dict(
                 values, straight_alpha=int(group.get("ewa_straight_alpha", 0)),
-                srgb_encoded=int(texture.space == SRGB and image is not None
-                                 and not image.is_float),
+                srgb_encoded=int(image is not None and blended_encoded(image, texture.space)),
                 interpolation=nodes.interpolation_code(group)))
 
     def files(self, group):
