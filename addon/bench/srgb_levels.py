@@ -11,10 +11,11 @@ control, the same file as Non-Color. Per case: NMSE of the converted material at
 and of Blender's node (Linear) at 1 spp, both against Blender's node at ``--ref-spp``
 (another seed), and the converted render's mean against the reference's.
 
-    python -m ewa_texture_filter bench srgb [--res 48] [--ref-spp 1024] [--kinds ...]
+    python -m ewa_texture_filter bench srgb [--res 48] [--ref-spp 1024] [--kinds ...] [--json PATH]
 """
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -64,6 +65,7 @@ def parse_args(argv):
     parser.add_argument("--scales", default=",".join(str(s) for s in SCALES),
                         help="comma list of texels per pixel (0.5,1.5,4)")
     parser.add_argument("--preset", default=None, help="EWA preset (the add-on's default)")
+    parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
     args = parser.parse_args(argv)
     args.kinds = [kind.strip() for kind in args.kinds.split(",") if kind.strip()]
     for kind in args.kinds:
@@ -194,4 +196,11 @@ def main(argv):
     register()
     results = measure(args.kinds, args.scales, args.res, args.ref_spp, args.preset)
     report(results, args, sys.stdout)
+    if args.json:
+        rows = [dict(kind=kind, texels_per_pixel=scale, space=space, **case)
+                for (kind, scale, space), case in results.items()]
+        with open(args.json + ".partial", "w", encoding="utf-8") as handle:
+            json.dump({"res": args.res, "ref_spp": args.ref_spp, "bpy": bpy.app.version_string,
+                       "cases": rows}, handle, indent=1)
+        os.replace(args.json + ".partial", args.json)
     return 0
