@@ -28,19 +28,40 @@ OFFSETS = (-0.25 - _HALF, -0.25 + _HALF, 0.25 - _HALF, 0.25 + _HALF)
 BLENDING = ("linear", "cubic")
 
 
+#: Texels a padded axis carries beyond each end: the Cubic read's reach, and one more.
+PAD = reconstruction.REACH["cubic"] + 1
+
+
+def _padded(values, axis, wrap):
+    """``values`` with ``PAD`` texels more at each end of ``axis``, wrapped per ``wrap``
+    (Clip: transparent black), so that every blend tap is a slice."""
+    size = values.shape[axis]
+    index = wrap_index(np.arange(-PAD, size + PAD), size, wrap)
+    padded = np.take(values, np.maximum(index, 0), axis=axis)
+    if wrap == "clip":
+        shape = [1] * values.ndim
+        shape[axis] = index.size
+        padded *= (index >= 0).reshape(shape)
+    return padded
+
+
+def _blend_padded(padded, offset, kind, axis):
+    """The ``kind`` reconstruction along ``axis`` at each texel centre + ``offset`` texels
+    of a ``_padded`` array."""
+    size = padded.shape[axis] - 2 * PAD
+    first, weights = reconstruction.weights(np.array([0.5 + offset]), kind)
+    out = None
+    for k, weight in enumerate(weights[0]):
+        start = PAD + int(first[0]) + k
+        tap = np.float32(weight) * padded[(slice(None),) * axis + (slice(start, start + size),)]
+        out = tap if out is None else np.add(out, tap, out=out)
+    return out
+
+
 def _blend_axis(values, offset, kind, axis, wrap):
     """The ``kind`` reconstruction of ``values`` along ``axis`` at each texel centre +
     ``offset`` texels (wrapped per ``wrap``; Clip reads transparent black outside)."""
-    size = values.shape[axis]
-    first, weights = reconstruction.weights(np.array([0.5 + offset]), kind)
-    shape = [1] * values.ndim
-    shape[axis] = size
-    out = np.zeros(values.shape, dtype=np.float32)
-    for k, weight in enumerate(weights[0]):
-        index = wrap_index(np.arange(size) + int(first[0]) + k, size, wrap)
-        picked = np.take(values, np.maximum(index, 0), axis=axis)
-        out += np.float32(weight) * picked * (index >= 0).reshape(shape)
-    return out
+    return _blend_padded(_padded(values, axis, wrap), offset, kind, axis)
 
 
 def _decode(encoded):
@@ -76,8 +97,6 @@ def node_texels(pixels, kind, wrap):
 #: and one more for the moments' stencils.
 STRIP_TEXELS = 1 << 20
 HALO = reconstruction.REACH["cubic"] + 1
-#: Whether the cell's difference keeps its first and second moments (else: its mean).
-MOMENTS = True
 
 
 def _shift(block, kind, wrap):
@@ -106,18 +125,19 @@ def _shift(block, kind, wrap):
             encoded = reconstruction.srgb_encode(straight).astype(np.float32) * alpha
         m = {key: np.zeros((height, width), dtype=np.float32)
              for key in ("0", "x", "y", "xx", "yy", "xy")}
+        encoded_pad, linear_pad = _padded(encoded, 1, wrap), _padded(linear, 1, wrap)
         for i, fx in enumerate(OFFSETS):
-            encoded_x = _blend_axis(encoded, fx, kind, 1, wrap)
-            linear_x = _blend_axis(linear, fx, kind, 1, wrap)
+            encoded_x = _padded(_blend_padded(encoded_pad, fx, kind, 1), 0, inside)
+            linear_x = _padded(_blend_padded(linear_pad, fx, kind, 1), 0, inside)
             along = [np.zeros((height, width), dtype=np.float32) for _ in range(3)]
             for j, fy in enumerate(OFFSETS):
-                blend = _blend_axis(encoded_x, fy, kind, 0, inside)
+                blend = _blend_padded(encoded_x, fy, kind, 0)
                 if alpha is None:
                     node = _decode(blend)
                 else:
                     a = blended_alpha[i][j]
                     node = a * _decode(np.divide(blend, a, out=np.zeros_like(blend), where=a > 0))
-                diff = (node - _blend_axis(linear_x, fy, kind, 0, inside)) * (weight * weight)
+                diff = (node - _blend_padded(linear_x, fy, kind, 0)) * (weight * weight)
                 along[0] += diff
                 along[1] += np.float32(fy) * diff
                 along[2] += np.float32(fy * fy) * diff
@@ -128,9 +148,6 @@ def _shift(block, kind, wrap):
             m["y"] += along[1]
             m["xy"] += fx * along[1]
             m["yy"] += along[2]
-        if not MOMENTS:
-            shift[:, :, c] = m["0"]
-            continue
         shift[:, :, c] = (m["0"] + _spread(m["x"], m["y"], m["xx"] - variance * m["0"],
                                            m["yy"] - variance * m["0"], m["xy"], wrap, inside))
     return shift
