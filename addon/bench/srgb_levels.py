@@ -126,7 +126,7 @@ def render(scene, path):
 
 def measure_case(folder, kind, space, texels_per_pixel, res, ref_spp, preset=None,
                  interpolation="Linear"):
-    """{nmse, node_nmse, mean_ratio} of one case (``measure``)."""
+    """{nmse, node_nmse, mean_ratio, min, reference_min} of one case (``measure``)."""
     from .. import api
     from ..core.metrics import nmse
     from ..core.source_image import load_texture, save_pixels
@@ -148,7 +148,8 @@ def measure_case(folder, kind, space, texels_per_pixel, res, ref_spp, preset=Non
     api.bake_scene(scene, report=lambda *a: None)
     converted = render(scene, os.path.join(folder, f"{tag}-ewa.exr"))
     return {"nmse": nmse(converted, reference), "node_nmse": nmse(node, reference),
-            "mean_ratio": float(converted.mean() / reference.mean())}
+            "mean_ratio": float(converted.mean() / reference.mean()),
+            "min": float(converted.min()), "reference_min": float(reference.min())}
 
 
 def measure(kinds, scales, res, ref_spp, preset=None, folder=None, interpolation="Linear"):
