@@ -65,6 +65,8 @@ def parse_args(argv):
     parser.add_argument("--scales", default=",".join(str(s) for s in SCALES),
                         help="comma list of texels per pixel (0.5,1.5,4)")
     parser.add_argument("--preset", default=None, help="EWA preset (the add-on's default)")
+    parser.add_argument("--interpolation", default="Linear", choices=("Closest", "Linear", "Cubic"),
+                        help="the Image Texture node's, converted and reference alike (Linear)")
     parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
     args = parser.parse_args(argv)
     args.kinds = [kind.strip() for kind in args.kinds.split(",") if kind.strip()]
@@ -172,7 +174,8 @@ def measure(kinds, scales, res, ref_spp, preset=None, folder=None, interpolation
 def report(results, args, out):
     import bpy
     out.write(f"bpy {bpy.app.version_string}; {args.res}², Blackman-Harris 1.5, emission; "
-              f"NMSE against Blender's node (Linear) at {args.ref_spp} spp, another seed\n\n")
+              f"NMSE against Blender's node ({args.interpolation}) at {args.ref_spp} spp, "
+              "another seed\n\n")
     rows = []
     for kind in args.kinds:
         for scale in args.scales:
@@ -195,10 +198,12 @@ def main(argv):
         bpy.utils.expose_bundled_modules()
     from .. import register
     register()
-    results = measure(args.kinds, args.scales, args.res, args.ref_spp, args.preset)
+    results = measure(args.kinds, args.scales, args.res, args.ref_spp, args.preset,
+                      interpolation=args.interpolation)
     report(results, args, sys.stdout)
     if args.json:
-        rows = [dict(kind=kind, texels_per_pixel=scale, space=space, **case)
+        rows = [dict(kind=kind, texels_per_pixel=scale, space=space,
+                     interpolation=args.interpolation, **case)
                 for (kind, scale, space), case in results.items()]
         with open(args.json + ".partial", "w", encoding="utf-8") as handle:
             json.dump({"res": args.res, "ref_spp": args.ref_spp, "bpy": bpy.app.version_string,
