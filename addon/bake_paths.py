@@ -67,7 +67,7 @@ class Texture:
     """One bake: a texture's source (a file; a UDIM image's ((tile, file), ...)), what it
     is read with (colour space, alpha mode, wrap, OCIO config), its name in the report,
     the EWA groups that show it and the reconstruction their node blends its texels
-    with still sRGB-encoded (``bake.encoded_blend``; the node path's levels follow it)."""
+    with still sRGB-encoded (``bake.encoded_blend``; the levels follow it)."""
 
     name: str
     source: object
@@ -105,17 +105,16 @@ def _udim_stem(name):
     return stem.strip("._-") or "udim"
 
 
-def _ensure(ensure_tiles, ensure_atlas, texture, folder, progress, **settings):
+def _ensure(ensure_tiles, ensure_atlas, texture, folder, progress):
     """The cached asset of ``texture``: ``ensure_tiles`` for a UDIM image's tiles, else
-    ``ensure_atlas`` of its file (a path's two cache functions; ``settings``: what only
-    that path's take)."""
+    ``ensure_atlas`` of its file (a path's two cache functions)."""
     if texture.tiles:
         return ensure_tiles(texture.tiles, folder, texture.wrap, colorspace=texture.space,
                             alpha=texture.alpha, ocio_config=texture.config, progress=progress,
-                            stem=_udim_stem(texture.name), **settings)
+                            stem=_udim_stem(texture.name), encoded_blend=texture.encoded_blend)
     return ensure_atlas(texture.source, folder, texture.wrap, colorspace=texture.space,
                         alpha=texture.alpha, ocio_config=texture.config, progress=progress,
-                        **settings)
+                        encoded_blend=texture.encoded_blend)
 
 
 def _complete(paths):
@@ -147,10 +146,10 @@ class OslPath:
 
     def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's mip atlas (``source`` a file, or a UDIM image's
-        {tile: file}); the OSL script blends encoded texels itself (``encoded_blend``)."""
+        {tile: file})."""
         if isinstance(source, dict):
-            return cache.tiles_key(source, space, alpha, wrap, config)
-        return cache.texture_key(source, space, alpha, wrap, config)
+            return cache.tiles_key(source, space, alpha, wrap, config, encoded_blend)
+        return cache.texture_key(source, space, alpha, wrap, config, encoded_blend)
 
     def shared_bakes(self, spec):
         """What every texture's Script node shares, by the progress step baking it:
@@ -264,7 +263,7 @@ class NodePath:
                              "only (the Reference preset); the node path shows Blender's own read")
         try:
             return _ensure(cache.ensure_node_tiles, cache.ensure_node_atlas, texture,
-                           folder.path, progress, encoded_blend=texture.encoded_blend)
+                           folder.path, progress)
         except node_atlas.TileSizeError as error:
             raise Unfiltered(f"{texture.name}: {error}; the node path shows Blender's own read "
                              "(the Reference preset's OSL path filters them)",

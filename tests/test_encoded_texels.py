@@ -115,3 +115,26 @@ def test_cache_key_follows_the_encoded_blend(tmp_path):
     assert len(keys | {plain}) == 3
     fields = cache._node_fields("sRGB", "straight", "repeat", None, None)
     assert "encoded_blend" not in fields
+
+
+def test_osl_atlas_keeps_its_texels_and_builds_coarser_levels_from_the_encoded_blend(tmp_path):
+    """The OSL path's atlas: level 0 the decoded texels (the script blends them encoded
+    where it magnifies), levels 1 and below the box means of ``node_texels``; without an
+    encoded blend, the atlas it always was. Its cache key follows the blend too."""
+    from ewa_texture_filter.core import box_pyramid, osl_atlas
+    codes = np.random.default_rng(3).integers(0, 256, size=(32, 32, 3), dtype=np.uint8)
+    path = save_pixels(str(tmp_path / "t.png"), codes)
+    osl_atlas.bake_mip(path, str(tmp_path / "plain.exr"), "repeat", dtype="float")
+    osl_atlas.bake_mip(path, str(tmp_path / "blend.exr"), "repeat", dtype="float",
+                       encoded_blend="linear")
+    plain, _ = osl_atlas.read_mip(str(tmp_path / "plain.exr"))
+    blend, meta = osl_atlas.read_mip(str(tmp_path / "blend.exr"))
+    assert meta["encoded_blend"] == "linear"
+    assert np.array_equal(blend[0], plain[0])
+    expected = box_pyramid.build_levels(encoded_texels.node_texels(plain[0], "linear", "repeat"))
+    for level, reference, decoded_level in zip(blend[1:], expected[1:], plain[1:]):
+        assert np.allclose(level, reference, atol=1e-6)
+        assert decoded_level.mean() > 1.15 * level.mean()
+    keys = {cache.texture_key(path, "sRGB", "straight", "repeat", encoded_blend=kind)
+            for kind in (None,) + encoded_texels.BLENDING}
+    assert len(keys) == 3

@@ -133,24 +133,29 @@ def _check_settings(wrap, alpha):
         raise ValueError(f"alpha mode {alpha!r} is not one of {source_image.ALPHA_MODES}")
 
 
-def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a texture's baked atlas bytes."""
     _check_settings(wrap, alpha)
     source_path = os.path.abspath(os.fspath(source_path))
     return _texture_key(_file_hash(source_path, "texture file"), colorspace, alpha, wrap,
-                        ocio_config)
+                        ocio_config, encoded_blend)
 
 
-def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression):
-    """What every atlas's content depends on besides its source pixels."""
-    return {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
-            "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
-            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression}
+def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression, encoded_blend):
+    """What every atlas's content depends on besides its source pixels; the encoded
+    blend (``osl_atlas.bake_mip``) only where there is one, so others keep their keys."""
+    fields = {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
+              "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
+              "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression}
+    if encoded_blend:
+        fields["encoded_blend"] = encoded_blend
+    return fields
 
 
-def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
+def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": osl_atlas.KIND, "source_sha256": source_hash,
-                    **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
+                    **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION,
+                                    encoded_blend)})
 
 
 def _asset_name(stem, key):
@@ -159,7 +164,7 @@ def _asset_name(stem, key):
 
 
 def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                 progress=None):
+                 progress=None, encoded_blend=None):
     """The cached mip atlas of a texture, baked into ``folder`` first if need be.
 
     Arguments as ``osl_atlas.bake_mip``; ``progress(fraction)`` is passed to the bake (a cache
@@ -171,14 +176,14 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
     source_path = os.path.abspath(os.fspath(source_path))
     _check_settings(wrap, alpha)
     source_hash = _file_hash(source_path, "texture file")
-    key = _texture_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    key = _texture_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = os.path.splitext(os.path.basename(source_path))[0]
 
     def bake(target):
         meta = osl_atlas.bake_mip(source_path, target, wrap, colorspace=colorspace,
                                   dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
                                   ocio_config=ocio_config, progress=progress,
-                                  extra_meta={KEY_FIELD: key})
+                                  extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         if meta["source_hash"] != source_hash:
             _remove(target)
             raise CacheError(f"{source_path}: the file changed while it was being baked; "
@@ -196,19 +201,19 @@ def _tile_files(tiles):
                    for number, path in tiles.items()}
 
 
-def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a UDIM atlas's bytes: each tile's
     number and file content, and the texture settings."""
     _check_settings(wrap, alpha)
-    return _tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
+    return _tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config, encoded_blend)
 
 
-def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({
         "kind": osl_atlas.TILES_KIND,
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
-        **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
+        **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION, encoded_blend)})
 
 
 def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
@@ -219,13 +224,11 @@ def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encod
 
 
 def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend):
-    fields = {"spacing": constants.NODE_PROBE_SPACING,
-              "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
-                                  gaussian_pyramid.GAUSSIAN_VARIANCE],
-              **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
-    if encoded_blend:  # absent otherwise: those atlases keep their keys
-        fields["encoded_blend"] = encoded_blend
-    return fields
+    return {"spacing": constants.NODE_PROBE_SPACING,
+            "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
+                                gaussian_pyramid.GAUSSIAN_VARIANCE],
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION,
+                            encoded_blend)}
 
 
 def _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
@@ -326,7 +329,7 @@ def table_path(atlas_path):
 
 
 def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                 progress=None, stem=None):
+                 progress=None, stem=None, encoded_blend=None):
     """The cached atlas of a UDIM image's tiles ({tile number: image path}) and its tile
     table (``table_path``), baked into ``folder`` first if need be (``osl_atlas.bake_tiles``).
 
@@ -339,14 +342,14 @@ def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=N
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
     tiles, hashes = _tile_files(tiles)
-    key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]
 
     def bake(target):
         meta = osl_atlas.bake_tiles(tiles, target, table_path(target), wrap, colorspace=colorspace,
                                     dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
                                     ocio_config=ocio_config, progress=progress,
-                                    extra_meta={KEY_FIELD: key})
+                                    extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         changed = [tile["number"] for tile in meta["tiles"]
                    if tile["source_hash"] != hashes[tile["number"]]]
         if changed:

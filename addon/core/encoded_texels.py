@@ -5,13 +5,12 @@ Cycles keeps an sRGB integer image encoded and decodes *after* its Linear or Cub
 interpolation (ImageMetaData::detect_colorspace, svm_image_texture), so the image its
 node shows is ``decode(blend(encoded texels))``: wherever neighbours differ, darker than
 the blend of the decoded texels the levels would otherwise average (sRGB's decode is
-convex). ``node_texels`` returns linear texels whose blend has the node's image's cell
-averages: each texel moved by the mean over its cell of (the node's image minus the
-decoded texels' blend), by Gauss-Legendre quadrature on each half of the cell (the
-blends are smooth between texel centres). Level 0 and every coarser level built from
-them integrate to what the node converges to; a texture without differences between
-neighbours is unchanged, and so is every data, linear or float image (docs/math.md §8,
-"What the levels are built from").
+convex). ``node_texels`` returns linear texels that carry, per cell, the mass, first
+and second moments of (the node's image minus the decoded texels' blend), integrated by
+Gauss-Legendre quadrature on each half of the cell (the blends are smooth between texel
+centres): every level built from them integrates to what the node converges to. A
+texture without differences between neighbours is unchanged, and only sources Cycles
+blends encoded take this (docs/math.md §8, "What the levels are built from").
 """
 
 import numpy as np
@@ -76,21 +75,34 @@ def node_texels(pixels, kind, wrap):
     encoded (sRGB): ``pixels`` are its decoded texels, encoded again here (the sRGB
     curve is exact both ways to float32). Alpha is not encoded and keeps its texels;
     with it, as Cycles reads an RGBA image, colour is blended premultiplied in encoded
-    space and unpremultiplied before the decode. In strips of rows, so the peak is a
-    few strips beside the texels."""
+    space and unpremultiplied before the decode."""
     reconstruction.check(kind)
     pixels = np.asarray(pixels, dtype=np.float32)
     if kind not in BLENDING:
         return pixels
+    out = np.empty_like(pixels)
+    for y0, rows in strips(pixels, kind, wrap):
+        out[y0:y0 + rows.shape[0]] = rows
+    return out
+
+
+def strips(pixels, kind, wrap):
+    """``node_texels`` of ``pixels`` (any float array, e.g. a half atlas's level 0) as
+    (first row, float32 rows) strips, top first, each but the last an even number of
+    rows (what ``box_pyramid.LevelBuilder`` takes): the peak is a few strips, not a
+    float32 copy of the texture."""
+    reconstruction.check(kind)
     height, width = pixels.shape[:2]
-    out = pixels.copy()
-    step = max(1, STRIP_TEXELS // width)
+    step = max(2, (STRIP_TEXELS // width) & ~1)
     for y0 in range(0, height, step):
         y1 = min(y0 + step, height)
         rows = wrap_index(np.arange(y0 - HALO, y1 + HALO), height, wrap)
-        block = np.take(pixels, np.maximum(rows, 0), axis=0) * (rows >= 0)[:, None, None]
-        out[y0:y1] += _shift(block, kind, wrap)[HALO:HALO + y1 - y0]
-    return out
+        block = (np.take(pixels, np.maximum(rows, 0), axis=0).astype(np.float32)
+                 * (rows >= 0)[:, None, None])
+        inside = block[HALO:HALO + y1 - y0]
+        if kind in BLENDING:
+            inside = inside + _shift(block, kind, wrap)[HALO:HALO + y1 - y0]
+        yield y0, np.ascontiguousarray(inside)
 
 
 #: Texels per strip, and the rows read beyond it on each side: the Cubic read's reach,

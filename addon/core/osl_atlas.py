@@ -18,7 +18,7 @@ import os
 import numpy as np
 import OpenEXR
 
-from . import constants, exr, udim
+from . import constants, encoded_texels, exr, udim
 from .atlas import Layout, fill_gutter, pack_levels, place_level, tile_numbers, with_extra
 from .box_pyramid import LevelBuilder
 from .footprint import level_sizes
@@ -92,11 +92,12 @@ def _promote(rows, channels):
     return np.concatenate([colour, np.ones(rows.shape[:2] + (1,), dtype=rows.dtype)], axis=2)
 
 
-def _bake_into(source, atlas, layout, wrap, channels, report):
+def _bake_into(source, atlas, layout, wrap, channels, report, encoded_blend=None):
     """Stream ``source``'s level 0 into ``atlas`` (an array or a view of a part of one)
     at ``layout``, build its levels from the strips, place them with their gutters;
     returns how many values the atlas could not hold (clamped). ``report(fraction)``
-    hears how far level 0 is."""
+    hears how far level 0 is. With ``encoded_blend`` the coarser levels are built from
+    ``encoded_texels`` of level 0 (the shader blends level 0's texels encoded itself)."""
     # What the atlas cannot hold (NaN, inf, beyond half range, e.g. a premultiplied
     # file whose colour exceeds its alpha) would poison every footprint it touches.
     limit = float(np.finfo(np.float16).max) if atlas.dtype == np.float16 else 1e30
@@ -110,8 +111,13 @@ def _bake_into(source, atlas, layout, wrap, channels, report):
             clamped += int(bad.sum())
             rows = np.clip(np.nan_to_num(rows, nan=0.0), -limit, limit)
         atlas[y + first_row:y + first_row + rows.shape[0], x:x + width] = rows
-        builder.add(first_row, rows)
+        if not encoded_blend:
+            builder.add(first_row, rows)
         report((first_row + rows.shape[0]) / height)
+    if encoded_blend:
+        for first_row, rows in encoded_texels.strips(atlas[y:y + height, x:x + width],
+                                                     encoded_blend, wrap):
+            builder.add(first_row, rows)
     fill_gutter(atlas, layout.rects[0], wrap, layout.gutter)
     for level, rect in zip(builder.finish(), layout.rects[1:]):
         place_level(atlas, level, rect, wrap, layout.gutter)
@@ -120,7 +126,7 @@ def _bake_into(source, atlas, layout, wrap, channels, report):
 
 def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
              compression=DEFAULT_COMPRESSION, alpha=None, ocio_config=None,
-             gutter=constants.ATLAS_GUTTER, progress=None, extra_meta=None):
+             gutter=constants.ATLAS_GUTTER, progress=None, extra_meta=None, encoded_blend=None):
     """Bake the mip atlas of the image at ``path`` into ``out_path`` (atomic write).
 
     ``dtype`` is "half" or "float"; ``progress`` (optional) is called with the
@@ -128,6 +134,10 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
     written). ``extra_meta`` adds JSON-serialisable entries to the metadata (the cache
     stores its key there); it may not override the bake's own. Returns the metadata
     written. Nothing is written when the source cannot be read (TextureError).
+    ``encoded_blend`` ("linear", "cubic" or None): the reconstruction Cycles' node blends
+    the file's sRGB-encoded texels with, which the levels below level 0 then integrate
+    (``encoded_texels``; level 0 stays the decoded texels, which the shader blends
+    encoded where it magnifies).
 
     Level 0 streams from the file into the atlas in strips of rows; the working
     memory beyond the atlas is level 1 and below in float32 (a third of level 0's
@@ -152,10 +162,11 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
             "source": source.path,
             "source_hash": source.source_hash,
             "level_rects": [list(rect) for rect in layout.rects],
+            "encoded_blend": encoded_blend or "",
         }, extra_meta)
         atlas = _new_atlas(source.path, (layout.height, layout.width, source.channels), dtype)
         clamped = _bake_into(source, atlas, layout, wrap, source.channels,
-                             lambda fraction: report(0.6 * fraction))
+                             lambda fraction: report(0.6 * fraction), encoded_blend)
     report(0.7)
     meta["clamped_values"] = clamped
     written = exr.write(out_path, atlas, meta, compression=compression)
@@ -165,7 +176,7 @@ def bake_mip(path, out_path, wrap, colorspace=None, dtype="half",
 
 def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
                compression=DEFAULT_COMPRESSION, alpha=None, ocio_config=None,
-               gutter=constants.ATLAS_GUTTER, progress=None, extra_meta=None):
+               gutter=constants.ATLAS_GUTTER, progress=None, extra_meta=None, encoded_blend=None):
     """Bake the UDIM tiles ``tiles`` ({tile number: image path}) into one atlas EXR at
     ``out_path`` and their tile table at ``table_path``; returns the atlas metadata.
 
@@ -195,7 +206,8 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
             source, layout, (x, y) = sources[number], layouts[number], positions[number]
             view = atlas[y:y + layout.height, x:x + layout.width]
             clamped = _bake_into(source, view, layout, wrap, channels,
-                                 lambda fraction, k=k: report(0.7 * (k + fraction) / len(numbers)))
+                                 lambda fraction, k=k: report(0.7 * (k + fraction) / len(numbers)),
+                                 encoded_blend)
             entries[number] = (x, y, source.width, source.height)
             described.append({"number": number, "x": x, "y": y, "width": source.width,
                               "height": source.height, "levels": len(layout.rects),
@@ -217,6 +229,7 @@ def bake_tiles(tiles, out_path, table_path, wrap, colorspace=None, dtype="half",
         "tiles": described,
         "table": os.path.basename(table_path),
         "table_hash": table["content_hash"],
+        "encoded_blend": encoded_blend or "",
     }, extra_meta)
     written = exr.write(out_path, atlas, meta, compression=compression)
     report(1.0)
