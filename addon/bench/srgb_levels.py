@@ -6,12 +6,14 @@ Cycles keeps an 8-bit sRGB image encoded and decodes after its interpolation, so
 Blender's node converges to is the blend of *encoded* texels, decoded: darker than the
 blend of decoded ones wherever neighbours differ. A plane seen straight down by an
 orthographic camera (``--res``², Blackman-Harris 1.5, emission, no bounces), its UVs
-tiled so that a pixel spans ``--scales`` texels; each texture kind as sRGB and, the
-control, the same file as Non-Color. Per case: NMSE of the converted material at 1 spp
-and of Blender's node (Linear) at 1 spp, both against Blender's node at ``--ref-spp``
-(another seed), and the converted render's mean against the reference's.
+tiled so that a pixel spans ``--scales`` texels; each texture kind as sRGB, as Non-Color
+(the same file) and as its decoded texels in a float EXR (``SPACES``). Per case: NMSE of
+the converted material at 1 spp and of Blender's node at 1 spp, both against Blender's
+node (``--interpolation``) at ``--ref-spp`` (another seed), and the converted render's
+mean against the reference's (docs/math.md §8, "What the levels are built from").
 
-    python -m ewa_texture_filter bench srgb [--res 48] [--ref-spp 1024] [--kinds ...] [--json PATH]
+    python -m ewa_texture_filter bench srgb [--res 48] [--ref-spp 1024] [--kinds ...]
+        [--scales ...] [--interpolation Linear] [--preset NAME] [--json PATH]
 """
 
 import argparse
