@@ -38,7 +38,8 @@ def blended_encoded(image, space):
     """Whether Cycles blends ``image``'s texels sRGB-encoded, read as ``space``: every
     sRGB file it reads itself (8-, 16-bit or float: measured, SVM and OSL alike), and an
     sRGB byte buffer Blender hands it (generated, painted or packed images); Blender's
-    float buffers are linear already."""
+    float buffers (a packed 16-bit PNG or EXR, a generated float image: measured) are
+    linear already."""
     if space != SRGB:
         return False
     reads_file = (image.source in ("FILE", "TILED") and image.packed_file is None
