@@ -57,7 +57,8 @@ def test_blurred_texels_are_the_node_image_blurred(kind):
     assert corrected.mean() == pytest.approx(image.mean(), rel=2e-4)  # n's midpoint error
     assert texels.mean() > 1.15 * image.mean()  # what the decoded texels would converge to
     for variance in (1.0, 2.0, 4.0):
-        reference = blurred(image, variance - reconstruction.variance(kind), 1.0 / n)[n // 2::n, n // 2::n]
+        reference = blurred(image, variance - reconstruction.variance(kind), 1.0 / n)
+        reference = reference[n // 2::n, n // 2::n]
         error = relative_error(blurred(corrected, variance), reference)
         assert error < 0.01 * relative_error(blurred(texels, variance), reference), variance
 

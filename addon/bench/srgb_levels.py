@@ -145,7 +145,8 @@ def measure_case(folder, kind, space, texels_per_pixel, res, ref_spp, preset=Non
     width = pixels.shape[1]
     tag = f"{kind}-{space}-{texels_per_pixel:g}-{interpolation}"
     args = (path, space, texels_per_pixel, width, res)
-    reference = render(build(*args, ref_spp, 1, interpolation), os.path.join(folder, f"{tag}-ref.exr"))
+    reference = render(build(*args, ref_spp, 1, interpolation),
+                       os.path.join(folder, f"{tag}-ref.exr"))
     node = render(build(*args, 1, 0, interpolation), os.path.join(folder, f"{tag}-node.exr"))
     scene = build(*args, 1, 0, interpolation)
     api.convert_scene(scene, preset=preset, report=lambda *a: None)
