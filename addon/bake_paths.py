@@ -29,9 +29,22 @@ from .node_path import binding, policy
 #: What a node whose texture failed to bake reads on the OSL path: no such file, which
 #: Cycles renders pink, as it does any missing texture, rather than a plausible black.
 MISSING_ATLAS = "//ewa_textures/bake failed: {name}.exr"
-#: The colour space whose integer images Cycles keeps encoded and interpolates encoded
-#: (ImageMetaData::detect_colorspace), so magnified reconstructions blend encoded values.
+#: The colour space whose images Cycles keeps encoded and interpolates encoded
+#: (ImageMetaData::detect_colorspace), so its reconstructions blend encoded values.
 SRGB = "sRGB"
+
+
+def blended_encoded(image, space):
+    """Whether Cycles blends ``image``'s texels sRGB-encoded, read as ``space``: every
+    sRGB file it reads itself (8-, 16-bit or float: measured, SVM and OSL alike), and an
+    sRGB byte buffer Blender hands it (generated, painted or packed images); Blender's
+    float buffers (a packed 16-bit PNG or EXR, a generated float image: measured) are
+    linear already."""
+    if space != SRGB:
+        return False
+    reads_file = (image.source in ("FILE", "TILED") and image.packed_file is None
+                  and not image.is_dirty)
+    return reads_file or not image.is_float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,8 +66,9 @@ class Folder:
 @dataclasses.dataclass
 class Texture:
     """One bake: a texture's source (a file; a UDIM image's ((tile, file), ...)), what it
-    is read with (colour space, alpha mode, wrap, OCIO config), its name in the report
-    and the EWA groups that show it."""
+    is read with (colour space, alpha mode, wrap, OCIO config), its name in the report,
+    the EWA groups that show it and the reconstruction their node blends its texels
+    with still sRGB-encoded (``bake.encoded_blend``; the levels follow it)."""
 
     name: str
     source: object
@@ -63,6 +77,7 @@ class Texture:
     wrap: str
     config: object
     members: list
+    encoded_blend: object = None
 
     @property
     def tiles(self):
@@ -97,9 +112,10 @@ def _ensure(ensure_tiles, ensure_atlas, texture, folder, progress):
     if texture.tiles:
         return ensure_tiles(texture.tiles, folder, texture.wrap, colorspace=texture.space,
                             alpha=texture.alpha, ocio_config=texture.config, progress=progress,
-                            stem=_udim_stem(texture.name))
+                            stem=_udim_stem(texture.name), encoded_blend=texture.encoded_blend)
     return ensure_atlas(texture.source, folder, texture.wrap, colorspace=texture.space,
-                        alpha=texture.alpha, ocio_config=texture.config, progress=progress)
+                        alpha=texture.alpha, ocio_config=texture.config, progress=progress,
+                        encoded_blend=texture.encoded_blend)
 
 
 def _complete(paths):
@@ -129,12 +145,12 @@ class OslPath:
     name = "osl"
     summary = ("OSL script: the exact texel walk", "OSL shading on: Cycles on the CPU or OptiX")
 
-    def cache_key(self, source, space, alpha, wrap, config):
+    def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's mip atlas (``source`` a file, or a UDIM image's
         {tile: file})."""
         if isinstance(source, dict):
-            return cache.tiles_key(source, space, alpha, wrap, config)
-        return cache.texture_key(source, space, alpha, wrap, config)
+            return cache.tiles_key(source, space, alpha, wrap, config, encoded_blend)
+        return cache.texture_key(source, space, alpha, wrap, config, encoded_blend)
 
     def shared_bakes(self, spec):
         """What every texture's Script node shares, by the progress step baking it:
@@ -185,8 +201,7 @@ class OslPath:
             image = nodes.bound_image(group)
             nodes.set_inputs(group, dict(
                 values, straight_alpha=int(group.get("ewa_straight_alpha", 0)),
-                srgb_encoded=int(texture.space == SRGB and image is not None
-                                 and not image.is_float),
+                srgb_encoded=int(image is not None and blended_encoded(image, texture.space)),
                 interpolation=nodes.interpolation_code(group)))
 
     def files(self, group):
@@ -223,12 +238,12 @@ class NodePath:
     summary = ("Node path: Cycles' own nodes, OSL off, every device",
                "Probes at 1 spp; beyond, Blender's read (the samples filter)")
 
-    def cache_key(self, source, space, alpha, wrap, config):
+    def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's node atlas (``source`` a file, or a UDIM image's
         {tile: file})."""
         if isinstance(source, dict):
-            return cache.node_tiles_key(source, space, alpha, wrap, config)
-        return cache.node_atlas_key(source, space, alpha, wrap, config)
+            return cache.node_tiles_key(source, space, alpha, wrap, config, encoded_blend)
+        return cache.node_atlas_key(source, space, alpha, wrap, config, encoded_blend)
 
     def shared_bakes(self, spec):
         """Nothing: the node path weighs its probes itself."""

@@ -17,7 +17,8 @@ command line), ``renders_measure`` (in this Blender; ``texture_cache_job`` in a 
 one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in the
 modules above; ``bench denoised`` (test 6) is ``denoised_command``, ``denoised_scenes``,
 ``denoised_masks``, ``denoised_measure`` and ``denoised_report``, on ``bench renders``' render
-loop, metrics and plots; ``bench switch`` is ``graph_switch``.
+loop, metrics and plots; ``bench switch`` is ``graph_switch``,
+``bench srgb`` ``srgb_levels``.
 """
 
 import json
@@ -48,6 +49,13 @@ def switch(argv):
     switched (``graph_switch``, its own command-line options); returns the exit code."""
     from . import graph_switch
     return graph_switch.main(argv)
+
+
+def srgb(argv):
+    """``bench srgb``: 8-bit sRGB textures' 1-spp filter against what their node converges
+    to (``srgb_levels``, its own command-line options); returns the exit code."""
+    from . import srgb_levels
+    return srgb_levels.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

@@ -134,25 +134,30 @@ def _check_settings(wrap, alpha):
         raise ValueError(f"alpha mode {alpha!r} is not one of {source_image.ALPHA_MODES}")
 
 
-def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+def texture_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a texture's baked atlas bytes."""
     _check_settings(wrap, alpha)
     source_path = os.path.abspath(os.fspath(source_path))
     return _texture_key(_file_hash(source_path, "texture file"), colorspace, alpha, wrap,
-                        ocio_config)
+                        ocio_config, encoded_blend)
 
 
-def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression):
-    """What every atlas's content depends on besides its source pixels."""
-    return {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
-            "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
-            "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression,
-            "non_finite": source_image.NON_FINITE_TEXELS}
+def _atlas_fields(colorspace, alpha, wrap, ocio_config, compression, encoded_blend):
+    """What every atlas's content depends on besides its source pixels; the encoded
+    blend (``osl_atlas.bake_mip``) only where there is one, so others keep their keys."""
+    fields = {"colorspace": colorspace, "alpha": alpha, "wrap": wrap,
+              "ocio": _ocio_identity(ocio_config), "format_version": constants.FORMAT_VERSION,
+              "gutter": constants.ATLAS_GUTTER, "dtype": ATLAS_DTYPE, "compression": compression,
+              "non_finite": source_image.NON_FINITE_TEXELS}
+    if encoded_blend:
+        fields["encoded_blend"] = encoded_blend
+    return fields
 
 
-def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config):
+def _texture_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": osl_atlas.KIND, "source_sha256": source_hash,
-                    **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
+                    **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION,
+                                    encoded_blend)})
 
 
 def _asset_name(stem, key):
@@ -161,7 +166,7 @@ def _asset_name(stem, key):
 
 
 def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                 progress=None):
+                 progress=None, encoded_blend=None):
     """The cached mip atlas of a texture, baked into ``folder`` first if need be.
 
     Arguments as ``osl_atlas.bake_mip``; ``progress(fraction)`` is passed to the bake (a cache
@@ -173,14 +178,14 @@ def ensure_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_co
     source_path = os.path.abspath(os.fspath(source_path))
     _check_settings(wrap, alpha)
     source_hash = _file_hash(source_path, "texture file")
-    key = _texture_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    key = _texture_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = os.path.splitext(os.path.basename(source_path))[0]
 
     def bake(target):
         meta = osl_atlas.bake_mip(source_path, target, wrap, colorspace=colorspace,
                                   dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
                                   ocio_config=ocio_config, progress=progress,
-                                  extra_meta={KEY_FIELD: key})
+                                  extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         if meta["source_hash"] != source_hash:
             _remove(target)
             raise CacheError(f"{source_path}: the file changed while it was being baked; "
@@ -198,57 +203,58 @@ def _tile_files(tiles):
                    for number, path in tiles.items()}
 
 
-def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+def tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a UDIM atlas's bytes: each tile's
     number and file content, and the texture settings."""
     _check_settings(wrap, alpha)
-    return _tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
+    return _tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config, encoded_blend)
 
 
-def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({
         "kind": osl_atlas.TILES_KIND,
         "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
         "table": [constants.UDIM_COLUMNS, constants.UDIM_ROWS, constants.UDIM_BLOCK],
-        **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION)})
+        **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION, encoded_blend)})
 
 
-def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None):
+def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a texture's node-path atlas."""
     _check_settings(wrap, alpha)
     return _node_key(_file_hash(os.path.abspath(os.fspath(source_path)), "texture file"),
-                     colorspace, alpha, wrap, ocio_config)
+                     colorspace, alpha, wrap, ocio_config, encoded_blend)
 
 
-def _node_fields(colorspace, alpha, wrap, ocio_config):
+def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend):
     return {"spacing": constants.NODE_PROBE_SPACING,
             "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
                                 gaussian_pyramid.GAUSSIAN_VARIANCE],
-            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION)}
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION,
+                            encoded_blend)}
 
 
-def _node_key(source_hash, colorspace, alpha, wrap, ocio_config):
+def _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": node_atlas.KIND, "source_sha256": source_hash,
-                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
 
 
 def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None):
+                      progress=None, encoded_blend=None):
     """The cached node-path atlas of a texture and its level table
     (``node_atlas.table_path``), baked into ``folder`` first if need be; as
-    ``ensure_atlas``."""
+    ``ensure_atlas``, ``encoded_blend`` as ``node_atlas.bake_atlas``."""
     started = time.perf_counter()
     source_path = os.path.abspath(os.fspath(source_path))
     _check_settings(wrap, alpha)
     source_hash = _file_hash(source_path, "texture file")
-    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config)
+    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = os.path.splitext(os.path.basename(source_path))[0] + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_atlas(source_path, target, wrap, colorspace=colorspace,
                                      alpha=alpha, ocio_config=ocio_config,
                                      compression=NODE_ATLAS_COMPRESSION, progress=progress,
-                                     extra_meta={KEY_FIELD: key})
+                                     extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         if _file_hash(source_path, "texture file") != source_hash:
             _remove(target)
             _remove(node_atlas.table_path(target))
@@ -264,20 +270,21 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
                    started, table_matches)
 
 
-def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None):
+def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
     """SHA-256 (hex) of everything that decides a UDIM image's node-path atlases."""
     _check_settings(wrap, alpha)
-    return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config)
+    return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config,
+                           encoded_blend)
 
 
-def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config):
+def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
     return _digest({"kind": node_atlas.TABLE_KIND,
                     "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
-                    **_node_fields(colorspace, alpha, wrap, ocio_config)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
 
 
 def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None, stem=None):
+                      progress=None, stem=None, encoded_blend=None):
     """The cached node-path atlases of a UDIM image's tiles ({tile number: image path})
     and their level table, baked into ``folder`` first if need be
     (``node_atlas.bake_tile_atlases``). The Asset is the table: its meta holds what the
@@ -288,14 +295,14 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
     tiles, hashes = _tile_files(tiles)
-    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_tile_atlases(
             tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
             alpha=alpha, ocio_config=ocio_config, compression=NODE_ATLAS_COMPRESSION,
-            progress=progress, extra_meta={KEY_FIELD: key})
+            progress=progress, extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         changed = [n for n, path in tiles.items() if _file_hash(path, "tile file") != hashes[n]]
         if changed:
             _remove(target)
@@ -324,7 +331,7 @@ def table_path(atlas_path):
 
 
 def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                 progress=None, stem=None):
+                 progress=None, stem=None, encoded_blend=None):
     """The cached atlas of a UDIM image's tiles ({tile number: image path}) and its tile
     table (``table_path``), baked into ``folder`` first if need be (``osl_atlas.bake_tiles``).
 
@@ -337,14 +344,14 @@ def ensure_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=N
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
     tiles, hashes = _tile_files(tiles)
-    key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config)
+    key = _tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend)
     stem = stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]
 
     def bake(target):
         meta = osl_atlas.bake_tiles(tiles, target, table_path(target), wrap, colorspace=colorspace,
                                     dtype=ATLAS_DTYPE, compression=ATLAS_COMPRESSION, alpha=alpha,
                                     ocio_config=ocio_config, progress=progress,
-                                    extra_meta={KEY_FIELD: key})
+                                    extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         changed = [tile["number"] for tile in meta["tiles"]
                    if tile["source_hash"] != hashes[tile["number"]]]
         if changed:
