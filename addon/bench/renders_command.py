@@ -62,6 +62,10 @@ def parse_args(argv):
     parser.add_argument("--res", type=int, help="image side in pixels (128)")
     parser.add_argument("--spp", help="test 2 sample counts (1,4,16,64,256)")
     parser.add_argument("--ref-spp", type=int, help="samples of the references (4096)")
+    parser.add_argument("--reference", choices=("linear", "closest"), default="linear",
+                        help="test 2's reference: the node's own look (linear, SVM Linear: "
+                             "what the converted Linear node converges to) or the texture "
+                             "point-sampled (closest, SVM Closest)")
     parser.add_argument("--repeats", type=int, help="timed renders per point, after a warm-up (3)")
     parser.add_argument("--scenes", help="comma list of grazing,tilted,tunnel,sphere,plane45 "
                                          "(grazing,tilted,tunnel)")

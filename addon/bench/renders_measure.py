@@ -176,16 +176,24 @@ def cached_render(name, build):
     return load(path)
 
 
-def test2_reference_name(scene_name, texture_name, res, spp):
-    return f"ref_{scene_name}_{texture_name}_{res}_{spp}"
+#: Test 2's references: what each point-samples or interpolates, and the method making it.
+TEST2_REFERENCES = {"linear": SVM_LINEAR, "closest": USER_REFERENCE}
 
 
-def test2_reference(scene_name, texture_name, textures, res, spp):
-    """Point-sampled (SVM Closest) at many samples, another seed than the test renders."""
+def test2_reference_name(scene_name, texture_name, res, spp, kind="closest"):
+    prefix = "ref" if kind == "closest" else f"ref_{kind}"
+    return f"{prefix}_{scene_name}_{texture_name}_{res}_{spp}"
+
+
+def test2_reference(scene_name, texture_name, textures, res, spp, kind="closest"):
+    """Test 2's reference at many samples, another seed than the test renders: the
+    texture point-sampled (``kind`` "closest", SVM Closest: BENCHMARK's) or the node's own
+    look ("linear", SVM Linear: what a converted Linear node converges to, 8-bit sRGB
+    texels blended encoded included)."""
     return cached_render(
-        test2_reference_name(scene_name, texture_name, res, spp),
-        lambda: build_test2(scene_name, textures[texture_name], USER_REFERENCE, res, spp,
-                            REFERENCE_SEED)[0])
+        test2_reference_name(scene_name, texture_name, res, spp, kind),
+        lambda: build_test2(scene_name, textures[texture_name], TEST2_REFERENCES[kind], res,
+                            spp, REFERENCE_SEED)[0])
 
 
 def lit_reference(material, textures, res, spp):
@@ -242,7 +250,8 @@ def run_test2(args, textures, methods, workdir, out):
     for scene_name in args.scenes:
         for texture_name in args.textures:
             tag = f"test 2 {scene_name}/{texture_name}"
-            reference = test2_reference(scene_name, texture_name, textures, args.res, args.ref_spp)
+            reference = test2_reference(scene_name, texture_name, textures, args.res,
+                                        args.ref_spp, args.reference)
             mask = reference[..., 3] > COVERED_ALPHA
 
             def build(method, spp, scene_name=scene_name, texture_name=texture_name):
@@ -277,7 +286,7 @@ def texture_cache_results(args, scene_name, texture_name, textures, results, tag
     import subprocess
     progress(f"{tag}: {TEXTURE_CACHE.label} (bpy 5.2 process)")
     reference = reference_path(test2_reference_name(scene_name, texture_name, args.res,
-                                                    args.ref_spp))
+                                                    args.ref_spp, args.reference))
     job = {"scene": scene_name, "texture": textures[texture_name], "res": args.res,
            "spp": args.spp, "repeats": args.repeats, "reference": reference}
     done = subprocess.run([args.bpy52, TEXTURE_CACHE_JOB, json.dumps(job)],

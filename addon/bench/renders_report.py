@@ -151,9 +151,17 @@ def print_test2_regions(out, results, methods, spps):
     print(table(header, rows), file=out)
 
 
+def reference_label(args):
+    """Test 2's reference method as the tables name it (runs before ``--reference``:
+    SVM Closest)."""
+    return {"linear": "SVM Linear", "closest": "SVM Closest"}[getattr(args, "reference",
+                                                                      "closest")]
+
+
 def test2_title(args, scene_name, texture_name, covered_pixels):
     return (f"Test 2, {scene_name}, {texture_name}: {args.res}², {PIXEL_FILTER}, NMSE vs "
-            f"{args.ref_spp}-spp SVM Closest ({covered_pixels} covered pixels), render s "
+            f"{args.ref_spp}-spp {reference_label(args)} ({covered_pixels} covered pixels), "
+            "render s "
             f"(median of {args.repeats})")
 
 
@@ -273,8 +281,11 @@ def measured_text(report):
         + f", {lit}. " + cache_text(report)
         + f"The EWA presets ({', '.join(args.presets)}) convert and bake the "
         "material through the add-on's public API (`convert_scene`, `bake_scene`), then a plain "
-        f"render. NMSE is over the covered pixels against a {args.ref_spp}-spp point-sampled "
-        "(SVM Closest) reference of "
+        f"render. NMSE is over the covered pixels against a {args.ref_spp}-spp "
+        + ("point-sampled (SVM Closest) reference" if reference_label(args) == "SVM Closest"
+           else "reference of the node's own look (SVM Linear: what the converted Linear node "
+                "converges to, 8-bit sRGB texels blended encoded; test 5's stays point-sampled)")
+        + " of "
         + (f"seed {seeds['references']} (test renders: seed {seeds['tests']})" if seeds
            else "another seed than the test renders (seeds not recorded)")
         + "; render time is the wall time of `bpy.ops.render.render` alone, the median of "

@@ -393,6 +393,14 @@ def _test2_cells(case, threshold):
             ratio_text(summary["ratio_to_best"][TEST2_PRESET][threshold], reached)]
 
 
+def _test2_reference_text(renders):
+    """What the runs' test-2 reference is (runs before ``--reference``: point-sampled)."""
+    texts = {"closest": "a point-sampled (SVM Closest) reference", "linear": "a reference "
+             "of the node's own look (SVM Linear: what the converted Linear node converges to)"}
+    kinds = sorted({found["config"].get("reference", "closest") for _, found in renders})
+    return " or ".join(texts[kind] for kind in kinds) or texts["closest"]
+
+
 def _test2(renders):
     out = ["## Test 2: time to quality\n\n"
            "Measured as a user renders by `python -m ewa_texture_filter bench renders` "
@@ -400,8 +408,8 @@ def _test2(renders):
            "and baked through the public API with each preset on its own path, Cycles' default "
            "pixel filter (Blackman–Harris 1.5) and jittered samples, against every built-in "
            "(SVM Closest, Linear, Cubic, the node with OSL, Blender 5.2's texture cache with "
-           "auto-generated mipmaps), NMSE against a point-sampled (SVM Closest) reference of "
-           "many samples. This "
+           "auto-generated mipmaps), NMSE against " + _test2_reference_text(renders)
+           + " of many samples. This "
            "section is generated from the runs' JSON files beside it; their pages hold every "
            "ladder, the other presets and the lit scenes of test 5 "
            "([user-renders-lit.md](user-renders-lit.md)). Seconds: time until the NMSE "
