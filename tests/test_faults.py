@@ -310,6 +310,28 @@ def test_a_running_bakes_files_are_not_taken_for_leftovers(tmp_path):
     assert not [n for n in listing(folder) if n.startswith(".")]
 
 
+def test_a_killed_writers_packed_and_memory_files_are_removed_by_the_next_bake(tmp_path):
+    """An image's packed bytes and the pixels of an image in memory are written under
+    ``packed/`` and ``memory/`` without a lock: a temporary file there whose writer is gone
+    is removed by the next bake of the folder; a running writer's (this process's) stays."""
+    folder = tmp_path / "cache"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    left = []
+    for name in asset_lock.UNLOCKED_SUBFOLDERS:
+        (folder / name).mkdir(parents=True)
+        target = folder / name / "photo.png"
+        left.append(folder / name / (exr.temporary_prefix(target).replace(
+            f"-{os.getpid()}-", f"-{dead.pid}-") + ".png"))
+        left[-1].write_bytes(b"half a file")
+    running = folder / "memory" / (exr.temporary_prefix(folder / "memory" / "paint.png") + ".png")
+    running.write_bytes(b"being written")
+    source = write_float(tmp_path / "a.exr", np.full((16, 16, 3), 0.5, dtype=np.float32))
+    assert cache.ensure_node_atlas(source, folder, "repeat").baked
+    assert not any(path.exists() for path in left)
+    assert running.exists()
+
+
 # --- render -o onto what the scene reads ------------------------------------------
 
 @pytest.mark.parametrize("target", ["the source texture", "the .blend", "a baked atlas"])

@@ -173,4 +173,43 @@ def clean_leftovers(folder):
         except LockError:
             continue  # a bake is running: its files are not leftovers
         removed.append(entry.path)
+    for name in UNLOCKED_SUBFOLDERS:
+        removed += _dead_writers_files(os.path.join(folder, name))
+    return removed
+
+
+#: Subfolders of a bake folder whose files are written without a lock (an image's packed
+#: bytes, the pixels of an image held in memory), each through a temporary file named by
+#: ``exr.temporary_prefix``.
+UNLOCKED_SUBFOLDERS = ("packed", "memory")
+
+
+def _alive(pid):
+    """Whether a process of this pid runs (on this machine)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # someone else's, or not to be asked: keep its files
+    return True
+
+
+def _dead_writers_files(folder):
+    """Remove the temporary files in ``folder`` whose writer is no longer running; returns
+    their paths. No lock guards these writes, so the writer's pid alone tells."""
+    removed = []
+    if not os.path.isdir(folder):
+        return removed
+    for entry in sorted(os.scandir(folder), key=lambda e: e.name):
+        if not (entry.name.startswith(".") and exr.TEMPORARY_MARK in entry.name
+                and entry.is_file()):
+            continue
+        pid = entry.name.rpartition(exr.TEMPORARY_MARK)[2].split("-", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(entry.path)
+            removed.append(entry.path)
     return removed

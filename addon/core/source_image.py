@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import OpenImageIO as oiio
 
+from . import exr
 from .box_pyramid import strip_rows
 
 #: Ways to read a file's alpha channel; ``None`` lets the file say.
@@ -282,7 +283,8 @@ def save_pixels(path, pixels):
     height, width, channels = pixels.shape
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, channels, kind[pixels.dtype][0]))
     buf.set_pixels(oiio.ROI.All, pixels)
-    temporary = f"{os.fspath(path)}.tmp{kind[pixels.dtype][1]}"
+    temporary = os.path.join(os.path.dirname(os.fspath(path)),
+                             exr.temporary_prefix(path) + kind[pixels.dtype][1])
     try:
         if not buf.write(temporary):
             raise TextureError(f"{path}: cannot write ({_one_line(buf.geterror())})")
