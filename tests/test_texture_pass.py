@@ -101,13 +101,17 @@ def test_a_saved_file_renders_blenders_read_without_the_addon(tmp_path):
 def test_a_lit_ground_with_the_denoiser_is_corrected_then_denoised(tmp_path):
     texture = write_png(tmp_path / "texture.png", 6)
     found = run("renders", {"res": 48, "spp": 8, "texture": texture, "principled": True,
-                            "denoise": True}, tmp_path)
+                            "denoise": True, "bystander": True}, tmp_path)
     assert found["why"].startswith("on:")
     one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
     assert np.isfinite(passes).all()
     inside = (off[..., 3] > 1.0 - 1e-6)
     # denoised both: the corrected image differs from Blender's where the colour does
     assert nmse(passes[inside][:, :3], off[inside][:, :3]) > 1e-5
+    # where no converted surface reaches (the unconverted cube): Blender's own denoised
+    # image, whatever the denoiser made of the corrected ground around it
+    same = inside & np.all(passes == off, axis=-1)
+    assert same.sum() > 60, same.sum()
     assert found["after"] == found["before"]
 
 

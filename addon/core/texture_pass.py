@@ -82,6 +82,11 @@ def _input(name):
     return E.inp(name, E.FLOAT)
 
 
+#: The combination's output, when denoised, that says which pixels take its denoised
+#: image (1) and which Blender's own (0).
+REACHED = "Reached"
+
+
 def one_surface():
     """1 where one converted surface alone covers the pixel and the pass's centre ray
     hits it, else 0."""
@@ -134,8 +139,11 @@ def combination(denoised):
     surface's emission in its albedo: measured), and ``Emission c``, added back after
     denoising. The emission leaves every pixel a converted surface reaches, the
     silhouettes too: a denoiser given emission on some pixels and none on their
-    neighbours darkened the silhouettes (measured on the demo's horizon). Pixels no
-    converted surface reaches are the render's own, as Cycles' denoiser would have them."""
+    neighbours darkened the silhouettes (measured on the demo's horizon). ``Reached``:
+    1 where a converted surface reaches the pixel; elsewhere the image is Blender's own
+    denoised (a second denoiser run of the render's own image and guides): a denoiser
+    sees far around a pixel, and the corrected ground changed what it made of a mirror
+    ball showing it (test 6, marks ground, 4 spp: the ball's NMSE 1.42x Blender's)."""
     mask = one_surface()
     reached = E.math("GREATER_THAN", _input(SURFACE_COVER), 0.0)
     outputs = {}
@@ -162,6 +170,8 @@ def combination(denoised):
         outputs[f"Albedo {c}"] = E.sub(E.madd(mask, diffuse, b("Denoising Albedo")),
                                        E.mul(reached, b("Emit")))
         outputs[f"Emission {c}"] = converted_emission
+    if denoised:
+        outputs[REACHED] = reached
     return outputs
 
 
@@ -180,8 +190,8 @@ def combine(beauty, texture_pass, denoised=False):
     """The combination in NumPy over whole images: ``beauty`` {pass name: H x W x 3 (or
     more) array} (``BEAUTY_COLOURS`` and ``AOV_SURFACE``; ``Denoising Albedo`` when
     ``denoised``), ``texture_pass`` likewise (``PASS_COLOURS`` and ``AOV_SURFACE``).
-    Returns {"Image": H x W x 3} or, ``denoised``, {"Noisy", "Albedo", "Emission"}; and
-    "Mask": H x W."""
+    Returns {"Image": H x W x 3} or, ``denoised``, {"Noisy", "Albedo", "Emission",
+    "Reached": H x W}; and "Mask": H x W."""
     shape = np.asarray(beauty["Image"]).shape[:2]
     flat = {}
     for name, kind in inputs(denoised):
@@ -194,6 +204,8 @@ def combine(beauty, texture_pass, denoised=False):
     env = E.Env(int(np.prod(shape)), inputs=flat)
     values = E.evaluate([outputs[n] for n in names] + [one_surface()], env)
     result = {"Mask": values[-1].reshape(shape)}
+    if REACHED in names:
+        result[REACHED] = values[names.index(REACHED)].reshape(shape)
     for prefix in ("Image", "Noisy", "Albedo", "Emission"):
         if f"{prefix} R" in names:
             result[prefix] = np.stack([values[names.index(f"{prefix} {c}")].reshape(shape)

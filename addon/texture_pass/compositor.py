@@ -129,18 +129,15 @@ def _combined(tree, group, prefix, alpha, role, height=0.0):
     return node.outputs[0]
 
 
-def _denoise(tree, source, group, denoise):
-    """The corrected image through the compositor's denoiser as Cycles' settings say (its
-    albedo guide corrected with the colour, its normal the beauty's), and the exact
-    emission added after it, channel by channel."""
-    node = _add(tree, "CompositorNodeDenoise", "denoise", (100.0, 0.0))
-    tree.links.new(_combined(tree, group, "Noisy", source.outputs["Alpha"], "noisy"),
-                   node.inputs["Image"])
+def _denoiser(tree, role, image, albedo, normal, denoise, height):
+    """A Denoise node of ``image`` with Cycles' settings (``denoise``) and the guides it
+    asks for; returns its output split into channels."""
+    node = _add(tree, "CompositorNodeDenoise", role, (100.0, height))
+    tree.links.new(image, node.inputs["Image"])
     if denoise["input_passes"] != "RGB":
-        tree.links.new(_combined(tree, group, "Albedo", None, "albedo", -200.0),
-                       node.inputs["Albedo"])
+        tree.links.new(albedo, node.inputs["Albedo"])
     if denoise["input_passes"] == "RGB_ALBEDO_NORMAL":
-        tree.links.new(source.outputs["Denoising Normal"], node.inputs["Normal"])
+        tree.links.new(normal, node.inputs["Normal"])
     prefilter, quality = denoise["prefilter"], denoise["quality"]
     if hasattr(node, "prefilter"):  # 4.2: properties
         node.use_hdr, node.prefilter = True, prefilter
@@ -149,16 +146,43 @@ def _denoise(tree, source, group, denoise):
         node.inputs["Prefilter"].default_value = prefilter.title()
         if quality:
             node.inputs["Quality"].default_value = quality.title()
-    split = _add(tree, "CompositorNodeSeparateColor", "denoised", (300.0, 0.0))
+    split = _add(tree, "CompositorNodeSeparateColor", f"{role} split", (300.0, height))
     tree.links.new(node.outputs["Image"], split.inputs[0])
-    image = _add(tree, "CompositorNodeCombineColor", "image", (500.0, 0.0))
+    return split
+
+
+def _math(tree, operation, role, a, b, c=None):
+    node = _add(tree, _math_type(), role, (450.0, 0.0))
+    node.operation = operation
+    for socket, value in zip(node.inputs, (a, b, c)):
+        if value is not None:
+            tree.links.new(value, socket)
+    return node.outputs[0]
+
+
+def _denoise(tree, source, group, denoise):
+    """The corrected image through the compositor's denoiser as Cycles' settings say (its
+    albedo guide corrected with the colour, its normal the beauty's), the exact emission
+    added after it, channel by channel; where no converted surface reaches a pixel,
+    Blender's own image denoised (a second denoiser of the render's image and guides)."""
+    normal = source.outputs["Denoising Normal"]
+    ours = _denoiser(tree, "denoise", _combined(tree, group, "Noisy", source.outputs["Alpha"],
+                                                "noisy"),
+                     _combined(tree, group, "Albedo", None, "albedo", -200.0), normal, denoise,
+                     0.0)
+    blenders = _denoiser(tree, "denoise beauty", source.outputs["Image"],
+                         source.outputs[_socket_name("Denoising Albedo")], normal, denoise,
+                         -400.0)
+    reached = group.outputs[tp.REACHED]
+    image = _add(tree, "CompositorNodeCombineColor", "image", (650.0, 0.0))
     for c in tp.CHANNELS:
-        add = _add(tree, _math_type(), f"add emission {c}", (400.0, -60.0 * len(c)))
-        add.operation = "ADD"
-        tree.links.new(split.outputs[_channel(c)], add.inputs[0])
-        tree.links.new(group.outputs[f"Emission {c}"], add.inputs[1])
-        tree.links.new(add.outputs[0], image.inputs[_channel(c)])
-    tree.links.new(split.outputs["Alpha"], image.inputs["Alpha"])
+        channel = _channel(c)
+        corrected = _math(tree, "ADD", f"add emission {c}", ours.outputs[channel],
+                          group.outputs[f"Emission {c}"])
+        change = _math(tree, "SUBTRACT", f"change {c}", corrected, blenders.outputs[channel])
+        tree.links.new(_math(tree, "MULTIPLY_ADD", f"where reached {c}", change, reached,
+                             blenders.outputs[channel]), image.inputs[channel])
+    tree.links.new(ours.outputs["Alpha"], image.inputs["Alpha"])
     return image.outputs[0]
 
 

@@ -68,6 +68,11 @@ def build(args):
         tree.links.new(image.outputs["Color"], shader.inputs["Color"])
     tree.links.new(shader.outputs[0], out.inputs["Surface"])
     plane.data.materials.append(material)
+    if args.get("bystander"):  # an unconverted object in front of the ground
+        bpy.ops.mesh.primitive_cube_add(size=1.0, location=(0.0, -2.0, 0.6))
+        grey = bpy.data.materials.new("bystander")
+        grey.use_nodes = True
+        bpy.context.active_object.data.materials.append(grey)
     world = bpy.data.worlds.new("grey")
     if world.node_tree is None:
         world.use_nodes = True
