@@ -98,10 +98,10 @@ def test_a_saved_file_renders_blenders_read_without_the_addon(tmp_path):
     assert list(without["state"]["layers"]) == ["ViewLayer"]
 
 
-def test_a_lit_ground_with_the_denoiser_is_corrected_then_denoised(tmp_path):
+def test_a_lit_ground_with_the_denoiser_is_corrected_then_denoised(tmp_path, blender):
     texture = write_png(tmp_path / "texture.png", 6)
     found = run("renders", {"res": 48, "spp": 8, "texture": texture, "principled": True,
-                            "denoise": True, "bystander": True}, tmp_path)
+                            "denoise": True, "bystander": True}, tmp_path, **blender)
     assert found["why"].startswith("on:")
     one, passes, off = (read(found[k]) for k in ("one", "passes", "off"))
     assert np.isfinite(passes).all()
