@@ -84,7 +84,7 @@ def _input(name):
 
 #: The combination's output, when denoised, that says which pixels take its denoised
 #: image (1) and which Blender's own (0).
-REACHED = "Reached"
+CORRECTED = "Corrected"
 
 
 def one_surface():
@@ -139,11 +139,13 @@ def combination(denoised):
     surface's emission in its albedo: measured), and ``Emission c``, added back after
     denoising. The emission leaves every pixel a converted surface reaches, the
     silhouettes too: a denoiser given emission on some pixels and none on their
-    neighbours darkened the silhouettes (measured on the demo's horizon). ``Reached``:
-    1 where a converted surface reaches the pixel; elsewhere the image is Blender's own
+    neighbours darkened the silhouettes (measured on the demo's horizon). ``Corrected``:
+    1 where the pixel takes this denoised image (corrected, or reached by a converted
+    surface's emission, which goes round the denoiser); elsewhere it is Blender's own
     denoised (a second denoiser run of the render's own image and guides): a denoiser
     sees far around a pixel, and the corrected ground changed what it made of a mirror
-    ball showing it (test 6, marks ground, 4 spp: the ball's NMSE 1.42x Blender's)."""
+    ball showing it (test 6, marks ground, 4 spp: the ball's NMSE 1.42x Blender's) and of
+    the ball's silhouettes (1.06x at 64 spp, the gravel ground)."""
     mask = one_surface()
     reached = E.math("GREATER_THAN", _input(SURFACE_COVER), 0.0)
     outputs = {}
@@ -171,7 +173,10 @@ def combination(denoised):
                                        E.mul(reached, b("Emit")))
         outputs[f"Emission {c}"] = converted_emission
     if denoised:
-        outputs[REACHED] = reached
+        emitting = E.math("GREATER_THAN", E.add(E.add(_input(beauty_input("Emit", "R")),
+                                                     _input(beauty_input("Emit", "G"))),
+                                               _input(beauty_input("Emit", "B"))), 0.0)
+        outputs[CORRECTED] = E.maximum(mask, E.mul(reached, emitting))
     return outputs
 
 
@@ -191,7 +196,7 @@ def combine(beauty, texture_pass, denoised=False):
     more) array} (``BEAUTY_COLOURS`` and ``AOV_SURFACE``; ``Denoising Albedo`` when
     ``denoised``), ``texture_pass`` likewise (``PASS_COLOURS`` and ``AOV_SURFACE``).
     Returns {"Image": H x W x 3} or, ``denoised``, {"Noisy", "Albedo", "Emission",
-    "Reached": H x W}; and "Mask": H x W."""
+    "Corrected": H x W}; and "Mask": H x W."""
     shape = np.asarray(beauty["Image"]).shape[:2]
     flat = {}
     for name, kind in inputs(denoised):
@@ -204,8 +209,8 @@ def combine(beauty, texture_pass, denoised=False):
     env = E.Env(int(np.prod(shape)), inputs=flat)
     values = E.evaluate([outputs[n] for n in names] + [one_surface()], env)
     result = {"Mask": values[-1].reshape(shape)}
-    if REACHED in names:
-        result[REACHED] = values[names.index(REACHED)].reshape(shape)
+    if CORRECTED in names:
+        result[CORRECTED] = values[names.index(CORRECTED)].reshape(shape)
     for prefix in ("Image", "Noisy", "Albedo", "Emission"):
         if f"{prefix} R" in names:
             result[prefix] = np.stack([values[names.index(f"{prefix} {c}")].reshape(shape)

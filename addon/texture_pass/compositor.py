@@ -163,8 +163,9 @@ def _math(tree, operation, role, a, b, c=None):
 def _denoise(tree, source, group, denoise):
     """The corrected image through the compositor's denoiser as Cycles' settings say (its
     albedo guide corrected with the colour, its normal the beauty's), the exact emission
-    added after it, channel by channel; where no converted surface reaches a pixel,
-    Blender's own image denoised (a second denoiser of the render's image and guides)."""
+    added after it, channel by channel; where the combination corrects nothing (neither
+    the colour nor a converted emission), Blender's own image denoised (a second denoiser
+    of the render's image and guides)."""
     normal = source.outputs["Denoising Normal"]
     ours = _denoiser(tree, "denoise", _combined(tree, group, "Noisy", source.outputs["Alpha"],
                                                 "noisy"),
@@ -173,14 +174,14 @@ def _denoise(tree, source, group, denoise):
     blenders = _denoiser(tree, "denoise beauty", source.outputs["Image"],
                          source.outputs[_socket_name("Denoising Albedo")], normal, denoise,
                          -400.0)
-    reached = group.outputs[tp.REACHED]
+    corrected = group.outputs[tp.CORRECTED]
     image = _add(tree, "CompositorNodeCombineColor", "image", (650.0, 0.0))
     for c in tp.CHANNELS:
         channel = _channel(c)
-        corrected = _math(tree, "ADD", f"add emission {c}", ours.outputs[channel],
-                          group.outputs[f"Emission {c}"])
-        change = _math(tree, "SUBTRACT", f"change {c}", corrected, blenders.outputs[channel])
-        tree.links.new(_math(tree, "MULTIPLY_ADD", f"where reached {c}", change, reached,
+        with_emission = _math(tree, "ADD", f"add emission {c}", ours.outputs[channel],
+                              group.outputs[f"Emission {c}"])
+        change = _math(tree, "SUBTRACT", f"change {c}", with_emission, blenders.outputs[channel])
+        tree.links.new(_math(tree, "MULTIPLY_ADD", f"where corrected {c}", change, corrected,
                              blenders.outputs[channel]), image.inputs[channel])
     tree.links.new(ours.outputs["Alpha"], image.inputs["Alpha"])
     return image.outputs[0]
