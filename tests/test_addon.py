@@ -2,16 +2,14 @@
 """The add-on in Blender 5.0.1 (and 4.2 where said): convert and revert, bake and its
 cache, the render handler. Each case runs in its own bpy process (tests/blender/addon_case.py)."""
 
-import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
 import skimage.data
 
+import blender_case
 from conftest import bpy42_python, bpy52_python
 from ewa_texture_filter.core import exact, frames, osl_atlas, source_image
 from ewa_texture_filter.core.metrics import nmse
@@ -30,20 +28,8 @@ def blender(request):
 
 
 def run_case(case, args, folder, python=None, extension_zip=None):
-    """Run ``case`` in a fresh bpy: this interpreter's with the repository's add-on, or
-    ``python``'s with ``extension_zip`` installed into a temporary user folder."""
-    path = os.path.join(folder, f"{case}.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(args, handle)
-    env = dict(os.environ)
-    if extension_zip is not None:
-        env.update(EWA_EXTENSION_ZIP=extension_zip,
-                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
-    result = subprocess.run([python or sys.executable, CASE, case, path], capture_output=True,
-                            text=True, cwd=folder, env=env)
-    if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
-        raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
-    return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
+    """Run ``case`` of the add-on job (``tests/blender/addon_case.py``) in a fresh bpy."""
+    return blender_case.run_case(CASE, case, args, folder, python, extension_zip)
 
 
 def write_png(path, seed, size=(64, 64), alpha=False):

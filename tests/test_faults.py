@@ -21,6 +21,7 @@ import OpenEXR
 import OpenImageIO as oiio
 import pytest
 
+import blender_case
 from conftest import bpy42_python, bpy52_python
 from ewa_texture_filter.core import asset_lock, cache, exr, node_atlas, osl_atlas, source_image
 from test_cli_blender import (cli, digest, made_scene, one_line_error, project,  # noqa: F401
@@ -30,18 +31,7 @@ JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "fault
 
 
 def run_job(case, args, folder, python=None, extension_zip=None):
-    path = os.path.join(folder, f"{case}.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(args, handle)
-    env = dict(os.environ)
-    if extension_zip is not None:
-        env.update(EWA_EXTENSION_ZIP=extension_zip,
-                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
-    result = subprocess.run([python or sys.executable, JOB, case, path], capture_output=True,
-                            text=True, cwd=folder, env=env)
-    if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
-        raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
-    return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
+    return blender_case.run_case(JOB, case, args, folder, python, extension_zip)
 
 
 def listing(folder):

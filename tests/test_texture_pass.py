@@ -5,7 +5,6 @@ the exact one-sample colour; everywhere else, and with the pass off, Blender's o
 leaves the scene's view layers, passes and compositor as they were. On 5.0 (the
 repository's add-on), 4.2 and 5.2 (the built extension)."""
 
-import json
 import os
 import subprocess
 import sys
@@ -14,6 +13,7 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+import blender_case
 from conftest import bpy42_python, bpy52_python
 from ewa_texture_filter.core.metrics import nmse
 from test_addon import write_png
@@ -22,18 +22,7 @@ JOB = os.path.join(os.path.dirname(os.path.abspath(__file__)), "blender", "textu
 
 
 def run(case, args, folder, python=None, extension_zip=None):
-    path = os.path.join(folder, f"{case}.json")
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(args, handle)
-    env = dict(os.environ)
-    if extension_zip is not None:
-        env.update(EWA_EXTENSION_ZIP=extension_zip,
-                   BLENDER_USER_RESOURCES=os.path.join(folder, "user-resources"))
-    result = subprocess.run([python or sys.executable, JOB, case, path], capture_output=True,
-                            text=True, cwd=folder, env=env)
-    if result.returncode != 0 or "CASE-RESULT " not in result.stdout:
-        raise AssertionError(f"{case} failed:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}")
-    return json.loads(result.stdout.split("CASE-RESULT ", 1)[1].splitlines()[0])
+    return blender_case.run_case(JOB, case, args, folder, python, extension_zip)
 
 
 def read(path):
