@@ -165,7 +165,7 @@ def converted_text(args):
     """What the page says the converted arm renders at each sample count."""
     up_to = getattr(args, "pass_up_to", None)
     cap = (f"its Pass Up To set to {up_to} spp for this run" if up_to is not None
-           else "up to the preset's Pass Up To (Production's 256 spp, Fast's 64)")
+           else "up to the preset's Pass Up To, 64 spp")
     return (
         "What the converted arm renders: at 1 spp the node path's filter (probes along each "
         "pixel's footprint, the scene's pixel filter as the kernel); from 2 spp, "
