@@ -9,7 +9,6 @@ frame, a UDIM image's tiles and which of them the scene's UVs reach — progress
 the report.
 """
 
-import contextlib
 import dataclasses
 import os
 import re
@@ -72,14 +71,8 @@ def _write_packed(folder, name, data):
     os.makedirs(os.path.dirname(path), exist_ok=True)
     if not (os.path.isfile(path) and os.path.getsize(path) == len(data)
             and open(path, "rb").read() == data):
-        temporary = os.path.join(os.path.dirname(path), exr.temporary_prefix(path) + "bytes")
-        try:
-            with open(temporary, "wb") as handle:
-                handle.write(data)
-            os.replace(temporary, path)
-        finally:  # a failed write leaves nothing; a killed one, what the next bake removes
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(temporary)
+        with exr.replacing(path, "bytes") as temporary, open(temporary, "wb") as handle:
+            handle.write(data)
     return path
 
 

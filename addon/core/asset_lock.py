@@ -155,10 +155,10 @@ def clean_leftovers(folder):
         if name.endswith(_LOCK_SUFFIX):
             target = name[1:-len(_LOCK_SUFFIX)]
         elif exr.TEMPORARY_MARK in name and name.endswith(".exr"):
-            target, _, rest = name[1:].rpartition(exr.TEMPORARY_MARK)
-            pid = rest.split("-", 1)[0]
-            if pid.isdigit():  # its writer bakes under a lock it holds, or is gone
-                if int(pid) not in holders:
+            target = name[1:].rpartition(exr.TEMPORARY_MARK)[0]
+            pid = _writer_pid(name)
+            if pid is not None:  # its writer bakes under a lock it holds, or is gone
+                if pid not in holders:
                     with contextlib.suppress(FileNotFoundError):
                         os.unlink(entry.path)
                     removed.append(entry.path)
@@ -176,6 +176,13 @@ def clean_leftovers(folder):
     for name in UNLOCKED_SUBFOLDERS:
         removed += _dead_writers_files(os.path.join(folder, name))
     return removed
+
+
+def _writer_pid(name):
+    """The pid in a temporary file's name (``exr.temporary_prefix``), None where it names
+    none (an earlier version's)."""
+    pid = name.rpartition(exr.TEMPORARY_MARK)[2].split("-", 1)[0]
+    return int(pid) if pid.isdigit() else None
 
 
 #: Subfolders of a bake folder whose files are written without a lock (an image's packed
@@ -207,8 +214,8 @@ def _dead_writers_files(folder):
         if not (entry.name.startswith(".") and exr.TEMPORARY_MARK in entry.name
                 and entry.is_file()):
             continue
-        pid = entry.name.rpartition(exr.TEMPORARY_MARK)[2].split("-", 1)[0]
-        if pid.isdigit() and not _alive(int(pid)):
+        pid = _writer_pid(entry.name)
+        if pid is not None and not _alive(pid):
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(entry.path)
             removed.append(entry.path)

@@ -132,6 +132,21 @@ def temporary_prefix(path):
     return f".{os.path.basename(os.fspath(path))}{TEMPORARY_MARK}{os.getpid()}-"
 
 
+@contextlib.contextmanager
+def replacing(path, suffix):
+    """Yield a temporary name beside ``path`` (``temporary_prefix``, then ``suffix``:
+    the extension a writer may need); on success it becomes ``path``, on failure it is
+    removed. A killed writer's file is what ``asset_lock.clean_leftovers`` removes."""
+    path = os.fspath(path)
+    temporary = os.path.join(os.path.dirname(path), temporary_prefix(path) + suffix)
+    try:
+        yield temporary
+        os.replace(temporary, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+
+
 def read(path, kind=None):
     """Read pixels (H x W x C, as stored) and metadata; refuse what is not ours.
 

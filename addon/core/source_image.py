@@ -283,15 +283,9 @@ def save_pixels(path, pixels):
     height, width, channels = pixels.shape
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height, channels, kind[pixels.dtype][0]))
     buf.set_pixels(oiio.ROI.All, pixels)
-    temporary = os.path.join(os.path.dirname(os.fspath(path)),
-                             exr.temporary_prefix(path) + kind[pixels.dtype][1])
-    try:
+    with exr.replacing(path, kind[pixels.dtype][1]) as temporary:
         if not buf.write(temporary):
             raise TextureError(f"{path}: cannot write ({_one_line(buf.geterror())})")
-        os.replace(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
     return os.fspath(path)
 
 
