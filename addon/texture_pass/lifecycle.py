@@ -131,8 +131,7 @@ def lock_interface(scene, spec, interface=None):
     is one; by default, whether Blender runs one): nothing is changed there."""
     if not (not bpy.app.background if interface is None else interface):
         return
-    wanted = (1 < spec.samples <= spec.settings["texture_pass_max_samples"]
-              and spec.settings["path"] == "nodes" and spec.settings["texture_pass"] != "off")
+    wanted = policy.settings_rule_out(spec) is None
     render = scene.render
     if wanted and LOCK_PROP not in scene.keys():
         scene[LOCK_PROP] = int(render.use_lock_interface)

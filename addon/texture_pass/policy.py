@@ -71,21 +71,30 @@ def _premise_broken(scene):
     return None
 
 
+def settings_rule_out(spec):
+    """Why the render settings of ``spec`` alone (path, preset fields, samples) leave the
+    pass out, or None: what the scene holds decides the rest."""
+    if spec.settings["path"] != "nodes":
+        return "off: the node path only (this preset takes the OSL script)"
+    if spec.settings["texture_pass"] == "off":
+        return "off: the preset's Texture Pass field"
+    if spec.samples <= 1:
+        return "not needed at 1 spp: the render is exact itself"
+    most = spec.settings["texture_pass_max_samples"]
+    if spec.samples > most:
+        return (f"off above {most} spp (the preset's Pass Up To): Blender's own samples "
+                "are finer there")
+    return None
+
+
 def decide(scene, spec, groups, viewport=False):
     """The ``Decision`` for a render of ``spec`` (``render_settings.resolve``) of
     ``scene`` whose EWA group trees are ``groups``."""
     if viewport:
         return Decision(False, "off in the viewport (it cannot run a second render): final renders only")
-    if spec.settings["path"] != "nodes":
-        return Decision(False, "off: the node path only (this preset takes the OSL script)")
-    if spec.settings["texture_pass"] == "off":
-        return Decision(False, "off: the preset's Texture Pass field")
-    if spec.samples <= 1:
-        return Decision(False, "not needed at 1 spp: the render is exact itself")
-    most = spec.settings["texture_pass_max_samples"]
-    if spec.samples > most:
-        return Decision(False, f"off above {most} spp (the preset's Pass Up To): Blender's "
-                               "own samples are finer there")
+    ruled_out = settings_rule_out(spec)
+    if ruled_out:
+        return Decision(False, ruled_out)
     broken = _premise_broken(scene)
     if broken:
         return Decision(False, f"off: {broken}")
