@@ -229,6 +229,7 @@ def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend):
     return {"spacing": constants.NODE_PROBE_SPACING,
             "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
                                 gaussian_pyramid.GAUSSIAN_VARIANCE],
+            "level_steps": [gaussian_pyramid.level_step(level) for level in range(6)],
             **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION,
                             encoded_blend)}
 

@@ -6,8 +6,9 @@ variance 1/3 texel^2: Blender's Cubic look, the Linear look blurred a little. Le
 ``l >= 1`` holds the texture blurred by a Gaussian of variance ``2^(l - 1)`` level-0
 texels^2, stored as cubic B-spline coefficients, so that one Cubic read of the Image
 Texture node *is* that Gaussian-blurred texture (the cardinal spline of its samples).
-Level ``l >= 1`` is sampled every ``2^((l - 1) // 2)`` texels: its deviation stays 1
-to 1.4 samples. ``node_filter`` blends the two levels around the variance a footprint
+Level ``l`` is sampled every ``2^(l // 2)`` texels: its deviation is 1 sample at odd
+levels and 0.71 at even ones (level 2 every 2 texels: measured as exact as every texel
+on test 2, for a quarter of its texels; docs/math.md section 8). ``node_filter`` blends the two levels around the variance a footprint
 needs (docs/math.md, "The node path"); ``node_atlas`` packs them into one file.
 """
 
@@ -29,7 +30,7 @@ _PREFILTER_REACH = 10
 
 def level_step(level):
     """Level-0 texels per sample of ``level`` (before rounding sizes up)."""
-    return 1 if level == 0 else 2 ** ((level - 1) // 2)
+    return 1 if level == 0 else 2 ** (level // 2)
 
 
 def level_sizes(width, height):

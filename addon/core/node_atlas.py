@@ -28,28 +28,21 @@ ATLAS_COMPRESSION = "none"
 
 
 def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
-    """The three full-size levels in two rows (0 and 1, then 2 below 0), the coarser
-    levels in pairs side by side below level 1, one pair per row: about 2 W x 2 H pixels
-    (every level framed by its gutter)."""
+    """Levels 0 and 1 (full size) side by side, then the coarser levels left to right in
+    shelves as wide as those two, a shelf as tall as its first level: about 2 W x 1.5 H
+    pixels for 2.67 W x H of levels (every level framed by its gutter)."""
     sizes = level_sizes(width, height)
     g = gutter
-    (w0, h0), rest = sizes[0], sizes[1:]
-    rects = [(g, g, w0, h0)]
-    if rest:
-        rects.append((w0 + 3 * g, g) + rest[0])
-    if len(rest) > 1:
-        rects.append((g, h0 + 3 * g) + rest[1])
-    x0, y = w0 + 3 * g, max(h0, rest[0][1] if rest else 0) + 3 * g
-    for pair in range(3, len(sizes), 2):
-        x, row_height = x0, 0
-        for w, h in sizes[pair:pair + 2]:
-            rects.append((x, y, w, h))
-            x += w + 2 * g
-            row_height = max(row_height, h)
-        y += row_height + 2 * g
-    atlas_width = max(x + w for x, _, w, _ in rects) + g
-    atlas_height = max(y + h for _, y, _, h in rects) + g
-    return Layout(int(atlas_width), int(atlas_height), g, tuple(rects))
+    shelf_width = sum(w + 2 * g for w, _ in sizes[:2])
+    rects, x, y, shelf_height = [], 0, 0, 0
+    for w, h in sizes:
+        if x and x + w + 2 * g > shelf_width:  # the shelf is full: start the next one
+            x, y, shelf_height = 0, y + shelf_height, 0
+        rects.append((x + g, y + g, w, h))
+        x += w + 2 * g
+        shelf_height = max(shelf_height, h + 2 * g)
+    atlas_width = max(shelf_width, max(rx + w + g for rx, _, w, _ in rects))
+    return Layout(int(atlas_width), int(y + shelf_height), g, tuple(rects))
 
 
 def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
