@@ -18,7 +18,8 @@ one), ``renders_report`` and ``progress``, with its scenes, metrics and plots in
 modules above; ``bench denoised`` (test 6) is ``denoised_command``, ``denoised_scenes``,
 ``denoised_masks``, ``denoised_measure`` and ``denoised_report``, on ``bench renders``' render
 loop, metrics and plots; ``bench switch`` is ``graph_switch``,
-``bench srgb`` ``srgb_levels``.
+``bench srgb`` ``srgb_levels``, ``bench memory`` ``memory_command`` (each arm a
+``memory_job`` process).
 """
 
 import json
@@ -56,6 +57,14 @@ def srgb(argv):
     to (``srgb_levels``, its own command-line options); returns the exit code."""
     from . import srgb_levels
     return srgb_levels.main(argv)
+
+
+def memory(argv):
+    """``bench memory``: files, bake time and render memory of converted textures against
+    Blender's node and maketx (``memory_command``, its own command-line options); returns
+    the exit code."""
+    from . import memory_command
+    return memory_command.main(argv)
 
 
 def run(mode, output, work=None, report_only=False, log=print):

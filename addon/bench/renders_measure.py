@@ -77,7 +77,7 @@ def megabytes(stats):
     return float(found.group(1)) * {"K": 1e-3, "M": 1.0, "G": 1e3, "T": 1e6}[found.group(2)]
 
 
-def _process_status_mb(field):
+def process_status_mb(field):
     """A /proc/self/status field (VmRSS, VmHWM) in MB; None off Linux."""
     try:
         with open("/proc/self/status") as status:
@@ -107,7 +107,7 @@ def peak_memory(call):
     layer's; the process's adds Blender's render result, compositor and the add-on."""
     import bpy
     seen = []
-    before = _process_status_mb("VmRSS") if _reset_peak_rss() else None
+    before = process_status_mb("VmRSS") if _reset_peak_rss() else None
 
     def record(stats, *_):
         mb = megabytes(str(stats))
@@ -118,7 +118,7 @@ def peak_memory(call):
         result = call()
     finally:
         bpy.app.handlers.render_stats.remove(record)
-    peak = _process_status_mb("VmHWM") if before is not None else None
+    peak = process_status_mb("VmHWM") if before is not None else None
     return result, max(seen, default=None), (None if peak is None else peak - before)
 
 

@@ -46,6 +46,10 @@ def main(argv=None):
             from .commands import bench_srgb
 
             return bench_srgb(argv[2:])
+        if argv[:2] == ["bench", "memory"]:  # its own options (``bench.memory``)
+            from .commands import bench_memory
+
+            return bench_memory(argv[2:])
         if _command_name(argv) in BLENDER_COMMANDS:
             from . import blender
 

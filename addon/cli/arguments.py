@@ -289,7 +289,9 @@ def parser():
                     "(docs/user-renders-denoised.md); `bench switch [--help]` times what an artist "
                     "waits for while the node path's graphs are made and switched "
                     "(docs/addon.md); `bench srgb [--help]` checks that 8-bit sRGB textures "
-                    "converge where their node does (docs/math.md §8). Runs from a source checkout only: the extension "
+                    "converge where their node does (docs/math.md §8); `bench memory [--help]` measures "
+                    "files, bake time and render memory against Blender's node and maketx "
+                    "(docs/addon.md, \"Disk and memory\"). Runs from a source checkout only: the extension "
                     "zip leaves the benchmark out.")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", dest="mode", action="store_const", const="quick",

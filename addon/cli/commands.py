@@ -126,6 +126,17 @@ def bench_srgb(argv):
     return srgb(argv)
 
 
+def bench_memory(argv):
+    """``bench memory ARGS``: files, bake time and render memory of converted textures
+    against Blender's node and maketx (``bench.memory``, its own options); returns the exit
+    code."""
+    try:
+        from ..bench import memory
+    except ModuleNotFoundError as error:
+        _needs_checkout(error)
+    return memory(argv)
+
+
 # -- presets ----------------------------------------------------------------------------
 
 def _preset_sources(args):

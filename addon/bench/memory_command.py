@@ -1,0 +1,271 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``bench memory``: what a converted texture costs in files, bake time and render
+memory, against Blender's own node and OpenImageIO's maketx on the same source.
+
+Per source kind (8-bit grey, RGB and RGBA PNGs, a 16-bit RGB PNG, half and float RGB
+EXRs; photograph-like content: ``make_source``) and size, each arm in a process of its
+own (``memory_job``), side by side in one run: maketx's time; the bake's time, peak
+resident memory and files, for the add-on's default preset (the node path) and Reference
+(the OSL path); a 1-spp render's peak device memory (Cycles' status line) above the
+same scene untextured, for Blender's node and each preset. The texels' bytes in Cycles'
+memory are what Cycles holds for the unconverted image (``cycles_texel_bytes``).
+
+    python -m ewa_texture_filter bench memory [--size 2048] [--big 8192] [--kinds ...]
+        [--repeats 1] [--json PATH] [--markdown PATH] [--update-doc docs/addon.md]
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from . import machine
+from .memory_job import RESULT
+from .progress import progress
+from .tables import table
+
+#: Source kinds: (channels, file type, OpenImageIO pixel type name).
+KINDS = {"grey8": (1, "png", "uint8"), "rgb8": (3, "png", "uint8"), "rgba8": (4, "png", "uint8"),
+         "rgb16": (3, "png", "uint16"), "rgbhalf": (3, "exr", "half"),
+         "rgbfloat": (3, "exr", "float")}
+#: Bytes per channel Cycles keeps a texel of each pixel type in (8-bit as bytes, 16-bit
+#: as unsigned shorts, half and float as they are).
+CHANNEL_BYTES = {"uint8": 1, "uint16": 2, "half": 2, "float": 4}
+#: The presets compared: the add-on's default (the node path) and the OSL path's.
+PRESETS = (("default", None), ("Reference", "Reference"))
+#: Where ``--update-doc`` writes the report in a document.
+DOC_BEGIN, DOC_END = "<!-- bench memory: begin -->", "<!-- bench memory: end -->"
+
+
+def cycles_texel_bytes(kind, size):
+    """Bytes Cycles holds for the unconverted image: one channel as it is, two to four
+    padded to four (``ImageManager``: byte, ushort, half and float images, 1 or 4 channels)."""
+    channels, _, pixel = KINDS[kind]
+    return size * size * (1 if channels == 1 else 4) * CHANNEL_BYTES[pixel]
+
+
+def make_source(path, kind, size):
+    """A ``size``² source of ``kind``: scikit-image's astronaut tiled plus noise (so that
+    it does not compress to nothing), alpha a gradient; float kinds hold the 8-bit
+    content decoded to scene linear."""
+    import OpenImageIO as oiio
+    import skimage.data
+
+    from ..core import reconstruction
+    channels, _, pixel = KINDS[kind]
+    base = skimage.data.astronaut()
+    reps = -(-size // base.shape[0])
+    rgb = np.tile(base, (reps, reps, 1))[:size, :size].astype(np.float32)
+    rgb += np.random.default_rng(0).integers(-12, 13, rgb.shape)
+    rgb = np.clip(rgb, 0, 255) / 255.0
+    if channels == 1:
+        pixels = rgb @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)[:, None]
+    elif channels == 4:
+        alpha = np.broadcast_to(np.linspace(0.15, 1.0, size, dtype=np.float32)[None, :, None],
+                                (size, size, 1))
+        pixels = np.concatenate([rgb, alpha], axis=2)
+    else:
+        pixels = rgb
+    if pixel in ("half", "float"):
+        pixels = reconstruction.srgb_decode(pixels).astype(np.float32)
+    elif pixel == "uint16":
+        pixels = np.round(pixels * 65535).astype(np.uint16)
+    else:
+        pixels = np.round(pixels * 255).astype(np.uint8)
+    spec = oiio.ImageSpec(size, size, channels, getattr(oiio, pixel.upper()))
+    out = oiio.ImageOutput.create(path)
+    if out is None or not out.open(path, spec) or not out.write_image(np.ascontiguousarray(pixels)):
+        raise RuntimeError(f"{path}: cannot write ({oiio.geterror()})")
+    out.close()
+
+
+def run_job(job, folder):
+    """One ``memory_job`` arm in a process of its own: its result."""
+    path = os.path.join(folder, f"job-{time.monotonic_ns()}.json")
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(job, handle)
+    done = subprocess.run([sys.executable, "-m", "ewa_texture_filter.bench.memory_job", path],
+                          capture_output=True, text=True)
+    line = next((l for l in done.stdout.splitlines() if l.startswith(RESULT)), None)
+    if done.returncode != 0 or line is None:
+        raise RuntimeError(f"bench memory: the {job['arm']} arm failed (exit "
+                           f"{done.returncode}):\n{done.stdout[-1500:]}\n{done.stderr[-2500:]}")
+    return json.loads(line[len(RESULT):])
+
+
+def measure_case(kind, size, res, repeats, folder):
+    """{arm: result} for one source: maketx and each preset's bake ``repeats`` times (their
+    times' medians), each arm's render once, and Blender's node's render."""
+    _, suffix, _ = KINDS[kind]
+    source = os.path.join(folder, f"{kind}-{size}.{suffix}")
+    make_source(source, kind, size)
+    arms = {}
+    for label, preset in (("maketx", None),) + PRESETS:
+        runs = []
+        for k in range(repeats if label in ("maketx", "default") else 1):
+            progress(f"{kind} {size}²: {label}" + (f" ({k + 1}/{repeats})" if repeats > 1 else ""))
+            job = {"arm": "maketx" if label == "maketx" else "converted", "preset": preset,
+                   "source": source, "res": res,
+                   "folder": os.path.join(folder, f"{kind}-{size}-{label}-{k}"),
+                   "render_path": os.path.join(folder, f"{kind}-{size}-{label}.exr")}
+            runs.append(run_job(job, folder))
+        first = dict(runs[0])
+        first["bake_seconds"] = float(np.median([run["bake_seconds"] for run in runs]))
+        first["bake_runs"] = [run["bake_seconds"] for run in runs]
+        arms[label] = first
+    progress(f"{kind} {size}²: Blender's node")
+    arms["node"] = run_job({"arm": "unconverted", "source": source, "res": res,
+                            "folder": os.path.join(folder, f"{kind}-{size}-node"),
+                            "render_path": os.path.join(folder, f"{kind}-{size}-node.exr")},
+                           folder)
+    arms["source_bytes"] = os.path.getsize(source)
+    arms["cycles_texel_bytes"] = cycles_texel_bytes(kind, size)
+    return arms
+
+
+def measure(cases, res, repeats):
+    """{"untextured": result, "cases": [{kind, size, arms}]}, every arm in its own process."""
+    with tempfile.TemporaryDirectory(prefix="ewa-bench-memory-") as folder:
+        progress("untextured scene")
+        untextured = run_job({"arm": "untextured", "source": "", "res": res,
+                              "folder": os.path.join(folder, "untextured"),
+                              "render_path": os.path.join(folder, "untextured.exr")}, folder)
+        measured = [{"kind": kind, "size": size,
+                     "arms": measure_case(kind, size, res, repeats, folder)}
+                    for kind, size in cases]
+    return {"untextured": untextured, "cases": measured}
+
+
+def _mb(value):
+    return "—" if value is None else f"{value / 1e6:.1f}"
+
+
+def _ratio(value, base):
+    return f"{value / base:.2f}" if base > 0 else "—"
+
+
+def report(results, args, seconds):
+    """The Markdown report: files and bake against maketx, render memory against Blender's."""
+    info = results["machine"]
+    base = results["untextured"]["device_mb"]
+    lines = [
+        f"Measured by `python -m ewa_texture_filter bench memory` (bpy {results['bpy']}, "
+        f"{info['cpu']}, {info['cores']} cores; {seconds / 60:.1f} min; command: "
+        f"`{results['command']}`), each arm in a process of its own, side by side in one run. "
+        "Sources: scikit-image's astronaut tiled plus noise (alpha a gradient), as 8-bit PNGs "
+        "(grey, RGB, RGBA), a 16-bit RGB PNG and half and float RGB EXRs (the same content "
+        "in scene linear). *Cycles' texels*: the bytes Cycles holds for the unconverted image "
+        "(one channel as it is, two to four padded to four; byte, ushort, half, float). "
+        "*Files*: what the bake writes (the node path's atlas and level table; the OSL "
+        "path's mip atlas); maketx: OpenImageIO's `make_texture` of the same file (tiled, "
+        "mip-mapped, sRGB files to scene linear), its .tx's size beside its time. Bake "
+        "time: the public API's `bake_scene` in Blender (convert first, not counted), "
+        f"median of {args.repeats} for the default preset and maketx; peak: the process's "
+        "peak resident memory while it baked (GB, and above what it held before). "
+        f"*Render*: one {args.res}² 1-spp render of a grazing plane with the texture, "
+        "Cycles' peak device memory above the same scene untextured "
+        f"({base:.1f} MB), and its ratio to Blender's node's; beside it the process's peak "
+        "resident memory during the render above the untextured scene's (MB: Blender's "
+        "render result and, for the OSL path, whose textures OpenImageIO's texture cache "
+        "reads outside Cycles' device memory, its cache).", ""]
+    rows = []
+    for case in results["cases"]:
+        arms, texels = case["arms"], case["arms"]["cycles_texel_bytes"]
+        maketx = arms["maketx"]
+        rows.append([case["kind"], f"{case['size']}²", _mb(texels), "maketx",
+                     _mb(maketx["bytes"]), f"{maketx['bytes'] / texels:.2f}",
+                     f"{maketx['bake_seconds']:.2f}", "1.00",
+                     f"{maketx['bake_peak_rss_mb'] / 1e3:.2f} (+{maketx['bake_peak_mb'] / 1e3:.2f})"])
+        for label, _ in PRESETS:
+            arm = arms[label]
+            rows.append([case["kind"], f"{case['size']}²", _mb(texels),
+                         f"{label} ({arm['path']})", _mb(arm["bytes"]),
+                         f"{arm['bytes'] / texels:.2f}", f"{arm['bake_seconds']:.2f}",
+                         f"{arm['bake_seconds'] / maketx['bake_seconds']:.2f}",
+                         f"{arm['bake_peak_rss_mb'] / 1e3:.2f} (+{arm['bake_peak_mb'] / 1e3:.2f})"])
+    lines += [table(["source", "size", "Cycles' texels MB", "bake", "files MB", "× texels",
+                     "bake s", "× maketx", "peak GB"], rows), ""]
+    rows = []
+    process_base = results["untextured"]["render_process_mb"]
+    for case in results["cases"]:
+        arms = case["arms"]
+        device = {label: arms[label]["device_mb"] - base for label in ("node", "default")}
+        process = {label: arms[label]["render_process_mb"] - process_base
+                   for label in ("node", "default", "Reference")}
+        rows.append([case["kind"], f"{case['size']}²", f"{device['node']:.1f}",
+                     f"{device['default']:.1f}", _ratio(device["default"], device["node"]),
+                     f"{process['node']:.0f}", f"{process['default']:.0f}",
+                     _ratio(process["default"], process["node"]), f"{process['Reference']:.0f}",
+                     _ratio(process["Reference"], process["node"])])
+    lines += [table(["source", "size", "device MB, Blender's node", "default", "× node",
+                     "process MB, Blender's node", "default", "× node", "Reference", "× node"],
+                    rows)]
+    return "\n".join(lines) + "\n"
+
+
+def update_doc(path, text):
+    """Replace what stands between ``DOC_BEGIN`` and ``DOC_END`` in ``path`` with ``text``."""
+    with open(path, encoding="utf-8") as handle:
+        doc = handle.read()
+    start, end = doc.find(DOC_BEGIN), doc.find(DOC_END)
+    if start < 0 or end < start:
+        raise SystemExit(f"error: {path} has no {DOC_BEGIN} ... {DOC_END} block")
+    doc = doc[:start + len(DOC_BEGIN)] + "\n" + text + doc[end:]
+    with open(path + ".partial", "w", encoding="utf-8") as handle:
+        handle.write(doc)
+    os.replace(path + ".partial", path)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog="python -m ewa_texture_filter bench memory",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=2048, help="source side (2048)")
+    parser.add_argument("--kinds", default=",".join(KINDS),
+                        help=f"comma list of {','.join(KINDS)} (all)")
+    parser.add_argument("--big", type=int, default=0,
+                        help="also measure --big-kinds at this side (e.g. 8192; 0: not)")
+    parser.add_argument("--big-kinds", default="rgb8,rgba8", help="(rgb8,rgba8)")
+    parser.add_argument("--res", type=int, default=128, help="render side (128)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="bakes of the default preset and maketx timed per source (1)")
+    parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
+    parser.add_argument("--markdown", metavar="PATH", help="write the report to PATH")
+    parser.add_argument("--update-doc", metavar="PATH",
+                        help=f"write the report between {DOC_BEGIN} and {DOC_END} in PATH")
+    args = parser.parse_args(argv)
+    for option in ("kinds", "big_kinds"):
+        names = [name for name in getattr(args, option).split(",") if name]
+        unknown = sorted(set(names) - set(KINDS))
+        if unknown:
+            parser.error(f"unknown source kind(s) {', '.join(unknown)}; choose from "
+                         f"{', '.join(KINDS)}")
+        setattr(args, option, names)
+    if args.size < 1 or args.res < 1 or args.repeats < 1:
+        parser.error("--size, --res and --repeats must be positive")
+    return args
+
+
+def main(argv):
+    args = parse_args(argv)
+    import bpy
+    started = time.perf_counter()
+    cases = [(kind, args.size) for kind in args.kinds]
+    cases += [(kind, args.big) for kind in args.big_kinds] if args.big else []
+    results = measure(cases, args.res, args.repeats)
+    results.update(bpy=bpy.app.version_string, machine=machine.describe(),
+                   command="python -m ewa_texture_filter bench memory " + " ".join(argv))
+    text = report(results, args, time.perf_counter() - started)
+    sys.stdout.write(text)
+    for path, content in ((args.json, json.dumps(results, indent=1)), (args.markdown, text)):
+        if path:
+            with open(path + ".partial", "w", encoding="utf-8") as handle:
+                handle.write(content)
+            os.replace(path + ".partial", path)
+    if args.update_doc:
+        update_doc(args.update_doc, text)
+    return 0

@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""One arm of ``bench memory`` in a process of its own, so that its peak memory is its own:
+``python -m ewa_texture_filter.bench.memory_job JOB`` (JOB: JSON with the arm, the
+source, the render size and a bake folder). Prints one ``MEMORY-RESULT`` JSON line.
+
+Arms: ``maketx`` (OpenImageIO's make_texture of the source: the tiled, mip-mapped .tx a
+texture cache reads), ``untextured`` (the plane's emission a constant), ``unconverted``
+(Blender's Image Texture node, Linear), ``converted`` (the same scene converted with the
+job's preset through the public API, baked, then rendered). Every arm but ``maketx``
+renders the plane once at 1 spp; the bake and the render each report their wall time and
+the process's peak resident memory while they ran, the render also Cycles' peak device
+memory (its status line).
+"""
+
+import json
+import math
+import os
+import sys
+import time
+
+RESULT = "MEMORY-RESULT "
+
+
+def _scene(source, res, textured):
+    """A grazing plane (``bench``'s test-2 camera) with the texture once over it, lit by its
+    own emission, 1 spp, no bounces: what Cycles holds is the texture, the plane and the film."""
+    import bpy
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 1
+    scene.cycles.use_denoising = False
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.max_bounces = 0
+    scene.render.resolution_x = scene.render.resolution_y = res
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(camera)
+    scene.camera = camera
+    camera.location = (0.0, -10.5, 1.2)
+    camera.rotation_euler = (math.radians(84), 0.0, 0.0)
+    bpy.ops.mesh.primitive_plane_add(size=20)
+    plane = bpy.context.active_object
+    material = bpy.data.materials.new("plane")
+    material.use_nodes = True
+    tree = material.node_tree
+    tree.nodes.clear()
+    output = tree.nodes.new("ShaderNodeOutputMaterial")
+    emission = tree.nodes.new("ShaderNodeEmission")
+    tree.links.new(emission.outputs[0], output.inputs["Surface"])
+    if textured:
+        texture = tree.nodes.new("ShaderNodeTexImage")
+        texture.image = bpy.data.images.load(source)
+        texture.interpolation = "Linear"
+        tree.links.new(texture.outputs["Color"], emission.inputs["Color"])
+    else:
+        emission.inputs["Color"].default_value = (0.5, 0.5, 0.5, 1.0)
+    plane.data.materials.append(material)
+    return scene
+
+
+def _maketx(source, folder):
+    """OpenImageIO's make_texture of ``source`` (8/16-bit files sRGB -> scene linear, as
+    Blender's own conversion reads them; float files as they are), every other setting
+    its default: (seconds, bytes of the .tx)."""
+    import OpenImageIO as oiio
+    config = oiio.ImageSpec()
+    if not source.endswith(".exr"):
+        config.attribute("maketx:incolorspace", "sRGB")
+        config.attribute("maketx:outcolorspace", "Linear Rec.709 (sRGB)")
+    target = os.path.join(folder, os.path.splitext(os.path.basename(source))[0] + ".tx")
+    start = time.perf_counter()
+    if not oiio.ImageBufAlgo.make_texture(oiio.MakeTxTexture, source, target, config):
+        raise RuntimeError(f"make_texture {source}: {oiio.geterror()}")
+    return time.perf_counter() - start, os.path.getsize(target)
+
+
+def _files(folder):
+    """{name: bytes} of the files a bake left in ``folder`` (its locks aside)."""
+    found = {}
+    for root, _, names in os.walk(folder):
+        for name in names:
+            if not name.endswith(".lock"):
+                path = os.path.join(root, name)
+                found[os.path.relpath(path, folder)] = os.path.getsize(path)
+    return found
+
+
+def run(job):
+    import bpy
+    if hasattr(bpy.utils, "expose_bundled_modules"):
+        bpy.utils.expose_bundled_modules()
+    from .renders_measure import process_status_mb, peak_memory, render
+    arm, source, folder = job["arm"], job["source"], job["folder"]
+    os.makedirs(folder, exist_ok=True)
+    if arm == "maketx":
+        (seconds, size), _, above = peak_memory(lambda: _maketx(source, folder))
+        return {"bake_seconds": seconds, "bytes": size, "bake_peak_mb": above,
+                "bake_peak_rss_mb": process_status_mb("VmHWM")}
+    from .. import api, preferences, register
+    register()
+    preferences.get().cache_folder = folder
+    scene = _scene(source, job["res"], arm != "untextured")
+    out = {}
+    if arm == "converted":
+        quiet = lambda *args: None
+        api.convert_scene(scene, preset=job.get("preset"), report=quiet)
+        start = time.perf_counter()
+        _, _, above = peak_memory(lambda: api.bake_scene(scene, report=quiet))
+        out.update(bake_seconds=time.perf_counter() - start, bake_peak_mb=above,
+                   bake_peak_rss_mb=process_status_mb("VmHWM"),
+                   path=scene.ewa_texture_filter.path, files=_files(folder))
+        out["bytes"] = sum(out["files"].values())
+    (seconds, _), device_mb, process_mb = peak_memory(
+        lambda: render(scene, job["render_path"]))
+    out.update(render_seconds=seconds, device_mb=device_mb, render_process_mb=process_mb)
+    return out
+
+
+def main(argv):
+    with open(argv[0], encoding="utf-8") as handle:
+        job = json.load(handle)
+    print(RESULT + json.dumps(run(job)), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
