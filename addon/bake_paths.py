@@ -231,6 +231,13 @@ class OslPath:
         return policy.status(group, spec, own_read=own_read)
 
 
+def atlas_file_form():
+    """The node atlas's file form for this Blender (``node_atlas.FILE_FORMS``): tiled and
+    mip-mapped from 5.2 on, whose texture cache (on by default) then streams the tiles the
+    probes read; before, uncompressed scanlines, which Cycles loads whole fastest."""
+    return "tiled" if bpy.app.version >= (5, 2, 0) else "scanline"
+
+
 class NodePath:
     """The node path's: Cycles' own nodes, on every device, OSL off."""
 
@@ -240,10 +247,12 @@ class NodePath:
 
     def cache_key(self, source, space, alpha, wrap, config, encoded_blend=None):
         """The cache key of a texture's node atlas (``source`` a file, or a UDIM image's
-        {tile: file})."""
+        {tile: file}), in this Blender's file form."""
         if isinstance(source, dict):
-            return cache.node_tiles_key(source, space, alpha, wrap, config, encoded_blend)
-        return cache.node_atlas_key(source, space, alpha, wrap, config, encoded_blend)
+            return cache.node_tiles_key(source, space, alpha, wrap, config, encoded_blend,
+                                        atlas_file_form())
+        return cache.node_atlas_key(source, space, alpha, wrap, config, encoded_blend,
+                                    atlas_file_form())
 
     def shared_bakes(self, spec):
         """Nothing: the node path weighs its probes itself."""
@@ -263,8 +272,10 @@ class NodePath:
             raise Unfiltered(f"{texture.name}: image sequences are filtered by the OSL path "
                              "only (the Reference preset); the node path shows Blender's own read")
         try:
-            return _ensure(cache.ensure_node_tiles, cache.ensure_node_atlas, texture,
-                           folder.path, progress)
+            form = atlas_file_form()
+            return _ensure(functools.partial(cache.ensure_node_tiles, file_form=form),
+                           functools.partial(cache.ensure_node_atlas, file_form=form),
+                           texture, folder.path, progress)
         except node_atlas.TileSizeError as error:
             raise Unfiltered(f"{texture.name}: {error}; the node path shows Blender's own read "
                              "(the Reference preset's OSL path filters them)",

@@ -160,23 +160,31 @@ def test_the_key_changes_with_every_setting_that_changes_the_bytes(tmp_path, mon
     assert key() != keys["base"]
 
 
-def test_node_atlases_are_stored_uncompressed_and_keyed_by_it(tmp_path, monkeypatch):
-    """Cycles decodes a node atlas at every render: it is written without compression
-    (the mip atlas, read by OIIO's texture system in blocks, stays zips), and a change of
-    that choice bakes it again."""
+def test_node_atlas_file_forms_hold_the_same_texels_under_their_own_keys(tmp_path):
+    """Cycles before 5.2 decodes a node atlas whole at every render: the scanline form is
+    uncompressed; 5.2's texture cache streams a tiled, mip-mapped file: the tiled form is
+    that, zip-compressed (the mip atlas, read by OIIO's texture system in blocks, stays
+    zips). Both hold the same level 0, each under its own key."""
     source = write_png(tmp_path / "t.png", 9)
     node = cache.ensure_node_atlas(source, tmp_path / "cache", "repeat")
+    tiled = cache.ensure_node_atlas(source, tmp_path / "cache", "repeat", file_form="tiled")
     osl = cache.ensure_atlas(source, tmp_path / "cache", "repeat")
-    compression = {path: OpenEXR.File(path, header_only=True).header()["compression"]
-                   for path in (node.path, osl.path)}
-    assert compression == {node.path: OpenEXR.NO_COMPRESSION, osl.path: OpenEXR.ZIPS_COMPRESSION}
-    key = cache.node_atlas_key(source, None, None, "repeat")
-    assert node.meta[cache.KEY_FIELD] == key
-    monkeypatch.setattr(cache, "NODE_ATLAS_COMPRESSION", "zips")
-    assert cache.node_atlas_key(source, None, None, "repeat") != key
-    monkeypatch.setattr(cache, "ATLAS_COMPRESSION", "zip")  # the mip atlas's own choice
-    monkeypatch.setattr(cache, "NODE_ATLAS_COMPRESSION", "none")
-    assert cache.node_atlas_key(source, None, None, "repeat") == key
+    headers = {path: OpenEXR.File(path, header_only=True).header()
+               for path in (node.path, tiled.path, osl.path)}
+    assert {path: header["compression"] for path, header in headers.items()} == {
+        node.path: OpenEXR.NO_COMPRESSION, tiled.path: OpenEXR.ZIP_COMPRESSION,
+        osl.path: OpenEXR.ZIPS_COMPRESSION}
+    assert headers[node.path]["type"] == OpenEXR.scanlineimage
+    assert headers[tiled.path]["type"] == OpenEXR.tiledimage
+    assert headers[tiled.path]["tiles"].mode == OpenEXR.MIPMAP_LEVELS
+    assert node.meta[cache.KEY_FIELD] == cache.node_atlas_key(source, None, None, "repeat")
+    assert tiled.meta[cache.KEY_FIELD] == cache.node_atlas_key(source, None, None, "repeat",
+                                                              file_form="tiled")
+    assert node.meta[cache.KEY_FIELD] != tiled.meta[cache.KEY_FIELD]
+    assert (node.meta["file_form"], tiled.meta["file_form"]) == ("scanline", "tiled")
+    assert np.array_equal(exr.read(node.path)[0], exr.read(tiled.path)[0])
+    with pytest.raises(ValueError, match="unknown node atlas file form 'zip'"):
+        cache.node_atlas_key(source, None, None, "repeat", file_form="zip")
 
 
 def test_bad_key_arguments_are_refused(tmp_path):

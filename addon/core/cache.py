@@ -33,8 +33,6 @@ from .wrap import check as check_wrap
 #: Pixel type and compression of cached atlases (both are part of the key).
 ATLAS_DTYPE = "half"
 ATLAS_COMPRESSION = osl_atlas.DEFAULT_COMPRESSION
-#: The node path's (``node_atlas.ATLAS_COMPRESSION``: Cycles decodes it at every render).
-NODE_ATLAS_COMPRESSION = node_atlas.ATLAS_COMPRESSION
 #: Compression ``weightmap.save`` uses (part of a weight map's key).
 WEIGHT_MAP_COMPRESSION = "zip"
 #: Metadata entry holding the key.
@@ -218,43 +216,46 @@ def _tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
         **_atlas_fields(colorspace, alpha, wrap, ocio_config, ATLAS_COMPRESSION, encoded_blend)})
 
 
-def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
+def node_atlas_key(source_path, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None,
+                   file_form="scanline"):
     """SHA-256 (hex) of everything that decides a texture's node-path atlas."""
     _check_settings(wrap, alpha)
     return _node_key(_file_hash(os.path.abspath(os.fspath(source_path)), "texture file"),
-                     colorspace, alpha, wrap, ocio_config, encoded_blend)
+                     colorspace, alpha, wrap, ocio_config, encoded_blend, file_form)
 
 
-def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend):
-    return {"spacing": constants.NODE_PROBE_SPACING,
+def _node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend, file_form):
+    node_atlas.check_file_form(file_form)
+    return {"spacing": constants.NODE_PROBE_SPACING, "file_form": file_form,
             "level_variances": [gaussian_pyramid.SOURCE_VARIANCE,
                                 gaussian_pyramid.GAUSSIAN_VARIANCE],
             "level_steps": [gaussian_pyramid.level_step(level) for level in range(6)],
-            **_atlas_fields(colorspace, alpha, wrap, ocio_config, NODE_ATLAS_COMPRESSION,
-                            encoded_blend)}
+            **_atlas_fields(colorspace, alpha, wrap, ocio_config,
+                            node_atlas.FILE_FORMS[file_form], encoded_blend)}
 
 
-def _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend):
+def _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend, file_form):
     return _digest({"kind": node_atlas.KIND, "source_sha256": source_hash,
-                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend,
+                                   file_form)})
 
 
 def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None, encoded_blend=None):
+                      progress=None, encoded_blend=None, file_form="scanline"):
     """The cached node-path atlas of a texture and its level table
     (``node_atlas.table_path``), baked into ``folder`` first if need be; as
-    ``ensure_atlas``, ``encoded_blend`` as ``node_atlas.bake_atlas``."""
+    ``ensure_atlas``, ``encoded_blend`` and ``file_form`` as ``node_atlas.bake_atlas``."""
     started = time.perf_counter()
     source_path = os.path.abspath(os.fspath(source_path))
     _check_settings(wrap, alpha)
     source_hash = _file_hash(source_path, "texture file")
-    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend)
+    key = _node_key(source_hash, colorspace, alpha, wrap, ocio_config, encoded_blend, file_form)
     stem = os.path.splitext(os.path.basename(source_path))[0] + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_atlas(source_path, target, wrap, colorspace=colorspace,
                                      alpha=alpha, ocio_config=ocio_config,
-                                     compression=NODE_ATLAS_COMPRESSION, progress=progress,
+                                     file_form=file_form, progress=progress,
                                      extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         if _file_hash(source_path, "texture file") != source_hash:
             _remove(target)
@@ -271,21 +272,23 @@ def ensure_node_atlas(source_path, folder, wrap, colorspace=None, alpha=None, oc
                    started, table_matches)
 
 
-def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None):
+def node_tiles_key(tiles, colorspace, alpha, wrap, ocio_config=None, encoded_blend=None,
+                   file_form="scanline"):
     """SHA-256 (hex) of everything that decides a UDIM image's node-path atlases."""
     _check_settings(wrap, alpha)
     return _node_tiles_key(_tile_files(tiles)[1], colorspace, alpha, wrap, ocio_config,
-                           encoded_blend)
+                           encoded_blend, file_form)
 
 
-def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend):
+def _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend, file_form):
     return _digest({"kind": node_atlas.TABLE_KIND,
                     "tiles": sorted([int(number), digest] for number, digest in hashes.items()),
-                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend)})
+                    **_node_fields(colorspace, alpha, wrap, ocio_config, encoded_blend,
+                                   file_form)})
 
 
 def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_config=None,
-                      progress=None, stem=None, encoded_blend=None):
+                      progress=None, stem=None, encoded_blend=None, file_form="scanline"):
     """The cached node-path atlases of a UDIM image's tiles ({tile number: image path})
     and their level table, baked into ``folder`` first if need be
     (``node_atlas.bake_tile_atlases``). The Asset is the table: its meta holds what the
@@ -296,13 +299,14 @@ def ensure_node_tiles(tiles, folder, wrap, colorspace=None, alpha=None, ocio_con
     if not tiles:
         raise ValueError("a UDIM atlas needs at least one tile")
     tiles, hashes = _tile_files(tiles)
-    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend)
+    key = _node_tiles_key(hashes, colorspace, alpha, wrap, ocio_config, encoded_blend,
+                          file_form)
     stem = (stem or os.path.splitext(os.path.basename(tiles[min(tiles)]))[0]) + "-nodes"
 
     def bake(target):
         meta = node_atlas.bake_tile_atlases(
             tiles, node_tiles_template(target), target, wrap, colorspace=colorspace,
-            alpha=alpha, ocio_config=ocio_config, compression=NODE_ATLAS_COMPRESSION,
+            alpha=alpha, ocio_config=ocio_config, file_form=file_form,
             progress=progress, extra_meta={KEY_FIELD: key}, encoded_blend=encoded_blend)
         changed = [n for n, path in tiles.items() if _file_hash(path, "tile file") != hashes[n]]
         if changed:

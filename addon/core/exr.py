@@ -65,9 +65,9 @@ class Batch:
     def __init__(self):
         self._pending = []  # (temporary, path) in the order written
 
-    def write(self, path, pixels, meta, compression="zip"):
+    def write(self, path, pixels, meta, compression="zip", tiled=False):
         """``write``'s arguments; returns the metadata written. The file is in place once
-        the batch ends."""
+        the batch ends. ``tiled``: a tiled, mip-mapped file (``write_mipmapped``)."""
         pixels = np.ascontiguousarray(pixels)
         if pixels.dtype not in (np.float16, np.float32):
             raise ValueError(f"EXR pixels must be float16 or float32, got {pixels.dtype}")
@@ -91,7 +91,10 @@ class Batch:
                                              dir=folder)
         os.close(handle)
         self._pending.append((temporary, path))
-        OpenEXR.File(header, channels).write(temporary)
+        if tiled:
+            write_mipmapped(temporary, pixels, header[META_KEY], compression)
+        else:
+            OpenEXR.File(header, channels).write(temporary)
         # mkstemp makes the file private (0600); baked files are shared (render farms)
         os.chmod(temporary, 0o666 & ~_umask())
         return full_meta
@@ -116,6 +119,42 @@ class Batch:
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(temporary)
         return False
+
+
+#: Tile side of the tiled files (``write_mipmapped``): what Blender 5.2's texture cache reads.
+TILE = 64
+
+
+def write_mipmapped(path, pixels, meta_json, compression):
+    """``pixels`` as a tiled (``TILE``²), mip-mapped EXR at ``path``, ``meta_json`` its
+    ``META_KEY`` attribute; the levels below 0 are zeros. Blender 5.2's texture cache
+    streams only such a file in tiles (a scanline or an unmipped tiled one it loads whole),
+    and a read without derivatives, which every atlas read of the node path is, takes
+    level 0: the zeros are never read, and compress to nothing (docs/addon.md, "Disk
+    and memory")."""
+    import OpenImageIO as oiio
+    height, width, channels = pixels.shape
+    pixel_type = oiio.HALF if pixels.dtype == np.float16 else oiio.FLOAT
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        raise ExrError(f"{path}: OpenImageIO cannot write EXR files ({oiio.geterror()})")
+    level, (w, h), data = 0, (width, height), pixels
+    try:
+        while True:
+            spec = oiio.ImageSpec(w, h, channels, pixel_type)
+            spec.tile_width = spec.tile_height = TILE
+            spec.attribute("compression", compression)
+            spec.attribute("textureformat", "Plain Texture")  # OpenImageIO: mip-mapped
+            spec.attribute(META_KEY, meta_json)
+            if not out.open(path, spec, "create" if level == 0 else "appendmiplevel") or \
+                    not out.write_image(data):
+                raise OSError(f"{path}: cannot write ({out.geterror()})")
+            if (w, h) == (1, 1):
+                break
+            level, w, h = level + 1, max(1, w // 2), max(1, h // 2)
+            data = np.zeros((h, w, channels), dtype=pixels.dtype)
+    finally:
+        out.close()
 
 
 def _umask():
@@ -219,14 +258,14 @@ def read_meta(path, check_complete=True):
 
 
 def _read_header(path, handle):
-    """Attributes (name -> raw value bytes) of a single-part scanline EXR, and where
-    the header ends. Reads 64 kB, more only for a longer header."""
+    """Attributes (name -> raw value bytes) of a single-part scanline or tiled EXR, and
+    where the header ends. Reads 64 kB, more only for a longer header."""
     start = handle.read(8)
     if len(start) < 8 or start[:4] != _MAGIC:
         raise ExrError(f"{path}: not a readable EXR file (no EXR magic number)")
     flags = struct.unpack("<I", start[4:])[0]
-    if flags & (_FLAG_TILED | _FLAG_DEEP | _FLAG_MULTIPART):
-        raise ExrError(f"{path}: a tiled, deep or multi-part EXR, not one this project writes")
+    if flags & (_FLAG_DEEP | _FLAG_MULTIPART):
+        raise ExrError(f"{path}: a deep or multi-part EXR, not one this project writes")
     data = handle.read(1 << 16)
     while True:
         parsed = _parse_attributes(data)
@@ -268,17 +307,41 @@ def _check_chunks(path, handle, attributes, header_end, size):
         lines = _LINES_PER_CHUNK[compression]
     except (KeyError, IndexError, struct.error):
         raise ExrError(f"{path}: EXR header lacks a usable compression or data window") from None
-    chunks = -(-(y_max - y_min + 1) // lines)
+    if "tiles" in attributes:
+        chunks, header = _tile_count(path, attributes["tiles"], x_max - x_min + 1,
+                                     y_max - y_min + 1), 20
+    else:
+        chunks, header = -(-(y_max - y_min + 1) // lines), 8
     handle.seek(header_end)
     table = handle.read(8 * chunks)
     if chunks < 1 or len(table) < 8 * chunks:
         raise ExrError(f"{path}: file is truncated (chunk table incomplete)")
     offsets = struct.unpack(f"<{chunks}Q", table)
     last = max(offsets)
-    if min(offsets) < header_end + 8 * chunks or last + 8 > size:
+    if min(offsets) < header_end + 8 * chunks or last + header > size:
         raise ExrError(f"{path}: file is truncated or corrupt (chunk offsets beyond its end)")
-    handle.seek(last + 4)
+    handle.seek(last + header - 4)
     length = struct.unpack("<i", handle.read(4))[0]
-    if last + 8 + length != size:
+    if last + header + length != size:
         raise ExrError(f"{path}: file is truncated or has extra bytes (its last chunk ends "
-                       f"at byte {last + 8 + length}, the file has {size})")
+                       f"at byte {last + header + length}, the file has {size})")
+
+
+def _tile_count(path, tiles, width, height):
+    """Tiles over every level of a tiled file (its ``tiles`` attribute: tile size, level
+    and rounding mode): one level, or the mip levels down to 1 x 1."""
+    try:
+        tile_x, tile_y, mode = struct.unpack("<IIB", tiles)
+    except struct.error:
+        raise ExrError(f"{path}: EXR header has a malformed tile description") from None
+    level_mode, round_up = mode & 0x0F, bool(mode >> 4)
+    if level_mode not in (0, 1) or tile_x < 1 or tile_y < 1:
+        raise ExrError(f"{path}: a ripmapped or oddly tiled EXR, not one this project writes")
+    shrink = (lambda n, k: max(1, -(-n // (1 << k)))) if round_up else \
+        (lambda n, k: max(1, n >> k))
+    levels = 1
+    if level_mode == 1:
+        top = max(width, height)
+        levels = (top - 1).bit_length() + 1 if round_up else top.bit_length()
+    return sum(-(-shrink(width, k) // tile_x) * -(-shrink(height, k) // tile_y)
+               for k in range(levels))

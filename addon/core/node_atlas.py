@@ -19,12 +19,22 @@ from .wrap import check as check_wrap
 #: EXR ``kind`` of the node path's atlas and of its level table.
 KIND = "node-atlas"
 TABLE_KIND = "node-table"
-#: The node atlases' compression: none. Cycles reads an Image Texture node's whole file at
-#: every render session (no texture cache), so a compressed atlas is decoded again for
-#: each F12 render and each frame of an animation: a 2048² photo's atlas reads in 95 ms
-#: uncompressed against 324 ms as zips, for 2.2x the bytes (docs/mip-layout.md). The OSL
-#: path's atlas stays zips: OIIO's texture system reads only the blocks its lookups need.
-ATLAS_COMPRESSION = "none"
+#: How a node atlas file is written, by form: its compression, and whether it is tiled.
+#: ``scanline``, uncompressed: Cycles before 5.2 reads an Image Texture node's whole file at
+#: every render session (each F12 render, each frame of an animation), so a compressed
+#: atlas would be decoded again each time: a 2048² photo's atlas reads in 92 ms
+#: uncompressed against 343 ms as zip, for 1.6x the bytes (docs/mip-layout.md).
+#: ``tiled``: 64² tiles, mip-mapped (the levels below 0 zeros, never read:
+#: ``exr.write_mipmapped``), zip: Blender 5.2's texture cache streams the tiles the probes
+#: touch instead of loading the file (docs/addon.md, "Disk and memory"). The OSL path's
+#: atlas stays zips: OIIO's texture system reads only the blocks its lookups need.
+FILE_FORMS = {"scanline": "none", "tiled": "zip"}
+
+
+def check_file_form(file_form):
+    if file_form not in FILE_FORMS:
+        raise ValueError(f"unknown node atlas file form {file_form!r}; choose one of "
+                         f"{', '.join(FILE_FORMS)}")
 
 
 def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
@@ -95,15 +105,15 @@ def _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend, report)
 
 
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
-               compression=ATLAS_COMPRESSION, progress=None, extra_meta=None,
-               encoded_blend=None):
+               file_form="scanline", progress=None, extra_meta=None, encoded_blend=None):
     """Bake the node path's atlas of the image at ``path`` into ``out_path`` and its level
     table beside it (``table_path``), written together (``exr.Batch``: both or neither).
     Returns the atlas metadata. The source is read as ``source_image.load_texture`` reads
     it (scene linear, premultiplied alpha); ``encoded_blend`` ("linear", "cubic" or None):
     the reconstruction Cycles' node blends the file's sRGB-encoded texels with, which the
-    levels then integrate (``encoded_texels``)."""
+    levels then integrate (``encoded_texels``); ``file_form`` one of ``FILE_FORMS``."""
     check_wrap(wrap)
+    check_file_form(file_form)
     report = progress or (lambda fraction: None)
     report(0.0)
     atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend,
@@ -113,8 +123,9 @@ def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=No
                                  with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
         meta["table_hash"] = table_meta["content_hash"]
         report(0.9)
-        written = batch.write(out_path, atlas, with_extra(meta, extra_meta),
-                              compression=compression)
+        written = batch.write(out_path, atlas, with_extra(dict(meta, file_form=file_form),
+                                                          extra_meta),
+                              compression=FILE_FORMS[file_form], tiled=file_form == "tiled")
     report(1.0)
     return written
 
@@ -133,7 +144,7 @@ def tile_atlas_path(template, number):
 
 
 def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=None,
-                      ocio_config=None, compression=ATLAS_COMPRESSION, progress=None,
+                      ocio_config=None, file_form="scanline", progress=None,
                       extra_meta=None, encoded_blend=None):
     """Bake the node-path atlas of each UDIM tile ({tile number: image path}) into
     ``tile_atlas_path(template, number)``, and their one level table into ``out_table``
@@ -142,9 +153,10 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     one layout: one size (``TileSizeError`` otherwise, before anything is written); the
     files are written together (``exr.Batch``): a tile that fails to bake leaves none.
     Returns the table's metadata, which carries what the graph is built from (size,
-    levels, wrap, channels: the largest). ``encoded_blend`` as
-    for ``bake_atlas``."""
+    levels, wrap, channels: the largest). ``encoded_blend`` and ``file_form`` as for
+    ``bake_atlas``."""
     check_wrap(wrap)
+    check_file_form(file_form)
     numbers = tile_numbers(tiles)
     if TILE_TOKEN not in os.fspath(template):
         raise ValueError(f"{template}: a tile atlas template needs the {TILE_TOKEN} token")
@@ -164,7 +176,8 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
                 tiles[number], wrap, colorspace, alpha, ocio_config, encoded_blend,
                 lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
             batch.write(tile_atlas_path(template, number), atlas,
-                        with_extra(dict(meta, tile=number), extra_meta), compression=compression)
+                        with_extra(dict(meta, tile=number, file_form=file_form), extra_meta),
+                        compression=FILE_FORMS[file_form], tiled=file_form == "tiled")
             described.append({"number": number, "channels": meta["channels"],
                               "source": meta["source"],
                               "non_finite_texels": meta["non_finite_texels"]})
