@@ -11,7 +11,10 @@ to 1.4 samples. ``node_filter`` blends the two levels around the variance a foot
 needs (docs/math.md, "The node path"); ``node_atlas`` packs them into one file.
 """
 
+import functools
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -73,21 +76,101 @@ def _prefilter_taps():
     return n, w / w.sum()
 
 
-def _convolve(values, taps, axis, wrap):
-    """``values`` convolved along ``axis`` with (offsets, weights), extended per ``wrap``."""
-    offsets, weights = taps
+#: Values per block of rows a convolution works on: small enough to stay in cache.
+_BLOCK_VALUES = 1 << 18
+
+
+@functools.lru_cache(maxsize=1)
+def _pool():
+    """Threads for the blocks of one convolution: NumPy's ufuncs release the GIL."""
+    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1)
+
+
+def _row_blocks(height, width, extra=0):
+    """(first, end) row ranges of about ``_BLOCK_VALUES`` values, covering 0 .. height;
+    at least ``extra`` rows each (the rows a block reads beside it)."""
+    rows = max(1, extra, _BLOCK_VALUES // width)
+    return [(y, min(y + rows, height)) for y in range(0, height, rows)]
+
+
+def _in_blocks(work, blocks):
+    """``work(first, end)`` for every block, on the pool's threads when there are several;
+    the results in block order."""
+    if len(blocks) < 4:
+        return [work(*block) for block in blocks]
+    return list(_pool().map(lambda block: work(*block), blocks))
+
+
+def _extended(values, first, end, reach, axis, wrap):
+    """Rows ``first`` .. ``end`` of a 2-D ``values``, extended per ``wrap`` by ``reach``
+    samples on each side along ``axis`` (0: rows ``first - reach`` .. ``end + reach``;
+    1: columns); Clip's samples beyond the edge are 0."""
     size = values.shape[axis]
-    reach = int(np.abs(offsets).max())
+    if axis == 0:
+        index = wrap_index(np.arange(first - reach, end + reach), size, wrap)
+        rows = np.take(values, np.maximum(index, 0), axis=0)
+        if wrap == "clip":
+            rows[index < 0] = 0.0
+        return rows
     index = wrap_index(np.arange(-reach, size + reach), size, wrap)
-    padded = np.take(values, np.maximum(index, 0), axis=axis)
-    if wrap == "clip":
-        shape = [1] * values.ndim
-        shape[axis] = index.size
-        padded = padded * (index >= 0).reshape(shape)
-    out = np.zeros_like(values)
+    rows = np.empty((end - first, size + 2 * reach), dtype=values.dtype)
+    rows[:, reach:reach + size] = values[first:end]
+    for side in (slice(0, reach), slice(reach + size, None)):
+        rows[:, side] = np.take(values[first:end], np.maximum(index[side], 0), axis=1)
+        if wrap == "clip":
+            rows[:, side][:, index[side] < 0] = 0.0
+    return rows
+
+
+def _taps_into(out, extended, taps, axis):
+    """``out`` = the sum over taps of weight x ``extended`` shifted by the tap's offset
+    along ``axis``, added in tap order from 0 (each weight in the values' precision)."""
+    offsets, weights = taps
+    reach = int(np.abs(offsets).max())
+    size = out.shape[axis]
+    kind = extended.dtype.type
+    product = np.empty_like(out)
+    out[...] = 0.0
     for offset, weight in zip(offsets, weights):
-        out += weight * np.take(padded, np.arange(size) + reach + offset, axis=axis)
+        start = reach + int(offset)
+        shifted = extended[start:start + size] if axis == 0 else extended[:, start:start + size]
+        np.multiply(shifted, kind(weight), out=product)
+        out += product
     return out
+
+
+def _convolve(values, taps, axis, wrap):
+    """A 2-D ``values`` convolved along ``axis`` with (offsets, weights), extended per
+    ``wrap``: block by block of rows, on the pool's threads."""
+    out = np.empty_like(values)
+    reach = int(np.abs(taps[0]).max())
+    height, width = values.shape
+
+    def work(first, end):
+        _taps_into(out[first:end], _extended(values, first, end, reach, axis, wrap), taps, axis)
+
+    _in_blocks(work, _row_blocks(height, width + 2 * reach, 2 * reach if axis == 0 else 0))
+    return out
+
+
+def _prefiltered_blocks(samples, wrap):
+    """The B-spline coefficients of a 2-D ``samples`` (the prefilter along x, then y) as
+    (first row, rows) blocks, top first: the rows along x are computed with the rows
+    around each block, so that no whole-level intermediate is held."""
+    taps = _prefilter_taps()
+    reach = int(np.abs(taps[0]).max())
+    height, width = samples.shape
+
+    def work(first, end):
+        rows = _extended(samples, first, end, reach, 0, wrap)
+        along_x = _taps_into(np.empty_like(rows), _extended(rows, 0, rows.shape[0], reach, 1,
+                                                            wrap), taps, 1)
+        return first, _taps_into(np.empty((end - first, width), dtype=samples.dtype),
+                                 along_x, taps, 0)
+
+    blocks = _row_blocks(height, width + 2 * reach, 2 * reach)
+    for start in range(0, len(blocks), 8):  # a few blocks in flight at a time
+        yield from _in_blocks(work, blocks[start:start + 8])
 
 
 def _resample(values, new_size, axis, wrap):
@@ -115,12 +198,38 @@ def _resample_variance(size, new_size):
     return float(np.mean(frac * (1.0 - frac)))
 
 
+def channel_levels(samples, wrap, report=None):
+    """Yield (level, (first row, B-spline coefficients) blocks) of one channel's levels
+    (a 2-D float32 ``samples``: level 0's texels, which level 0 holds itself), finest
+    first; each level's blocks must be taken before the next level is asked for. Only
+    the samples of the level in hand are held whole (and, while a level is made, the
+    next one's)."""
+    height, width = samples.shape
+    sizes = level_sizes(width, height)
+    yield 0, iter([(0, samples)])
+    have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
+    for level, (w, h) in enumerate(sizes[1:], start=1):
+        # Blur on the previous grid, leaving room for what resampling adds.
+        for axis, old, new in ((1, samples.shape[1], w), (0, samples.shape[0], h)):
+            old_step = (width if axis == 1 else height) / old
+            need = (level_variance(level) - have) / (old_step * old_step)
+            need -= _resample_variance(old, new)
+            if need > 1e-12:
+                samples = _convolve(samples, _gaussian_taps(need), axis, wrap)
+            samples = _resample(samples, new, axis, wrap)
+        have = level_variance(level)
+        yield level, _prefiltered_blocks(samples, wrap)
+        if report:
+            report(level, len(sizes))
+
+
 def bake_levels(pixels, wrap, report=None):
     """The node path's levels of an (H, W, C) float texture, float32, finest first: the
     texels (level 0), then B-spline coefficients of the texture blurred by Gaussians of
     variance ``level_variance(l)``.
 
-    Channel by channel and level by level, so the peak is a few copies of one channel.
+    Channel by channel and level by level (``channel_levels``), so the peak beyond the
+    levels is a few copies of one channel.
     """
     check_wrap(wrap)
     pixels = np.asarray(pixels)
@@ -129,25 +238,11 @@ def bake_levels(pixels, wrap, report=None):
     height, width, channels = pixels.shape
     sizes = level_sizes(width, height)
     levels = [np.zeros((h, w, channels), dtype=np.float32) for w, h in sizes]
-    prefilter = _prefilter_taps()
     for c in range(channels):
-        samples = np.asarray(pixels[:, :, c], dtype=np.float32)
-        levels[0][:, :, c] = samples
-        have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
-        for level, (w, h) in enumerate(sizes[1:], start=1):
-            step_x, step_y = width / w, height / h
-            prev_h, prev_w = samples.shape
-            # Blur on the previous grid, leaving room for what resampling adds.
-            for axis, step, old, new in ((1, step_x, prev_w, w), (0, step_y, prev_h, h)):
-                old_step = (width if axis == 1 else height) / old
-                need = (level_variance(level) - have) / (old_step * old_step)
-                need -= _resample_variance(old, new)
-                if need > 1e-12:
-                    samples = _convolve(samples, _gaussian_taps(need), axis, wrap)
-                samples = _resample(samples, new, axis, wrap)
-            have = level_variance(level)
-            coeffs = _convolve(_convolve(samples, prefilter, 1, wrap), prefilter, 0, wrap)
-            levels[level][:, :, c] = coeffs
-            if report:
-                report(c * len(sizes) + level + 1, channels * len(sizes))
+        plane = np.ascontiguousarray(pixels[:, :, c], dtype=np.float32)
+        progress = report and (lambda level, count, c=c: report(c * count + level + 1,
+                                                                channels * count))
+        for level, blocks in channel_levels(plane, wrap, progress):
+            for first, rows in blocks:
+                levels[level][first:first + rows.shape[0], :, c] = rows
     return levels
