@@ -15,7 +15,7 @@ blends encoded take this (docs/math.md §8, "What the levels are built from").
 
 import numpy as np
 
-from . import reconstruction
+from . import constants, reconstruction, threads
 from .wrap import wrap_index
 
 #: Gauss-Legendre points per half cell (offsets from the texel centre, in texels):
@@ -64,8 +64,16 @@ def _blend_axis(values, offset, kind, axis, wrap):
 
 
 def _decode(encoded):
-    """Cycles' color_srgb_to_linear, float32."""
-    return reconstruction.srgb_decode(encoded).astype(np.float32, copy=False)
+    """Cycles' color_srgb_to_linear, float32 (``reconstruction.srgb_decode``, each step
+    in place)."""
+    out = np.maximum(encoded, np.float32(0.0))
+    curve = np.add(out, constants.SRGB_OFFSET)
+    curve /= constants.SRGB_SCALE
+    np.power(curve, constants.SRGB_GAMMA, out=curve)
+    low = out < constants.SRGB_ENCODED_THRESHOLD
+    if low.any():
+        curve[low] = out[low] / constants.SRGB_SLOPE
+    return curve
 
 
 def node_texels(pixels, kind, wrap):
@@ -86,28 +94,83 @@ def node_texels(pixels, kind, wrap):
     return out
 
 
+def strip_height(width):
+    """Rows per strip of ``strips`` and ``streamed_strips``: even (what
+    ``box_pyramid.LevelBuilder`` takes)."""
+    return max(2, (STRIP_TEXELS // width) & ~1)
+
+
 def strips(pixels, kind, wrap):
     """``node_texels`` of ``pixels`` (any float array, e.g. a half atlas's level 0) as
-    (first row, float32 rows) strips, top first, each but the last an even number of
-    rows (what ``box_pyramid.LevelBuilder`` takes): the peak is a few strips, not a
+    (first row, float32 rows) strips, each but the last an even number of rows (what
+    ``box_pyramid.LevelBuilder`` takes), top first: the peak is a few strips, not a
     float32 copy of the texture."""
-    reconstruction.check(kind)
     height, width = pixels.shape[:2]
-    step = max(2, (STRIP_TEXELS // width) & ~1)
-    for y0 in range(0, height, step):
-        y1 = min(y0 + step, height)
-        rows = wrap_index(np.arange(y0 - HALO, y1 + HALO), height, wrap)
-        block = (np.take(pixels, np.maximum(rows, 0), axis=0).astype(np.float32)
-                 * (rows >= 0)[:, None, None])
-        inside = block[HALO:HALO + y1 - y0]
-        if kind in BLENDING:
-            inside = inside + _shift(block, kind, wrap)[HALO:HALO + y1 - y0]
-        yield y0, np.ascontiguousarray(inside)
+    step = strip_height(width)
+    rows = ((y0, pixels[y0:y0 + step]) for y0 in range(0, height, step))
+    yield from streamed_strips(rows, height, width, kind, wrap)
+
+
+def streamed_strips(texels, height, width, kind, wrap):
+    """``node_texels`` of a height x width texture whose texels arrive as (first row,
+    rows) strips, top first (``source_image.SourceImage.strips``), as ``strips`` cuts
+    them; a strip whose wrapped neighbours come later (Repeat's top rows read the bottom
+    ones) is yielded last. Holds a few strips, and the rows that later strips read
+    beyond the texture's edges."""
+    reconstruction.check(kind)
+    step = strip_height(width)
+    spans = [(y0, min(y0 + step, height)) for y0 in range(0, height, step)]
+    needs = [wrap_index(np.arange(y0 - HALO, y1 + HALO), height, wrap) for y0, y1 in spans]
+    late = [index.max() >= min(y1 + HALO, height) for index, (_, y1) in zip(needs, spans)]
+    kept_rows = set()
+    for index, (y0, y1), deferred in zip(needs, spans, late):
+        inside = (index >= y0 - HALO) & (index < y1 + HALO)
+        kept_rows.update(int(i) for i in index[(index >= 0) & (~inside | deferred)])
+    kept, window, window_first = {}, None, 0
+
+    def block(index):
+        rows = np.zeros((index.size, width, window.shape[2]), dtype=np.float32)
+        for k, i in enumerate(index):
+            if i >= 0:
+                rows[k] = kept[i] if i in kept else window[i - window_first]
+        return rows
+
+    def arrived():  # (first row, rows with their halo) of each strip, once its rows are in
+        nonlocal window, window_first
+        done = 0
+        for first, rows in texels:
+            rows = np.asarray(rows, dtype=np.float32)
+            for i in range(first, first + rows.shape[0]):
+                if i in kept_rows:
+                    kept[i] = rows[i - first].copy()
+            window = rows if window is None else np.concatenate([window, rows])
+            received = first + rows.shape[0]
+            while done < len(spans) and (received == height or spans[done][1] + HALO <= received):
+                if not late[done]:
+                    yield spans[done][0], block(needs[done])
+                done += 1
+                drop = (spans[done][0] - HALO if done < len(spans) else received) - window_first
+                if drop > 0:
+                    window, window_first = window[drop:], window_first + drop
+        for (y0, _), index, is_late in zip(spans, needs, late):
+            if is_late:
+                yield y0, block(index)
+
+    yield from threads.in_order(lambda item: _finished(item, kind, wrap), arrived())
+
+
+def _finished(item, kind, wrap):
+    """(first row, node texels) of one (first row, block of rows with their halo)."""
+    y0, rows = item
+    inside = rows[HALO:rows.shape[0] - HALO]
+    if kind in BLENDING:
+        inside = inside + _shift(rows, kind, wrap)[HALO:rows.shape[0] - HALO]
+    return y0, np.ascontiguousarray(inside)
 
 
 #: Texels per strip, and the rows read beyond it on each side: the Cubic read's reach,
 #: and one more for the moments' stencils.
-STRIP_TEXELS = 1 << 20
+STRIP_TEXELS = 1 << 17
 HALO = reconstruction.REACH["cubic"] + 1
 
 
@@ -124,10 +187,19 @@ def _shift(block, kind, wrap):
     weight = np.float32(1.0 / len(OFFSETS))  # per axis
     blended_alpha = None
     if alpha is not None:
-        blended_alpha = [[_blend_axis(_blend_axis(alpha, fx, kind, 1, wrap), fy, kind, 0, inside)
-                          for fy in OFFSETS] for fx in OFFSETS]
+        alpha_pad = _padded(alpha, 1, wrap)
+        blended_alpha = []
+        for fx in OFFSETS:
+            alpha_x = _padded(_blend_padded(alpha_pad, fx, kind, 1), 0, inside)
+            blended_alpha.append([_blend_padded(alpha_x, fy, kind, 0) for fy in OFFSETS])
     shift = np.zeros(block.shape, dtype=np.float32)
     variance = reconstruction.variance(kind)
+    product = np.empty((height, width), dtype=np.float32)
+
+    def add(total, scale, values):
+        np.multiply(values, scale, out=product)
+        total += product
+
     for c in range(colours):
         linear = block[:, :, c]
         if alpha is None:
@@ -148,17 +220,21 @@ def _shift(block, kind, wrap):
                     node = _decode(blend)
                 else:
                     a = blended_alpha[i][j]
-                    node = a * _decode(np.divide(blend, a, out=np.zeros_like(blend), where=a > 0))
-                diff = (node - _blend_padded(linear_x, fy, kind, 0)) * (weight * weight)
-                along[0] += diff
-                along[1] += np.float32(fy) * diff
-                along[2] += np.float32(fy * fy) * diff
+                    np.divide(blend, a, out=blend, where=a > 0)
+                    blend[a <= 0] = 0.0
+                    node = _decode(blend)
+                    node *= a
+                node -= _blend_padded(linear_x, fy, kind, 0)
+                node *= weight * weight
+                along[0] += node
+                add(along[1], np.float32(fy), node)
+                add(along[2], np.float32(fy * fy), node)
             fx = np.float32(fx)
             m["0"] += along[0]
-            m["x"] += fx * along[0]
-            m["xx"] += fx * fx * along[0]
+            add(m["x"], fx, along[0])
+            add(m["xx"], fx * fx, along[0])
             m["y"] += along[1]
-            m["xy"] += fx * along[1]
+            add(m["xy"], fx, along[1])
             m["yy"] += along[2]
         shift[:, :, c] = (m["0"] + _spread(m["x"], m["y"], m["xx"] - variance * m["0"],
                                            m["yy"] - variance * m["0"], m["xy"], wrap, inside))

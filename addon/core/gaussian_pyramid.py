@@ -11,13 +11,11 @@ to 1.4 samples. ``node_filter`` blends the two levels around the variance a foot
 needs (docs/math.md, "The node path"); ``node_atlas`` packs them into one file.
 """
 
-import functools
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from . import threads
 from .wrap import check as check_wrap
 from .wrap import wrap_index
 
@@ -80,12 +78,6 @@ def _prefilter_taps():
 _BLOCK_VALUES = 1 << 18
 
 
-@functools.lru_cache(maxsize=1)
-def _pool():
-    """Threads for the blocks of one convolution: NumPy's ufuncs release the GIL."""
-    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1)
-
-
 def _row_blocks(height, width, extra=0):
     """(first, end) row ranges of about ``_BLOCK_VALUES`` values, covering 0 .. height;
     at least ``extra`` rows each (the rows a block reads beside it)."""
@@ -98,7 +90,7 @@ def _in_blocks(work, blocks):
     the results in block order."""
     if len(blocks) < 4:
         return [work(*block) for block in blocks]
-    return list(_pool().map(lambda block: work(*block), blocks))
+    return list(threads.pool().map(lambda block: work(*block), blocks))
 
 
 def _extended(values, first, end, reach, axis, wrap):
