@@ -96,6 +96,19 @@ class Batch:
         os.chmod(temporary, 0o666 & ~_umask())
         return full_meta
 
+    def stream(self, path, width, height, channels, meta):
+        """A ``StreamedImage`` at ``path`` (a temporary file until the batch ends): an
+        uncompressed half-float image written in pieces, for an atlas too large to hold
+        whole; ``meta`` as the one ``finish`` will write, but for a few numbers."""
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr",
+                                             dir=folder)
+        self._pending.append((temporary, path))
+        os.chmod(temporary, 0o666 & ~_umask())
+        return StreamedImage(handle, width, height, channels, meta)
+
     def __enter__(self):
         return self
 
@@ -116,6 +129,92 @@ class Batch:
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(temporary)
         return False
+
+
+#: Bytes left in a streamed image's header for the metadata to grow by before ``finish``.
+_META_SLACK = 256
+
+
+class StreamedImage:
+    """An uncompressed scanline EXR of float16 pixels written piece by piece, as
+    ``Batch.write`` writes the same pixels uncompressed (``content_hash`` over them in
+    array order, the same attributes), without holding them: each scanline's channel rows
+    stand apart in the file (OpenEXR's layout: the line offset table, then per line its
+    y, its byte count and each channel's row, channels by name), so any rectangle of one
+    channel is written where it belongs. The first line starts a little beyond the
+    header (``_META_SLACK``), so that the metadata can still change; what is not written
+    reads 0."""
+
+    def __init__(self, handle, width, height, channels, meta):
+        self._handle, self.width, self.height = handle, width, height
+        self._names = {1: "Y", 3: "RGB", 4: "RGBA"}[channels]
+        self._order = sorted(self._names)
+        self._row_bytes = 2 * width
+        self._line_bytes = 8 + channels * self._row_bytes
+        estimate = _half_header(width, height, self._order, dict(meta, content_hash="0" * 64))
+        self._first_line = len(estimate) + 8 * height + _META_SLACK
+        os.ftruncate(handle, self._first_line + height * self._line_bytes)
+        line = struct.pack("<i", channels * self._row_bytes)
+        for y in range(height):
+            os.pwrite(handle, struct.pack("<i", y) + line, self._line(y))
+
+    def _line(self, y):
+        return self._first_line + y * self._line_bytes
+
+    def write(self, channel, x, y, rows):
+        """Put ``rows`` (float16, n x w) of channel ``channel`` (0 .. C - 1, as in the
+        array: R, G, B, A) at columns x .. x + w - 1 of lines y .. y + n - 1."""
+        rows = np.ascontiguousarray(rows, dtype=np.float16)
+        start = 8 + self._order.index(self._names[channel]) * self._row_bytes + 2 * x
+        for k, row in enumerate(rows):
+            os.pwrite(self._handle, row, self._line(y + k) + start)
+
+    def finish(self, meta):
+        """Write the header with ``meta`` and the content hash of what was written;
+        returns the metadata written. The file is closed."""
+        channels = len(self._order)
+        shape = (self.height, self.width, channels)
+        digest = hashlib.sha256(repr((shape, np.dtype(np.float16).str)).encode())
+        order = [self._order.index(name) for name in self._names]
+        step = max(1, (32 << 20) // self._line_bytes)
+        for y in range(0, self.height, step):
+            count = min(step, self.height - y)
+            lines = np.frombuffer(os.pread(self._handle, count * self._line_bytes, self._line(y)),
+                                  dtype=np.uint8).reshape(count, self._line_bytes)
+            planes = lines[:, 8:].view(np.float16).reshape(count, channels, self.width)
+            digest.update(np.ascontiguousarray(planes[:, order].transpose(0, 2, 1)))
+        full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
+                         content_hash=digest.hexdigest())
+        header = _half_header(self.width, self.height, self._order, full_meta)
+        if len(header) + 8 * self.height > self._first_line:
+            raise ValueError("the metadata outgrew the room left for it in the header")
+        offsets = np.arange(self.height, dtype="<u8") * self._line_bytes + self._first_line
+        os.pwrite(self._handle, header + offsets.tobytes(), 0)
+        os.close(self._handle)
+        return full_meta
+
+
+def _half_header(width, height, names, meta):
+    """The header OpenEXR writes for an uncompressed float16 scanline image with channels
+    ``names`` (sorted) and ``meta`` (``Batch.write``'s attributes, in its order)."""
+    def attribute(name, kind, value):
+        return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
+
+    half, window = 1, struct.pack("<4i", 0, 0, width - 1, height - 1)
+    channels = b"".join(name.encode() + b"\0" + struct.pack("<iB3xii", half, 0, 1, 1)
+                        for name in names) + b"\0"
+    return _MAGIC + struct.pack("<I", 2) + b"".join([
+        attribute("channels", "chlist", channels),
+        attribute("compression", "compression", b"\0"),
+        attribute("dataWindow", "box2i", window),
+        attribute("displayWindow", "box2i", window),
+        attribute(META_KEY, "string", json.dumps(meta, sort_keys=True).encode()),
+        attribute("lineOrder", "lineOrder", b"\0"),
+        attribute("pixelAspectRatio", "float", struct.pack("<f", 1.0)),
+        attribute("screenWindowCenter", "v2f", struct.pack("<2f", 0.0, 0.0)),
+        attribute("screenWindowWidth", "float", struct.pack("<f", 1.0)),
+        attribute("type", "string", b"scanlineimage"),
+    ]) + b"\0"
 
 
 def _umask():

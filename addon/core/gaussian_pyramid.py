@@ -198,7 +198,7 @@ def channel_levels(samples, wrap, report=None):
     next one's)."""
     height, width = samples.shape
     sizes = level_sizes(width, height)
-    yield 0, iter([(0, samples)])
+    yield 0, ((first, samples[first:end]) for first, end in _row_blocks(height, width))
     have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
     for level, (w, h) in enumerate(sizes[1:], start=1):
         # Blur on the previous grid, leaving room for what resampling adds.

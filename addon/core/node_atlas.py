@@ -12,8 +12,8 @@ import os
 import numpy as np
 
 from . import constants, encoded_texels, exr, source_image
-from .atlas import Layout, pack_levels, tile_numbers, with_extra
-from .gaussian_pyramid import bake_levels, level_sizes
+from .atlas import Layout, pack_levels, tile_numbers, with_extra, wrap_indices
+from .gaussian_pyramid import channel_levels, level_sizes
 from .wrap import check as check_wrap
 
 #: EXR ``kind`` of the node path's atlas and of its level table.
@@ -65,40 +65,73 @@ def table_path(atlas_path):
     return os.path.splitext(os.fspath(atlas_path))[0] + "-levels.exr"
 
 
-def _half_range(levels):
-    """Clamp the levels to what a float16 atlas holds (beyond it a value would become an
-    infinity, which poisons every footprint it touches: a texel above 65504, or the
-    B-spline coefficients of bright texels); returns how many values were clamped."""
+def _half_rows(rows):
+    """Rows as float16, clamped to what a float16 atlas holds (beyond it a value would
+    become an infinity, which poisons every footprint it touches: a texel above 65504, or
+    the B-spline coefficients of bright texels); and how many values were clamped."""
     limit = float(np.finfo(np.float16).max)
+    rows = np.asarray(rows, dtype=np.float32)  # a level's precision (float64: one rounding)
+    beyond = np.abs(rows) > limit
+    clamped = int(np.count_nonzero(beyond))
+    if clamped:
+        rows = np.clip(rows, -limit, limit)
+    return rows.astype(np.float16), clamped
+
+
+def _write_level_rows(image, channel, rect, first, rows, wrap, gutter):
+    """Put rows first .. of a level at ``rect`` of the atlas, with the gutter columns and
+    gutter rows they fill per ``wrap`` (Clip's gutter stays 0)."""
+    x, y, w, h = rect
+    if gutter and wrap != "clip":
+        columns = wrap_indices(w, gutter, wrap)
+        image.write(channel, x - gutter, y + first, rows[:, columns])
+        for k, source in enumerate(wrap_indices(h, gutter, wrap)):
+            if first <= source < first + rows.shape[0] and not 0 <= k - gutter < h:
+                image.write(channel, x - gutter, y - gutter + k, rows[source - first, columns][None])
+    else:
+        image.write(channel, x, y + first, rows)
+
+
+def _stream_atlas(batch, out_path, path, wrap, colorspace, alpha, ocio_config, encoded_blend,
+                  meta, extra_meta, report, on_layout=None):
+    """Bake the atlas of the image at ``path`` into ``out_path`` of ``batch``, level by
+    level and channel by channel (``gaussian_pyramid.channel_levels``): the float32
+    texels of level 0, one channel at a time, are the only whole-texture arrays held
+    beyond the level in hand, and the atlas is never whole (``exr.StreamedImage``).
+    ``encoded_blend``: levels of ``encoded_texels`` node texels. Returns the metadata
+    written: the bake's, ``meta``, what ``on_layout(layout)`` returns (called once the
+    source is read) and ``extra_meta`` (which may not override the others)."""
+    with source_image.SourceImage(path, colorspace, ocio_config, alpha) as source:
+        width, height, channels = source.width, source.height, source.channels
+        layout = atlas_layout(width, height)
+        texels = source.strips()
+        if encoded_blend in encoded_texels.BLENDING:
+            texels = encoded_texels.streamed_strips(texels, height, width, encoded_blend, wrap)
+        planes = [np.empty((height, width), dtype=np.float32) for _ in range(channels)]
+        for first, rows in texels:
+            for c in range(channels):
+                planes[c][first:first + rows.shape[0]] = rows[:, :, c]
+            report(0.2 * min(first + rows.shape[0], height) / height)
+    meta = with_extra(dict(meta, kind=KIND, width=width, height=height, channels=channels,
+                           levels=len(layout.rects), gutter=layout.gutter, wrap=wrap,
+                           atlas_width=layout.width, atlas_height=layout.height,
+                           source=os.fspath(path), clamped_values=0,
+                           non_finite_texels=source.non_finite_texels,
+                           encoded_blend=encoded_blend or "",
+                           **(on_layout(layout) if on_layout else {})), extra_meta)
+    image = batch.stream(out_path, layout.width, layout.height, channels, meta)
     clamped = 0
-    for level in levels:
-        beyond = np.abs(level) > limit
-        if beyond.any():
-            clamped += int(np.count_nonzero(beyond))
-            np.clip(level, -limit, limit, out=level)
-    return clamped
-
-
-def _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend, report):
-    """(atlas float16, level table, its metadata) of the image at ``path``; levels of
-    ``encoded_texels.node_texels`` when Cycles blends it encoded (``encoded_blend``: the
-    node's reconstruction)."""
-    texture = source_image.load_texture(path, colorspace=colorspace, ocio_config=ocio_config,
-                                        alpha=alpha)
-    pixels = texture.pixels
-    if encoded_blend:
-        pixels = encoded_texels.node_texels(pixels, encoded_blend, wrap)
-    height, width, channels = pixels.shape
-    levels = bake_levels(pixels, wrap, report=report)
-    del pixels
-    clamped = _half_range(levels)
-    atlas, table = build_atlas(levels, wrap, dtype=np.float16)
-    meta = {"kind": KIND, "width": width, "height": height, "channels": channels,
-            "levels": len(table), "gutter": constants.ATLAS_GUTTER, "wrap": wrap,
-            "atlas_width": atlas.shape[1], "atlas_height": atlas.shape[0],
-            "source": os.fspath(path), "clamped_values": clamped,
-            "non_finite_texels": texture.non_finite_texels, "encoded_blend": encoded_blend or ""}
-    return atlas, table, meta
+    for c in range(channels):
+        levels = channel_levels(planes.pop(0), wrap, lambda level, count, c=c: report(
+            0.2 + 0.7 * (c * count + level + 1) / (channels * count)))
+        for level, blocks in levels:
+            for first, rows in blocks:
+                rows, beyond = _half_rows(rows)
+                clamped += beyond
+                _write_level_rows(image, c, layout.rects[level], first, rows, wrap,
+                                  layout.gutter)
+            del rows  # the level's samples may go before the next level's are made
+    return image.finish(dict(meta, clamped_values=clamped))
 
 
 def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=None,
@@ -111,19 +144,27 @@ def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=No
     the reconstruction Cycles' node blends the file's sRGB-encoded texels with, which the
     levels then integrate (``encoded_texels``)."""
     check_wrap(wrap)
+    _check_compression(compression)
     report = progress or (lambda fraction: None)
     report(0.0)
-    atlas, table, meta = _atlas_of(path, wrap, colorspace, alpha, ocio_config, encoded_blend,
-                                   lambda done, total: report(0.8 * done / total))
     with exr.Batch() as batch:  # both files or neither
-        table_meta = batch.write(table_path(out_path), table[None, :, :],
-                                 with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
-        meta["table_hash"] = table_meta["content_hash"]
-        report(0.9)
-        written = batch.write(out_path, atlas, with_extra(meta, extra_meta),
-                              compression=compression)
+        def write_table(layout):
+            table = np.array(layout.rects, dtype=np.float32)[None, :, :]
+            written = batch.write(table_path(out_path), table,
+                                  with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
+            return {"table_hash": written["content_hash"]}
+
+        written = _stream_atlas(batch, out_path, path, wrap, colorspace, alpha, ocio_config,
+                                encoded_blend, {}, extra_meta, report, write_table)
     report(1.0)
     return written
+
+
+def _check_compression(compression):
+    """The node atlas is streamed into its file uncompressed (``ATLAS_COMPRESSION``)."""
+    if compression != ATLAS_COMPRESSION:
+        raise ValueError(f"node atlases are written with compression {ATLAS_COMPRESSION!r}, "
+                         f"not {compression!r}")
 
 
 #: The tile token of a UDIM atlas set's file names, as Blender spells it.
@@ -152,6 +193,7 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
     levels, wrap, channels: the largest). ``encoded_blend`` as
     for ``bake_atlas``."""
     check_wrap(wrap)
+    _check_compression(compression)
     numbers = tile_numbers(tiles)
     if TILE_TOKEN not in os.fspath(template):
         raise ValueError(f"{template}: a tile atlas template needs the {TILE_TOKEN} token")
@@ -164,20 +206,19 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
                 "needs tiles of one size")
     report = progress or (lambda fraction: None)
     report(0.0)
-    table, described = None, []
+    described = []
     with exr.Batch() as batch:  # every tile's atlas and the table, or none of them
         for k, number in enumerate(numbers):
-            atlas, table, meta = _atlas_of(
-                tiles[number], wrap, colorspace, alpha, ocio_config, encoded_blend,
-                lambda done, total, k=k: report(0.95 * (k + done / total) / len(numbers)))
-            batch.write(tile_atlas_path(template, number), atlas,
-                        with_extra(dict(meta, tile=number), extra_meta), compression=compression)
+            meta = _stream_atlas(
+                batch, tile_atlas_path(template, number), tiles[number], wrap, colorspace,
+                alpha, ocio_config, encoded_blend, {"tile": number}, extra_meta,
+                lambda fraction, k=k: report(0.95 * (k + fraction) / len(numbers)))
             described.append({"number": number, "channels": meta["channels"],
                               "source": meta["source"],
                               "non_finite_texels": meta["non_finite_texels"]})
-            del atlas
         width, height = sizes[numbers[0]]
         layout = atlas_layout(width, height)
+        table = np.array(layout.rects, dtype=np.float32)
         written = batch.write(out_table, table[None, :, :], with_extra({
             "kind": TABLE_KIND, "width": width, "height": height,
             "channels": max(tile["channels"] for tile in described), "levels": len(table),
