@@ -241,6 +241,34 @@ def test_node_atlas_bakes_once_into_the_cache(tmp_path):
     assert size < 12 * raw  # half-float levels, 3x the texels, zip-compressed
 
 
+@pytest.mark.parametrize("channels, size, wrap, blend", [
+    (3, (45, 31), "repeat", "linear"), (4, (20, 33), "mirror", "cubic"),
+    (1, (17, 9), "clip", None), (2, (1, 1), "extend", "linear")])
+def test_the_streamed_atlas_is_the_atlas_of_the_levels_in_memory(tmp_path, channels, size, wrap,
+                                                                  blend):
+    """bake_atlas writes level by level and channel by channel into its file; the atlas is
+    bit for bit build_atlas of bake_levels of the whole texture (its node texels), with
+    the clamped count and the content hash of the whole array."""
+    from ewa_texture_filter.core import encoded_texels, source_image
+    codes = np.random.default_rng(channels).integers(0, 256, size + (channels,), dtype=np.uint8)
+    codes[0, 0, :] = 255
+    path = source_image.save_pixels(str(tmp_path / "t.png"), codes)
+    meta = node_atlas.bake_atlas(path, tmp_path / "a.exr", wrap, encoded_blend=blend)
+    atlas, read_meta = exr.read(tmp_path / "a.exr", kind=node_atlas.KIND)
+    texels = source_image.load_texture(path).pixels
+    if blend:
+        texels = encoded_texels.node_texels(texels, blend, wrap)
+    levels = gaussian_pyramid.bake_levels(texels, wrap)
+    clamped = sum(int(np.count_nonzero(np.abs(level) > 65504)) for level in levels)
+    expected, table = node_atlas.build_atlas(
+        [np.clip(level, -65504, 65504) for level in levels], wrap, dtype=np.float16)
+    assert atlas.dtype == np.float16 and atlas.tobytes() == expected.tobytes()
+    assert meta == read_meta and meta["clamped_values"] == clamped
+    assert meta["content_hash"] == exr.content_hash(expected)
+    levels_table, _ = exr.read(node_atlas.table_path(tmp_path / "a.exr"))
+    assert np.array_equal(levels_table[0], table)
+
+
 # -- renders -----------------------------------------------------------------------------
 
 def run_job(folder, textures, res=64, spp=1, python=None, extension_zip=None, **options):
