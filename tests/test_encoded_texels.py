@@ -114,7 +114,7 @@ def test_cache_key_follows_the_encoded_blend(tmp_path):
     keys = {cache.node_atlas_key(path, "sRGB", "straight", "repeat", encoded_blend=kind)
             for kind in encoded_texels.BLENDING}
     assert len(keys | {plain}) == 3
-    fields = cache._node_fields("sRGB", "straight", "repeat", None, None)
+    fields = cache._node_fields("sRGB", "straight", "repeat", None, None, "scanline")
     assert "encoded_blend" not in fields
 
 

@@ -154,9 +154,10 @@ def test_renders_of_non_finite_texels_stay_finite_and_below_blenders_read(tmp_pa
 # --- a full disk ------------------------------------------------------------------
 
 def full_disk_on(monkeypatch, calls):
-    """OpenEXR's writer fails with ENOSPC on its ``calls``-th call (1 first), having
-    written part of its file, as a full disk does."""
-    real, seen = OpenEXR.File.write, []
+    """The ``calls``-th file a bake writes (1 first; OpenEXR's writer's, or a streamed
+    atlas's, which is whole when it is finished) fails with ENOSPC, having written part
+    of its file, as a full disk does."""
+    real_write, real_finish, seen = OpenEXR.File.write, exr.StreamedImage.finish, []
 
     def write(self, path):
         seen.append(path)
@@ -164,8 +165,15 @@ def full_disk_on(monkeypatch, calls):
             with open(path, "wb") as handle:
                 handle.write(b"v/1\x01partial")
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real(self, path)
+        return real_write(self, path)
+
+    def finish(self, meta):
+        seen.append(self._path)
+        if len(seen) == calls:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_finish(self, meta)
     monkeypatch.setattr(OpenEXR.File, "write", write)
+    monkeypatch.setattr(exr.StreamedImage, "finish", finish)
     return seen
 
 
@@ -205,26 +213,42 @@ def test_a_full_disk_leaves_no_file_of_the_bake_and_the_next_bake_is_whole(tmp_p
     assert not [name for name in listing(folder) if name.startswith(".")]
 
 
+def test_a_tiled_atlas_that_cannot_be_written_leaves_no_file(tmp_path, monkeypatch):
+    """The tiled form is made from the streamed scanlines once they are whole; a disk that
+    fills then leaves neither file (nor the level table), and the next bake is whole."""
+    source = write_float(tmp_path / "plain.exr", np.full((8, 8, 3), 0.5, dtype=np.float32))
+    folder = tmp_path / "cache"
+
+    def failing(path, *args):
+        with open(path, "wb") as handle:
+            handle.write(b"v/1\x01partial")
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(exr, "write_mipmapped", failing)
+    with pytest.raises(cache.CacheError) as caught:
+        cache.ensure_node_atlas(source, folder, "repeat", file_form="tiled")
+    message = str(caught.value)
+    assert "\n" not in message and message.endswith("(No space left on device)"), message
+    assert listing(folder) == []
+    monkeypatch.undo()
+    asset = cache.ensure_node_atlas(source, folder, "repeat", file_form="tiled")
+    assert asset.baked and asset.meta["file_form"] == "tiled"
+    assert not [name for name in listing(folder) if name.startswith(".")]
+
+
 # --- a killed bake ------------------------------------------------------------------
 
-#: A bake that stops for good inside its atlas's write (the level table's temporary file
-#: written, the atlas's half), where the test kills it: ``python -c KILLED SOURCE FOLDER
+#: A bake that stops for good as its atlas's file is finished (the level table's temporary
+#: file written, the atlas's streamed), where the test kills it: ``python -c KILLED SOURCE FOLDER
 #: READY``.
 KILLED = r"""
 import os, sys, time
-import OpenEXR
-from ewa_texture_filter.core import cache
+from ewa_texture_filter.core import cache, exr
 
 source, folder, ready = sys.argv[1:4]
-real = OpenEXR.File.write
-def write(self, path):
-    if "-levels" in path:
-        return real(self, path)
-    with open(path, "wb") as handle:
-        handle.write(b"v/1\x01" + b"\0" * (1 << 20))
+def finish(self, meta):
     open(ready, "w").close()
     time.sleep(600)
-OpenEXR.File.write = write
+exr.StreamedImage.finish = finish
 cache.ensure_node_atlas(source, folder, "repeat")
 """
 

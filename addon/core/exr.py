@@ -92,12 +92,30 @@ class Batch:
         os.close(handle)
         self._pending.append((temporary, path))
         if tiled:
-            write_mipmapped(temporary, pixels, header[META_KEY], compression)
+            height, width, count = pixels.shape
+            bands = ((y, pixels[y:y + TILE].astype(np.float16)) for y in range(0, height, TILE))
+            write_mipmapped(temporary, width, height, count, bands, header[META_KEY], compression)
         else:
             OpenEXR.File(header, channels).write(temporary)
         # mkstemp makes the file private (0600); baked files are shared (render farms)
         os.chmod(temporary, 0o666 & ~_umask())
         return full_meta
+
+    def stream(self, path, width, height, channels, meta, tiled_compression=None):
+        """A ``StreamedImage`` at ``path`` (a temporary file until the batch ends): an
+        uncompressed half-float image written in pieces, for an atlas too large to hold
+        whole; ``meta`` as the one ``finish`` will write, but for a few numbers. With
+        ``tiled_compression``, ``finish`` makes it a tiled, mip-mapped file of that
+        compression (``write_mipmapped``)."""
+        path = os.fspath(path)
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr",
+                                             dir=folder)
+        self._pending.append((temporary, path))
+        os.chmod(temporary, 0o666 & ~_umask())
+        return StreamedImage(handle, width, height, channels, meta, temporary,
+                             tiled_compression)
 
     def __enter__(self):
         return self
@@ -125,36 +143,155 @@ class Batch:
 TILE = 64
 
 
-def write_mipmapped(path, pixels, meta_json, compression):
-    """``pixels`` as a tiled (``TILE``²), mip-mapped EXR at ``path``, ``meta_json`` its
-    ``META_KEY`` attribute; the levels below 0 are zeros. Blender 5.2's texture cache
-    streams only such a file in tiles (a scanline or an unmipped tiled one it loads whole),
-    and a read without derivatives, which every atlas read of the node path is, takes
-    level 0: the zeros are never read, and compress to nothing (docs/addon.md, "Disk
-    and memory")."""
+def write_mipmapped(path, width, height, channels, bands, meta_json, compression):
+    """A tiled (``TILE``²), mip-mapped float16 EXR at ``path`` of level 0 ``bands``
+    ((first row, rows H x W x C float16) in order, ``TILE`` rows each but the last),
+    ``meta_json`` its ``META_KEY`` attribute; the levels below 0 are zeros. Blender 5.2's
+    texture cache streams only such a file in tiles (a scanline or an unmipped tiled one
+    it loads whole), and a read without derivatives, which every atlas read of the node
+    path is, takes level 0: the zeros are never read, and compress to nothing
+    (docs/addon.md, "Disk and memory")."""
     import OpenImageIO as oiio
-    height, width, channels = pixels.shape
-    pixel_type = oiio.HALF if pixels.dtype == np.float16 else oiio.FLOAT
     out = oiio.ImageOutput.create(path)
     if out is None:
         raise ExrError(f"{path}: OpenImageIO cannot write EXR files ({oiio.geterror()})")
-    level, (w, h), data = 0, (width, height), pixels
+
+    def open_level(w, h, mode):
+        spec = oiio.ImageSpec(w, h, channels, oiio.HALF)
+        spec.tile_width = spec.tile_height = TILE
+        spec.attribute("compression", compression)
+        spec.attribute("textureformat", "Plain Texture")  # OpenImageIO: mip-mapped
+        spec.attribute(META_KEY, meta_json)
+        if not out.open(path, spec, mode):
+            raise OSError(f"{path}: cannot write ({out.geterror()})")
+
     try:
-        while True:
-            spec = oiio.ImageSpec(w, h, channels, pixel_type)
-            spec.tile_width = spec.tile_height = TILE
-            spec.attribute("compression", compression)
-            spec.attribute("textureformat", "Plain Texture")  # OpenImageIO: mip-mapped
-            spec.attribute(META_KEY, meta_json)
-            if not out.open(path, spec, "create" if level == 0 else "appendmiplevel") or \
-                    not out.write_image(data):
+        open_level(width, height, "create")
+        for first, rows in bands:
+            if not out.write_tiles(0, width, first, first + rows.shape[0], 0, 1, rows):
                 raise OSError(f"{path}: cannot write ({out.geterror()})")
-            if (w, h) == (1, 1):
-                break
-            level, w, h = level + 1, max(1, w // 2), max(1, h // 2)
-            data = np.zeros((h, w, channels), dtype=pixels.dtype)
+        w, h = width, height
+        while (w, h) != (1, 1):
+            w, h = max(1, w // 2), max(1, h // 2)
+            open_level(w, h, "appendmiplevel")
+            if not out.write_image(np.zeros((h, w, channels), dtype=np.float16)):
+                raise OSError(f"{path}: cannot write ({out.geterror()})")
     finally:
         out.close()
+
+
+#: Bytes left in a streamed image's header for the metadata to grow by before ``finish``.
+_META_SLACK = 256
+
+
+class StreamedImage:
+    """An uncompressed scanline EXR of float16 pixels written piece by piece, as
+    ``Batch.write`` writes the same pixels uncompressed (``content_hash`` over them in
+    array order, the same attributes), without holding them: each scanline's channel rows
+    stand apart in the file (OpenEXR's layout: the line offset table, then per line its
+    y, its byte count and each channel's row, channels by name), so any rectangle of one
+    channel is written where it belongs. The first line starts a little beyond the
+    header (``_META_SLACK``), so that the metadata can still change; what is not written
+    reads 0."""
+
+    def __init__(self, handle, width, height, channels, meta, path, tiled_compression=None):
+        self._handle, self.width, self.height = handle, width, height
+        self._path, self._tiled_compression = path, tiled_compression
+        self._names = {1: "Y", 3: "RGB", 4: "RGBA"}[channels]
+        self._order = sorted(self._names)
+        self._row_bytes = 2 * width
+        self._line_bytes = 8 + channels * self._row_bytes
+        estimate = _half_header(width, height, self._order, dict(meta, content_hash="0" * 64))
+        self._first_line = len(estimate) + 8 * height + _META_SLACK
+        os.ftruncate(handle, self._first_line + height * self._line_bytes)
+        line = struct.pack("<i", channels * self._row_bytes)
+        for y in range(height):
+            os.pwrite(handle, struct.pack("<i", y) + line, self._line(y))
+
+    def _line(self, y):
+        return self._first_line + y * self._line_bytes
+
+    def write(self, channel, x, y, rows):
+        """Put ``rows`` (float16, n x w) of channel ``channel`` (0 .. C - 1, as in the
+        array: R, G, B, A) at columns x .. x + w - 1 of lines y .. y + n - 1."""
+        rows = np.ascontiguousarray(rows, dtype=np.float16)
+        start = 8 + self._order.index(self._names[channel]) * self._row_bytes + 2 * x
+        for k, row in enumerate(rows):
+            os.pwrite(self._handle, row, self._line(y + k) + start)
+
+    def _bands(self, step):
+        """(first row, rows (n x W x C float16, channels as in the array)) of what was
+        written, ``step`` rows at a time, top first."""
+        channels = len(self._order)
+        order = [self._order.index(name) for name in self._names]
+        for y in range(0, self.height, step):
+            count = min(step, self.height - y)
+            lines = np.frombuffer(os.pread(self._handle, count * self._line_bytes, self._line(y)),
+                                  dtype=np.uint8).reshape(count, self._line_bytes)
+            planes = lines[:, 8:].view(np.float16).reshape(count, channels, self.width)
+            yield y, np.ascontiguousarray(planes[:, order].transpose(0, 2, 1))
+
+    def finish(self, meta):
+        """Write the header with ``meta`` and the content hash of what was written (and,
+        with a tiled compression, make the file a tiled one of the same pixels); returns
+        the metadata written. The file is closed."""
+        shape = (self.height, self.width, len(self._order))
+        digest = hashlib.sha256(repr((shape, np.dtype(np.float16).str)).encode())
+        for _, rows in self._bands(max(1, (32 << 20) // self._line_bytes)):
+            digest.update(rows)
+        full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
+                         content_hash=digest.hexdigest())
+        try:
+            if self._tiled_compression is not None:
+                self._retile(json.dumps(full_meta, sort_keys=True))
+            else:
+                self._write_header(full_meta)
+        finally:
+            os.close(self._handle)
+        return full_meta
+
+    def _write_header(self, meta):
+        header = _half_header(self.width, self.height, self._order, meta)
+        if len(header) + 8 * self.height > self._first_line:
+            raise ValueError("the metadata outgrew the room left for it in the header")
+        offsets = np.arange(self.height, dtype="<u8") * self._line_bytes + self._first_line
+        os.pwrite(self._handle, header + offsets.tobytes(), 0)
+
+    def _retile(self, meta_json):
+        """The written pixels as a tiled, mip-mapped file in this one's place, read back
+        ``TILE`` rows at a time (so the image is never whole)."""
+        tiled = self._path + "-tiled.exr"  # a temporary's name: a cleaner's to remove
+        try:
+            write_mipmapped(tiled, self.width, self.height, len(self._order), self._bands(TILE),
+                            meta_json, self._tiled_compression)
+            os.chmod(tiled, 0o666 & ~_umask())
+            os.replace(tiled, self._path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tiled)
+
+
+def _half_header(width, height, names, meta):
+    """The header OpenEXR writes for an uncompressed float16 scanline image with channels
+    ``names`` (sorted) and ``meta`` (``Batch.write``'s attributes, in its order)."""
+    def attribute(name, kind, value):
+        return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
+
+    half, window = 1, struct.pack("<4i", 0, 0, width - 1, height - 1)
+    channels = b"".join(name.encode() + b"\0" + struct.pack("<iB3xii", half, 0, 1, 1)
+                        for name in names) + b"\0"
+    return _MAGIC + struct.pack("<I", 2) + b"".join([
+        attribute("channels", "chlist", channels),
+        attribute("compression", "compression", b"\0"),
+        attribute("dataWindow", "box2i", window),
+        attribute("displayWindow", "box2i", window),
+        attribute(META_KEY, "string", json.dumps(meta, sort_keys=True).encode()),
+        attribute("lineOrder", "lineOrder", b"\0"),
+        attribute("pixelAspectRatio", "float", struct.pack("<f", 1.0)),
+        attribute("screenWindowCenter", "v2f", struct.pack("<2f", 0.0, 0.0)),
+        attribute("screenWindowWidth", "float", struct.pack("<f", 1.0)),
+        attribute("type", "string", b"scanlineimage"),
+    ]) + b"\0"
 
 
 def _umask():
