@@ -292,16 +292,22 @@ def read(folder, name):
     return oiio.ImageBuf(str(folder / f"{name}.exr")).get_pixels(oiio.FLOAT)
 
 
-@pytest.fixture(params=["5.0", "4.2", "5.2"])
+@pytest.fixture(params=["5.0", "4.2", "5.2", "5.2 .tx"])
 def blender(request):
     """run_job's keyword arguments per Blender: 5.0.1 runs the repository's add-on, 4.2
-    LTS and 5.2 LTS the built extension; 5.2 with its texture cache auto-generating
+    LTS and 5.2 LTS the built extension; 5.2 with its texture cache as it comes (on,
+    streaming the tiled atlas the add-on bakes there), and with it auto-generating
     mipmapped .tx files for every file image (the atlases must still be read as baked)."""
     if request.param == "5.0":
         return {}
-    python = {"4.2": bpy42_python, "5.2": bpy52_python}[request.param]()
+    python = bpy42_python() if request.param == "4.2" else bpy52_python()
     return {"python": python, "extension_zip": request.getfixturevalue("package"),
-            "auto_texture_cache": request.param == "5.2"}
+            "auto_texture_cache": request.param == "5.2 .tx"}
+
+
+def cached_by_5_2(result):
+    """Whether the job's Blender read its images through 5.2's texture cache (on there)."""
+    return tuple(result["version"][:2]) >= (5, 2)
 
 
 @pytest.fixture(scope="module")
@@ -325,6 +331,7 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
     # the mirror fed the same footprints (the plane's exact Jacobian)
     texture = source_image.load_texture(str(brick)).pixels
     atlas, meta = exr.read(result["groups"][0]["atlas"], kind=node_atlas.KIND)
+    assert meta["file_form"] == ("tiled" if cached_by_5_2(result) else "scanline")
     table, _ = exr.read(node_atlas.table_path(result["groups"][0]["atlas"]))
     view = synthetic.plane_view((96, 96), (512, 512))
     inside = covered & view.covered
@@ -334,7 +341,7 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
         source=node_filter.source_read(texture, "repeat", "linear"))
     assert nmse(render[:, :, :1][inside], mirror) <= 1e-6
     assert nmse(svm[:, :, :1][inside], mirror) > 1e-2  # Blender's node at 1 spp is far off
-    if blender.get("auto_texture_cache"):
+    if cached_by_5_2(result):
         # 5.2's cache is not repeatable: one file rendered twice without the add-on
         # differs by up to 8.5e-6 (the converted node's own read of its .tx, measured)
         assert nmse(read(tmp_path, "noaddon"), render) <= 1e-10
@@ -465,7 +472,7 @@ def test_a_built_tree_computes_the_filters_expressions(tmp_path, blender):
 def _udim_case(tmp_path, extension="REPEAT", **blender):
     """Tiles 1001, 1002 and 1011 (1012 missing) under the grazing plane (UVs 0 to 2),
     rendered on the node path: each tile's pixels against the mirror fed that tile's atlas,
-    the missing tile's, the render; returns the render."""
+    the missing tile's, the render; returns the render and the job's result."""
     brick = skimage.data.brick()
     images = {1001: brick, 1002: 255 - brick, 1011: np.ascontiguousarray(brick[::-1, ::-1])}
     folder = tmp_path / "tex"
@@ -506,16 +513,17 @@ def _udim_case(tmp_path, extension="REPEAT", **blender):
         assert np.abs(got[missing][:, 0] - got[missing][:, 2]).max() <= 1e-5
     else:
         assert np.abs(got[missing] - (1.0, 0.0, 1.0)).max() <= 1e-5
-    return render
+    return render, result
 
 
 def test_udim_tiles_render_as_the_mirror_of_the_tile_under_each_point(tmp_path, blender):
     """Issue 15: a UDIM image on the node path. Each pixel filters the tile Cycles' node
     reads at its centre, in that tile's texels and extension mode, as the mirror fed that
     tile's atlas; where the image has no tile, magenta as Blender's node. Runs without OSL
-    and renders the same without the add-on (5.2: its texture cache, .tx files auto-made)."""
-    render = _udim_case(tmp_path, **blender)
-    if blender.get("auto_texture_cache"):
+    and renders the same without the add-on (5.2: through its texture cache, with and without
+    .tx files auto-made)."""
+    render, result = _udim_case(tmp_path, **blender)
+    if cached_by_5_2(result):
         assert nmse(read(tmp_path / "run", "noaddon"), render) <= 1e-10
     else:
         assert np.array_equal(read(tmp_path / "run", "noaddon"), render)

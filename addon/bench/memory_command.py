@@ -11,7 +11,8 @@ same scene untextured, for Blender's node and each preset. The texels' bytes in 
 memory are what Cycles holds for the unconverted image (``cycles_texel_bytes``).
 
     python -m ewa_texture_filter bench memory [--size 2048] [--big 8192] [--kinds ...]
-        [--repeats 1] [--json PATH] [--markdown PATH] [--update-doc docs/addon.md]
+        [--repeats 1] [--bpy52 PYTHON] [--json PATH] [--markdown PATH]
+        [--update-doc docs/addon.md]
 """
 
 import argparse
@@ -84,13 +85,38 @@ def make_source(path, kind, size):
     out.close()
 
 
-def run_job(job, folder):
-    """One ``memory_job`` arm in a process of its own: its result."""
+def bpy52_environment(folder):
+    """The environment of a bpy 5.2 process that runs this checkout's add-on: the package
+    (a link to it, and to its OSL folder) and OpenEXR's module from the wheel the extension bundles for Python
+    3.13 (``tools/build_extension.py``'s cache in build/wheels, filled on first use)."""
+    import importlib.util
+    import zipfile
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    spec = importlib.util.spec_from_file_location(
+        "build_extension", os.path.join(root, "tools", "build_extension.py"))
+    build = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(build)
+    pins = build.pinned_versions(os.path.join(root, "pyproject.toml"))
+    wheels = build.fetch_wheels(build.host_platform(), pins, os.path.join(root, "build", "wheels"))
+    packages = os.path.join(folder, "bpy52-packages")
+    os.makedirs(packages, exist_ok=True)
+    os.symlink(os.path.join(root, "addon"), os.path.join(packages, "ewa_texture_filter"))
+    os.symlink(os.path.join(root, "osl"), os.path.join(packages, "osl"))  # the script, beside
+    for wheel in wheels:
+        if f"{os.sep}py3.13{os.sep}" in wheel:
+            with zipfile.ZipFile(wheel) as archive:
+                archive.extractall(packages)
+    return dict(os.environ, PYTHONPATH=packages)
+
+
+def run_job(job, folder, python=None, env=None):
+    """One ``memory_job`` arm in a process of its own (``python``, default this one): its
+    result."""
     path = os.path.join(folder, f"job-{time.monotonic_ns()}.json")
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(job, handle)
-    done = subprocess.run([sys.executable, "-m", "ewa_texture_filter.bench.memory_job", path],
-                          capture_output=True, text=True)
+    done = subprocess.run([python or sys.executable, "-m", "ewa_texture_filter.bench.memory_job",
+                           path], capture_output=True, text=True, env=env)
     line = next((l for l in done.stdout.splitlines() if l.startswith(RESULT)), None)
     if done.returncode != 0 or line is None:
         raise RuntimeError(f"bench memory: the {job['arm']} arm failed (exit "
@@ -98,9 +124,11 @@ def run_job(job, folder):
     return json.loads(line[len(RESULT):])
 
 
-def measure_case(kind, size, res, repeats, folder):
+def measure_case(kind, size, res, repeats, folder, bpy52=None):
     """{arm: result} for one source: maketx and each preset's bake ``repeats`` times (their
-    times' medians), each arm's render once, and Blender's node's render."""
+    times' medians), each arm's render once, and Blender's node's render; with ``bpy52``
+    ((python, environment)), the default preset's and Blender's node's in bpy 5.2 too
+    (its texture cache as 5.2 leaves it)."""
     _, suffix, _ = KINDS[kind]
     source = os.path.join(folder, f"{kind}-{size}.{suffix}")
     make_source(source, kind, size)
@@ -123,22 +151,36 @@ def measure_case(kind, size, res, repeats, folder):
                             "folder": os.path.join(folder, f"{kind}-{size}-node"),
                             "render_path": os.path.join(folder, f"{kind}-{size}-node.exr")},
                            folder)
+    if bpy52:
+        for label, arm in (("default 5.2", "converted"), ("node 5.2", "unconverted")):
+            progress(f"{kind} {size}²: {label}")
+            arms[label] = run_job({"arm": arm, "source": source, "res": res,
+                                   "folder": os.path.join(folder, f"{kind}-{size}-{label}"),
+                                   "render_path": os.path.join(folder, f"{kind}-{size}-{label}.exr")},
+                                  folder, *bpy52)
     arms["source_bytes"] = os.path.getsize(source)
     arms["cycles_texel_bytes"] = cycles_texel_bytes(kind, size)
     return arms
 
 
-def measure(cases, res, repeats):
-    """{"untextured": result, "cases": [{kind, size, arms}]}, every arm in its own process."""
+def measure(cases, res, repeats, bpy52_python=None):
+    """{"untextured": result, "cases": [{kind, size, arms}]} (and "untextured 5.2" with
+    ``bpy52_python``), every arm in its own process."""
     with tempfile.TemporaryDirectory(prefix="ewa-bench-memory-") as folder:
-        progress("untextured scene")
-        untextured = run_job({"arm": "untextured", "source": "", "res": res,
-                              "folder": os.path.join(folder, "untextured"),
-                              "render_path": os.path.join(folder, "untextured.exr")}, folder)
-        measured = [{"kind": kind, "size": size,
-                     "arms": measure_case(kind, size, res, repeats, folder)}
-                    for kind, size in cases]
-    return {"untextured": untextured, "cases": measured}
+        bpy52 = (bpy52_python, bpy52_environment(folder)) if bpy52_python else None
+        results = {}
+        for label, runner in (("untextured", ()), ("untextured 5.2", bpy52)):
+            if runner is None:
+                continue
+            progress(label)
+            results[label] = run_job({"arm": "untextured", "source": "", "res": res,
+                                      "folder": os.path.join(folder, label),
+                                      "render_path": os.path.join(folder, f"{label}.exr")},
+                                     folder, *runner)
+        results["cases"] = [{"kind": kind, "size": size,
+                             "arms": measure_case(kind, size, res, repeats, folder, bpy52)}
+                            for kind, size in cases]
+    return results
 
 
 def _mb(value):
@@ -205,7 +247,32 @@ def report(results, args, seconds):
     lines += [table(["source", "size", "device MB, Blender's node", "default", "× node",
                      "process MB, Blender's node", "default", "× node", "Reference", "× node"],
                     rows)]
+    if "untextured 5.2" in results:
+        lines += ["", _bpy52_table(results)]
     return "\n".join(lines) + "\n"
+
+
+def _bpy52_table(results):
+    """The same renders in bpy 5.2, whose texture cache streams the default preset's
+    tiled atlas: its files, and device and process memory above 5.2's untextured scene."""
+    base = results["untextured 5.2"]
+    rows = []
+    for case in results["cases"]:
+        arms = case["arms"]
+        node, ewa = arms["node 5.2"], arms["default 5.2"]
+        device = [arm["device_mb"] - base["device_mb"] for arm in (node, ewa)]
+        process = [arm["render_process_mb"] - base["render_process_mb"] for arm in (node, ewa)]
+        rows.append([case["kind"], f"{case['size']}²", _mb(ewa["bytes"]),
+                     f"{ewa['bytes'] / arms['cycles_texel_bytes']:.2f}",
+                     f"{ewa['bake_seconds']:.2f}", f"{device[0]:.1f}", f"{device[1]:.1f}",
+                     _ratio(device[1], device[0]), f"{process[0]:.0f}", f"{process[1]:.0f}",
+                     _ratio(process[1], process[0])])
+    return (f"bpy {base['bpy']}, texture cache {'on' if base['texture_cache'] else 'off'} "
+            "(as 5.2 leaves it), auto-generated mipmaps off: the default preset bakes the "
+            "tiled form there, whose tiles the cache streams\n\n" +
+            table(["source", "size", "files MB", "× texels", "bake s",
+                   "device MB, Blender's node", "default", "× node",
+                   "process MB, Blender's node", "default", "× node"], rows))
 
 
 def update_doc(path, text):
@@ -233,6 +300,9 @@ def parse_args(argv):
     parser.add_argument("--res", type=int, default=128, help="render side (128)")
     parser.add_argument("--repeats", type=int, default=1,
                         help="bakes of the default preset and maketx timed per source (1)")
+    parser.add_argument("--bpy52", metavar="PYTHON", default=os.environ.get("EWA_BPY52_PYTHON"),
+                        help="a Python with bpy 5.2: also render there, with its texture "
+                             "cache (default: $EWA_BPY52_PYTHON; '' not to)")
     parser.add_argument("--json", metavar="PATH", help="write every number to PATH")
     parser.add_argument("--markdown", metavar="PATH", help="write the report to PATH")
     parser.add_argument("--update-doc", metavar="PATH",
@@ -256,7 +326,7 @@ def main(argv):
     started = time.perf_counter()
     cases = [(kind, args.size) for kind in args.kinds]
     cases += [(kind, args.big) for kind in args.big_kinds] if args.big else []
-    results = measure(cases, args.res, args.repeats)
+    results = measure(cases, args.res, args.repeats, args.bpy52 or None)
     results.update(bpy=bpy.app.version_string, machine=machine.describe(),
                    command="python -m ewa_texture_filter bench memory " + " ".join(argv))
     text = report(results, args, time.perf_counter() - started)

@@ -114,7 +114,9 @@ def run(job):
         out["bytes"] = sum(out["files"].values())
     (seconds, _), device_mb, process_mb = peak_memory(
         lambda: render(scene, job["render_path"]))
-    out.update(render_seconds=seconds, device_mb=device_mb, render_process_mb=process_mb)
+    out.update(render_seconds=seconds, device_mb=device_mb, render_process_mb=process_mb,
+               bpy=bpy.app.version_string,
+               texture_cache=getattr(scene.render, "use_texture_cache", None))
     return out
 
 
