@@ -84,21 +84,23 @@ print("RESULT " + json.dumps({"seconds": time.perf_counter() - start,
 """
 
 
-def make_source(path, size):
-    """A size x size RGBA PNG: real content plus noise (so that it does not compress to
-    nothing) and an alpha gradient."""
+def make_source(path, size, alpha=True):
+    """A size x size RGBA PNG (RGB without ``alpha``): real content plus noise (so that it
+    does not compress to nothing) and an alpha gradient."""
     import OpenImageIO as oiio
     import skimage.data
     base = skimage.data.astronaut()
     reps = -(-size // base.shape[0])
     rgb = np.tile(base, (reps, reps, 1))[:size, :size]
     noise = np.random.default_rng(0).integers(-12, 13, rgb.shape, dtype=np.int16)
-    rgb = np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
-    alpha = np.broadcast_to(np.linspace(40, 255, size, dtype=np.float32)[None, :, None],
-                            (size, size, 1)).astype(np.uint8)
+    pixels = np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+    if alpha:
+        gradient = np.broadcast_to(np.linspace(40, 255, size, dtype=np.float32)[None, :, None],
+                                   (size, size, 1)).astype(np.uint8)
+        pixels = np.concatenate([pixels, gradient], axis=2)
     out = oiio.ImageOutput.create(path)
-    out.open(path, oiio.ImageSpec(size, size, 4, oiio.UINT8))
-    out.write_image(np.concatenate([rgb, alpha], axis=2))
+    out.open(path, oiio.ImageSpec(size, size, pixels.shape[2], oiio.UINT8))
+    out.write_image(pixels)
     out.close()
 
 
