@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Blender 5.2's texture cache against the add-on's atlas: memory, time and disk (issue 26).
 
-A plane with one 2048² 8-bit sRGB RGB PNG (``bake_memory.make_source``'s astronaut tiled +
-noise, no alpha) under an emission shader, rendered at 128² by Cycles (CPU) from two views
-(face-on, orthographic: 16 texels a pixel; grazing: ``bake_memory``'s camera) at 1 and 16
+A plane with one 2048² 8-bit sRGB RGB PNG (``bench.memory_command.make_source``'s
+astronaut tiled + noise) under an emission shader, rendered at 128² by Cycles (CPU) from two
+views (face-on, orthographic: 16 texels a pixel; grazing: ``bench memory``'s camera) at 1 and 16
 spp, each render in its own bpy 5.2 process (so that its memory is its own), per arm:
 
 - ``plain, cache off`` / ``plain, cache on`` / ``plain, cache + auto .tx``: the
@@ -49,7 +49,7 @@ import tempfile
 
 import numpy as np
 
-from bake_memory import make_source
+from ewa_texture_filter.bench.memory_command import make_source
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ADDON = os.path.join(ROOT, "addon")
@@ -263,7 +263,7 @@ def study(args, folder):
         os.makedirs(sub, exist_ok=True)
         sources[family] = os.path.join(sub, "source.png")
         if not os.path.isfile(sources[family]):
-            make_source(sources[family], args.size, alpha=False)
+            make_source(sources[family], "rgb8", args.size)
         for kind in kinds:
             made = run(args.bpy52, env, SCENE, sub, sources[family], kind)
             blends[(family, kind)] = made["blend"]
