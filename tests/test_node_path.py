@@ -349,6 +349,23 @@ def test_render_matches_the_mirror_runs_without_osl_and_without_the_add_on(tmp_p
         assert np.array_equal(read(tmp_path, "noaddon"), render)
 
 
+@pytest.mark.parametrize("version", ["5.0", "4.2"])
+def test_an_atlas_baked_tiled_as_on_5_2_renders_the_same_before_5_2(tmp_path, brick, version,
+                                                                   request):
+    """A .blend baked on 5.2 (tiled, mip-mapped, zip atlases) rendered by 4.2 or 5.0, which
+    load the file whole: the pixels of their own uncompressed scanline atlas (4.2 to float
+    rounding: 12 of 9216 values 1.3e-7 apart, measured)."""
+    blender = {} if version == "5.0" else {"python": bpy42_python(),
+                                           "extension_zip": request.getfixturevalue("package")}
+    renders = {}
+    for form in ("scanline", "tiled"):
+        result = run_job(tmp_path / form, [brick], res=48, file_form=form, **blender)
+        assert exr.read_meta(result["groups"][0]["atlas"])["file_form"] == form
+        renders[form] = read(tmp_path / form, "nodes")
+    assert renders["tiled"][:, :, 3].mean() > 0.3  # the plane is in the frame
+    assert np.abs(renders["scanline"] - renders["tiled"]).max() <= 1e-6
+
+
 def test_the_camera_decides_the_probe_count_and_the_render_matches_the_mirror(tmp_path, brick):
     """The plane seen at 45 degrees: the rays the add-on casts find footprints no more
     elongated than 2.5, its graph runs 8 of the preset's 20 probes (the sidebar says so),

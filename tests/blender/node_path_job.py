@@ -16,7 +16,8 @@ renders each texture alone in a material of its own (``alone_<k>.exr``). ``auto_
 with auto-generated mipmaps on, as a user may tick it. Stress keys: ``uv_scale`` and
 ``uv_offset`` (the plane's UVs, 8 and 0), ``camera`` (location, rotation_deg, type,
 ortho_scale), ``bake`` (an emission bake of that size, ``bake.exr``); ``udim``: the texture
-is tile 1001 of a UDIM image whose other tiles lie beside it.
+is tile 1001 of a UDIM image whose other tiles lie beside it; ``file_form``: the node
+atlas's file form (``node_atlas.FILE_FORMS``) instead of this Blender's.
 """
 
 import json
@@ -201,6 +202,9 @@ def main():
     api = importlib.import_module(".api", ewa_texture_filter.__name__)
     binding = importlib.import_module(".node_path.binding", ewa_texture_filter.__name__)
     policy = importlib.import_module(".node_path.policy", ewa_texture_filter.__name__)
+    if job.get("file_form"):  # bake the atlas in the file form another Blender bakes
+        bake_paths = importlib.import_module(".bake_paths", ewa_texture_filter.__name__)
+        bake_paths.atlas_file_form = lambda: job["file_form"]
     quiet = lambda *args: None
     textures = job["textures"]
     result = {"version": list(bpy.app.version)}
