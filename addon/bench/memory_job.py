@@ -13,7 +13,6 @@ memory (its status line).
 """
 
 import json
-import math
 import os
 import sys
 import time
@@ -22,41 +21,21 @@ RESULT = "MEMORY-RESULT "
 
 
 def _scene(source, res, textured):
-    """A grazing plane (``bench``'s test-2 camera) with the texture once over it, lit by its
-    own emission, 1 spp, no bounces: what Cycles holds is the texture, the plane and the film."""
-    import bpy
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.render.engine = "CYCLES"
-    scene.cycles.device = "CPU"
-    scene.cycles.samples = 1
-    scene.cycles.use_denoising = False
-    scene.cycles.use_adaptive_sampling = False
+    """Test 2's grazing plane (``bench.scenes``) with the texture on an emission shader,
+    or its emission a constant; 1 spp, no bounces: what Cycles holds is the texture, the
+    plane and the film."""
+    from .scenes import add_geometry, emission_material, new_material, new_scene
+    scene = new_scene(res, 1, 0)
     scene.cycles.max_bounces = 0
-    scene.render.resolution_x = scene.render.resolution_y = res
-    scene.render.image_settings.file_format = "OPEN_EXR"
-    camera = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    scene.collection.objects.link(camera)
-    scene.camera = camera
-    camera.location = (0.0, -10.5, 1.2)
-    camera.rotation_euler = (math.radians(84), 0.0, 0.0)
-    bpy.ops.mesh.primitive_plane_add(size=20)
-    plane = bpy.context.active_object
-    material = bpy.data.materials.new("plane")
-    material.use_nodes = True
-    tree = material.node_tree
-    tree.nodes.clear()
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    emission = tree.nodes.new("ShaderNodeEmission")
-    tree.links.new(emission.outputs[0], output.inputs["Surface"])
+    plane = add_geometry(scene, "grazing")
     if textured:
-        texture = tree.nodes.new("ShaderNodeTexImage")
-        texture.image = bpy.data.images.load(source)
-        texture.interpolation = "Linear"
-        tree.links.new(texture.outputs["Color"], emission.inputs["Color"])
+        emission_material(plane, source, "Linear")
     else:
+        tree = new_material(plane)
+        emission = tree.nodes.new("ShaderNodeEmission")
         emission.inputs["Color"].default_value = (0.5, 0.5, 0.5, 1.0)
-    plane.data.materials.append(material)
+        output = tree.nodes.new("ShaderNodeOutputMaterial")
+        tree.links.new(emission.outputs["Emission"], output.inputs["Surface"])
     return scene
 
 
