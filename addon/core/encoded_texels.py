@@ -31,11 +31,11 @@ BLENDING = ("linear", "cubic")
 PAD = reconstruction.REACH["cubic"] + 1
 
 
-def _padded(values, axis, wrap):
-    """``values`` with ``PAD`` texels more at each end of ``axis``, wrapped per ``wrap``
+def _padded(values, axis, wrap, pad=PAD):
+    """``values`` with ``pad`` texels more at each end of ``axis``, wrapped per ``wrap``
     (Clip: transparent black), so that every blend tap is a slice."""
     size = values.shape[axis]
-    index = wrap_index(np.arange(-PAD, size + PAD), size, wrap)
+    index = wrap_index(np.arange(-pad, size + pad), size, wrap)
     padded = np.take(values, np.maximum(index, 0), axis=axis)
     if wrap == "clip":
         shape = [1] * values.ndim
@@ -44,14 +44,14 @@ def _padded(values, axis, wrap):
     return padded
 
 
-def _blend_padded(padded, offset, kind, axis):
+def _blend_padded(padded, offset, kind, axis, pad=PAD):
     """The ``kind`` reconstruction along ``axis`` at each texel centre + ``offset`` texels
-    of a ``_padded`` array."""
-    size = padded.shape[axis] - 2 * PAD
+    of an array carrying ``pad`` texels beyond each end of ``axis`` (``_padded``'s)."""
+    size = padded.shape[axis] - 2 * pad
     first, weights = reconstruction.weights(np.array([0.5 + offset]), kind)
     out = None
     for k, weight in enumerate(weights[0]):
-        start = PAD + int(first[0]) + k
+        start = pad + int(first[0]) + k
         tap = np.float32(weight) * padded[(slice(None),) * axis + (slice(start, start + size),)]
         out = tap if out is None else np.add(out, tap, out=out)
     return out
@@ -66,13 +66,16 @@ def _blend_axis(values, offset, kind, axis, wrap):
 def _decode(encoded):
     """Cycles' color_srgb_to_linear, float32 (``reconstruction.srgb_decode``, each step
     in place)."""
-    out = np.maximum(encoded, np.float32(0.0))
-    curve = np.add(out, constants.SRGB_OFFSET)
+    # max(encoded, 0), skipped where nothing is below 0 (nor NaN): the curve above the
+    # threshold reads -0 as 0 alike, the line below it is given max(-0, 0) = 0 itself.
+    clipped = encoded if np.min(encoded) >= 0 else np.maximum(encoded, np.float32(0.0))
+    curve = np.add(clipped, constants.SRGB_OFFSET)
     curve /= constants.SRGB_SCALE
     np.power(curve, constants.SRGB_GAMMA, out=curve)
-    low = out < constants.SRGB_ENCODED_THRESHOLD
-    if low.any():
-        curve[low] = out[low] / constants.SRGB_SLOPE
+    low = np.flatnonzero(clipped < constants.SRGB_ENCODED_THRESHOLD)
+    if low.size:  # few texels: by index, much faster than masked over the whole array
+        values = np.maximum(clipped.reshape(-1)[low], np.float32(0.0))
+        curve.reshape(-1)[low] = values / constants.SRGB_SLOPE
     return curve
 
 
@@ -164,7 +167,7 @@ def _finished(item, kind, wrap):
     y0, rows = item
     inside = rows[HALO:rows.shape[0] - HALO]
     if kind in BLENDING:
-        inside = inside + _shift(rows, kind, wrap)[HALO:rows.shape[0] - HALO]
+        inside = inside + _shift(rows, kind, wrap)
     return y0, np.ascontiguousarray(inside)
 
 
@@ -179,22 +182,27 @@ def _shift(block, kind, wrap):
     ``HALO`` rows only read): per cell, the difference between the node's read and the
     linear blend, as a mass on the texel and its neighbours with the difference's
     mean, first and second moments (less the reconstruction's variance, which the
-    levels add again)."""
+    levels add again). Returns the strip's own rows."""
     height, width, channels = block.shape
     colours = 3 if channels >= 3 else channels
     alpha = block[:, :, 3] if channels == 4 else None
     inside = "extend"  # along the rows, the strip's halo holds the wrapped texels
+    # The moments are needed on the strip's rows and one more each side (the spread's
+    # stencil); their blends along y read the halo's rows beyond those.
+    skip = HALO - 1
+    span = height - 2 * skip
     weight = np.float32(1.0 / len(OFFSETS))  # per axis
     blended_alpha = None
     if alpha is not None:
         alpha_pad = _padded(alpha, 1, wrap)
         blended_alpha = []
         for fx in OFFSETS:
-            alpha_x = _padded(_blend_padded(alpha_pad, fx, kind, 1), 0, inside)
-            blended_alpha.append([_blend_padded(alpha_x, fy, kind, 0) for fy in OFFSETS])
-    shift = np.zeros(block.shape, dtype=np.float32)
+            alpha_x = _blend_padded(alpha_pad, fx, kind, 1)
+            blended_alpha.append([_with_positive(_blend_padded(alpha_x, fy, kind, 0, skip))
+                                  for fy in OFFSETS])
+    shift = np.zeros((height - 2 * HALO, width, channels), dtype=np.float32)
     variance = reconstruction.variance(kind)
-    product = np.empty((height, width), dtype=np.float32)
+    product = np.empty((span, width), dtype=np.float32)
 
     def add(total, scale, values):
         np.multiply(values, scale, out=product)
@@ -205,26 +213,24 @@ def _shift(block, kind, wrap):
         if alpha is None:
             encoded = reconstruction.srgb_encode(linear).astype(np.float32)
         else:  # Cycles' texels: encoded straight colour times alpha
-            straight = np.divide(linear, alpha, out=np.zeros_like(linear), where=alpha > 0)
+            straight = _divide_where_positive(linear, _with_positive(alpha))
             encoded = reconstruction.srgb_encode(straight).astype(np.float32) * alpha
-        m = {key: np.zeros((height, width), dtype=np.float32)
+        m = {key: np.zeros((span, width), dtype=np.float32)
              for key in ("0", "x", "y", "xx", "yy", "xy")}
         encoded_pad, linear_pad = _padded(encoded, 1, wrap), _padded(linear, 1, wrap)
         for i, fx in enumerate(OFFSETS):
-            encoded_x = _padded(_blend_padded(encoded_pad, fx, kind, 1), 0, inside)
-            linear_x = _padded(_blend_padded(linear_pad, fx, kind, 1), 0, inside)
-            along = [np.zeros((height, width), dtype=np.float32) for _ in range(3)]
+            encoded_x = _blend_padded(encoded_pad, fx, kind, 1)
+            linear_x = _blend_padded(linear_pad, fx, kind, 1)
+            along = [np.zeros((span, width), dtype=np.float32) for _ in range(3)]
             for j, fy in enumerate(OFFSETS):
-                blend = _blend_padded(encoded_x, fy, kind, 0)
+                blend = _blend_padded(encoded_x, fy, kind, 0, skip)
                 if alpha is None:
                     node = _decode(blend)
                 else:
                     a = blended_alpha[i][j]
-                    np.divide(blend, a, out=blend, where=a > 0)
-                    blend[a <= 0] = 0.0
-                    node = _decode(blend)
-                    node *= a
-                node -= _blend_padded(linear_x, fy, kind, 0)
+                    node = _decode(_divide_where_positive(blend, a, out=blend))
+                    node *= a[0]
+                node -= _blend_padded(linear_x, fy, kind, 0, skip)
                 node *= weight * weight
                 along[0] += node
                 add(along[1], np.float32(fy), node)
@@ -236,23 +242,46 @@ def _shift(block, kind, wrap):
             m["y"] += along[1]
             add(m["xy"], fx, along[1])
             m["yy"] += along[2]
-        shift[:, :, c] = (m["0"] + _spread(m["x"], m["y"], m["xx"] - variance * m["0"],
-                                           m["yy"] - variance * m["0"], m["xy"], wrap, inside))
+        shift[:, :, c] = m["0"][1:-1] + _spread(m["x"], m["y"], m["xx"] - variance * m["0"],
+                                                m["yy"] - variance * m["0"], m["xy"], wrap)
     return shift
 
 
-def _spread(mx, my, sxx, syy, mxy, wrap, inside):
+def _with_positive(alpha):
+    """(alpha, whether every value is positive): what ``_divide_where_positive`` takes."""
+    return alpha, bool(np.all(alpha > 0))
+
+
+def _divide_where_positive(values, alpha, out=None):
+    """``values`` / alpha where alpha > 0, 0 where alpha <= 0 (``alpha`` as
+    ``_with_positive`` pairs it): a masked divide only where some alpha is not positive,
+    as it is many times slower than a plain one."""
+    alpha, positive = alpha
+    if positive:
+        return np.divide(values, alpha, out=out)
+    if out is None:
+        out = np.zeros_like(values)
+    np.divide(values, alpha, out=out, where=alpha > 0)
+    out[alpha <= 0] = 0.0
+    return out
+
+
+def _spread(mx, my, sxx, syy, mxy, wrap):
     """Masses on the texel grid (zero sum) with first moments ``mx``, ``my``, second
     moments ``sxx``, ``syy`` and cross moment ``mxy`` about each texel: the central
-    differences of a point mass's derivatives."""
+    differences of a point mass's derivatives; on the rows but the first and last (the
+    stencil reads the rows beside them)."""
+    padded = {}
+
     def at(values, dy, dx):  # values[j + dy, i + dx] moved onto texel (j, i)
-        if dx:
-            values = _blend_axis(values, float(dx), "closest", 1, wrap)
-        if dy:
-            values = _blend_axis(values, float(dy), "closest", 0, inside)
-        return values
+        key = id(values)
+        if key not in padded:
+            padded[key] = _padded(values, 1, wrap, 1)
+        return padded[key][1 + dy:values.shape[0] - 1 + dy, 1 + dx:1 + dx + values.shape[1]]
+
+    inner = slice(1, -1)
     out = 0.5 * (at(mx, 0, -1) - at(mx, 0, 1)) + 0.5 * (at(my, -1, 0) - at(my, 1, 0))
-    out += 0.5 * (at(sxx, 0, -1) + at(sxx, 0, 1)) - sxx
-    out += 0.5 * (at(syy, -1, 0) + at(syy, 1, 0)) - syy
+    out += 0.5 * (at(sxx, 0, -1) + at(sxx, 0, 1)) - sxx[inner]
+    out += 0.5 * (at(syy, -1, 0) + at(syy, 1, 0)) - syy[inner]
     out += 0.25 * (at(mxy, -1, -1) + at(mxy, 1, 1) - at(mxy, -1, 1) - at(mxy, 1, -1))
     return out
