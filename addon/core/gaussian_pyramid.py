@@ -168,19 +168,37 @@ def _prefiltered_blocks(samples, wrap):
 
 def _resample(values, new_size, axis, wrap):
     """Sample ``values`` at the centres of ``new_size`` equal cells of the same extent
-    (linear interpolation; pairs are averaged when the size halves exactly)."""
+    (linear interpolation, float64; pairs are averaged when the size halves exactly):
+    block by block of rows, on the pool's threads."""
     size = values.shape[axis]
     if new_size == size:
         return values
     centres = (np.arange(new_size) + 0.5) * (size / new_size) - 0.5
     base = np.floor(centres).astype(np.int64)
     frac = centres - base
-    shape = [1] * values.ndim
+    taps = [(wrap_index(base + k, size, wrap), weight) for k, weight in enumerate((1.0 - frac,
+                                                                                   frac))]
+    shape = list(values.shape)
     shape[axis] = new_size
-    frac = frac.reshape(shape)
-    lo, hi = (wrap_index(base + k, size, wrap) for k in (0, 1))
-    pick = lambda i: np.take(values, np.maximum(i, 0), axis=axis) * (i >= 0).reshape(shape)
-    return (1.0 - frac) * pick(lo) + frac * pick(hi)
+    out = np.empty(shape, dtype=np.float64)
+
+    def work(first, end):
+        rows = out[first:end]
+        for k, (index, weight) in enumerate(taps):
+            if axis == 0:
+                index, weight = index[first:end, None], weight[first:end, None]
+                picked = np.take(values, np.maximum(index[:, 0], 0), axis=0)
+            else:
+                picked = np.take(values[first:end], np.maximum(index, 0), axis=1)
+            if index.min() < 0:  # Clip's samples beyond the edge
+                picked *= index >= 0
+            if k == 0:
+                np.multiply(weight, picked, out=rows)
+            else:
+                rows += np.multiply(weight, picked)
+
+    _in_blocks(work, _row_blocks(shape[0], shape[1]))
+    return out
 
 
 def _resample_variance(size, new_size):

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from . import constants, encoded_texels, exr, source_image
+from . import constants, encoded_texels, exr, source_image, threads
 from .atlas import Layout, pack_levels, tile_numbers, with_extra, wrap_indices
 from .gaussian_pyramid import channel_levels, level_sizes
 from .wrap import check as check_wrap
@@ -74,6 +74,8 @@ def _half_rows(rows):
     the B-spline coefficients of bright texels); and how many values were clamped."""
     limit = float(np.finfo(np.float16).max)
     rows = np.asarray(rows, dtype=np.float32)  # a level's precision (float64: one rounding)
+    if rows.max() <= limit and rows.min() >= -limit:  # the common case, in two reductions
+        return rows.astype(np.float16), 0
     beyond = np.abs(rows) > limit
     clamped = int(np.count_nonzero(beyond))
     if clamped:
@@ -81,16 +83,32 @@ def _half_rows(rows):
     return rows.astype(np.float16), clamped
 
 
+def _atlas_rows(block, width, wrap, gutter):
+    """(first row, float16 rows with the gutter columns they fill per ``wrap``, clamped
+    values) of one (first row, rows) block of a level ``width`` samples wide: the
+    interior cast once, the gutter columns copied from it (a fancy index of every column
+    would cost more than the cast)."""
+    first, rows = block
+    rows, clamped = _half_rows(rows)
+    if not gutter or wrap == "clip":
+        return first, rows, clamped
+    padded = np.empty((rows.shape[0], width + 2 * gutter), dtype=np.float16)
+    padded[:, gutter:gutter + width] = rows
+    columns = wrap_indices(width, gutter, wrap)
+    for side in (slice(0, gutter), slice(gutter + width, None)):
+        padded[:, side] = rows[:, columns[side]]
+    return first, padded, clamped
+
+
 def _write_level_rows(image, channel, rect, first, rows, wrap, gutter):
-    """Put rows first .. of a level at ``rect`` of the atlas, with the gutter columns and
-    gutter rows they fill per ``wrap`` (Clip's gutter stays 0)."""
+    """Put rows first .. of a level at ``rect`` of the atlas (``_atlas_rows``: with their
+    gutter columns), with the gutter rows they fill per ``wrap`` (Clip's gutter stays 0)."""
     x, y, w, h = rect
     if gutter and wrap != "clip":
-        columns = wrap_indices(w, gutter, wrap)
-        image.write(channel, x - gutter, y + first, rows[:, columns])
+        image.write(channel, x - gutter, y + first, rows)
         for k, source in enumerate(wrap_indices(h, gutter, wrap)):
             if first <= source < first + rows.shape[0] and not 0 <= k - gutter < h:
-                image.write(channel, x - gutter, y - gutter + k, rows[source - first, columns][None])
+                image.write(channel, x - gutter, y - gutter + k, rows[source - first][None])
     else:
         image.write(channel, x, y + first, rows)
 
@@ -130,11 +148,11 @@ def _stream_atlas(batch, out_path, path, wrap, colorspace, alpha, ocio_config, e
         levels = channel_levels(planes.pop(0), wrap, lambda level, count, c=c: report(
             0.2 + 0.7 * (c * count + level + 1) / (channels * count)))
         for level, blocks in levels:
-            for first, rows in blocks:
-                rows, beyond = _half_rows(rows)
+            rect = layout.rects[level]
+            for first, rows, beyond in threads.in_order(
+                    lambda block, w=rect[2]: _atlas_rows(block, w, wrap, layout.gutter), blocks):
                 clamped += beyond
-                _write_level_rows(image, c, layout.rects[level], first, rows, wrap,
-                                  layout.gutter)
+                _write_level_rows(image, c, rect, first, rows, wrap, layout.gutter)
             del rows  # the level's samples may go before the next level's are made
     return image.finish(dict(meta, clamped_values=clamped))
 
