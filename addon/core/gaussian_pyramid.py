@@ -146,24 +146,24 @@ def _convolve(values, taps, axis, wrap):
     return out
 
 
-def _prefiltered_blocks(samples, wrap):
-    """The B-spline coefficients of a 2-D ``samples`` (the prefilter along x, then y) as
-    (first row, rows) blocks, top first: the rows along x are computed with the rows
-    around each block, so that no whole-level intermediate is held."""
+def _prefiltered_blocks(samples, wrap, finish):
+    """``finish(block)`` of each (first row, rows) block of the B-spline coefficients of a
+    2-D ``samples`` (the prefilter along x, then y), top first, computed on the pool's
+    threads a few blocks ahead: the rows along x are computed with the rows around each
+    block, so that no whole-level intermediate is held."""
     taps = _prefilter_taps()
     reach = int(np.abs(taps[0]).max())
     height, width = samples.shape
 
-    def work(first, end):
+    def work(block):
+        first, end = block
         rows = _extended(samples, first, end, reach, 0, wrap)
         along_x = _taps_into(np.empty_like(rows), _extended(rows, 0, rows.shape[0], reach, 1,
                                                             wrap), taps, 1)
-        return first, _taps_into(np.empty((end - first, width), dtype=samples.dtype),
-                                 along_x, taps, 0)
+        return finish((first, _taps_into(np.empty((end - first, width), dtype=samples.dtype),
+                                         along_x, taps, 0)))
 
-    blocks = _row_blocks(height, width + 2 * reach, 2 * reach)
-    for start in range(0, len(blocks), 8):  # a few blocks in flight at a time
-        yield from _in_blocks(work, blocks[start:start + 8])
+    yield from threads.in_order(work, _row_blocks(height, width + 2 * reach, 2 * reach))
 
 
 def _resample(values, new_size, axis, wrap):
@@ -209,15 +209,18 @@ def _resample_variance(size, new_size):
     return float(np.mean(frac * (1.0 - frac)))
 
 
-def channel_levels(samples, wrap, report=None):
-    """Yield (level, (first row, B-spline coefficients) blocks) of one channel's levels
-    (a 2-D float32 ``samples``: level 0's texels, which level 0 holds itself), finest
-    first; each level's blocks must be taken before the next level is asked for. Only
-    the samples of the level in hand are held whole (and, while a level is made, the
-    next one's)."""
+def channel_levels(samples, wrap, report=None, finish=None):
+    """Yield (level, blocks) of one channel's levels (a 2-D float32 ``samples``: level
+    0's texels, which level 0 holds itself), finest first: the blocks are
+    ``finish(level, (first row, B-spline coefficients))`` (default: the block itself),
+    made on the pool's threads a few blocks ahead of the one taken; each level's blocks
+    must be taken before the next level is asked for. Only the samples of the level in
+    hand are held whole (and, while a level is made, the next one's)."""
+    finish = finish or (lambda level, block: block)
     height, width = samples.shape
     sizes = level_sizes(width, height)
-    yield 0, ((first, samples[first:end]) for first, end in _row_blocks(height, width))
+    yield 0, threads.in_order(lambda block: finish(0, (block[0], samples[block[0]:block[1]])),
+                              _row_blocks(height, width))
     have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
     for level, (w, h) in enumerate(sizes[1:], start=1):
         # Blur on the previous grid, leaving room for what resampling adds.
@@ -229,7 +232,8 @@ def channel_levels(samples, wrap, report=None):
                 samples = _convolve(samples, _gaussian_taps(need), axis, wrap)
             samples = _resample(samples, new, axis, wrap)
         have = level_variance(level)
-        yield level, _prefiltered_blocks(samples, wrap)
+        yield level, _prefiltered_blocks(samples, wrap, lambda block, level=level:
+                                         finish(level, block))
         if report:
             report(level, len(sizes))
 

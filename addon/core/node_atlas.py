@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from . import constants, encoded_texels, exr, source_image, threads
+from . import constants, encoded_texels, exr, source_image
 from .atlas import Layout, pack_levels, tile_numbers, with_extra, wrap_indices
 from .gaussian_pyramid import channel_levels, level_sizes
 from .wrap import check as check_wrap
@@ -145,12 +145,14 @@ def _stream_atlas(batch, out_path, path, wrap, colorspace, alpha, ocio_config, e
                          tiled_compression=FILE_FORMS[file_form] if file_form == "tiled" else None)
     clamped = 0
     for c in range(channels):
-        levels = channel_levels(planes.pop(0), wrap, lambda level, count, c=c: report(
-            0.2 + 0.7 * (c * count + level + 1) / (channels * count)))
+        levels = channel_levels(
+            planes.pop(0), wrap,
+            lambda level, count, c=c: report(0.2 + 0.7 * (c * count + level + 1)
+                                             / (channels * count)),
+            lambda level, block: _atlas_rows(block, layout.rects[level][2], wrap, layout.gutter))
         for level, blocks in levels:
             rect = layout.rects[level]
-            for first, rows, beyond in threads.in_order(
-                    lambda block, w=rect[2]: _atlas_rows(block, w, wrap, layout.gutter), blocks):
+            for first, rows, beyond in blocks:
                 clamped += beyond
                 _write_level_rows(image, c, rect, first, rows, wrap, layout.gutter)
             del rows  # the level's samples may go before the next level's are made
