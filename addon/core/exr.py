@@ -17,7 +17,7 @@ import tempfile
 import numpy as np
 import OpenEXR
 
-from . import constants
+from . import constants, threads
 
 META_KEY = "ewa:meta"
 #: What stands between a temporary file's target and its writer's pid (``temporary_prefix``).
@@ -221,15 +221,22 @@ class StreamedImage:
 
     def _bands(self, step):
         """(first row, rows (n x W x C float16, channels as in the array)) of what was
-        written, ``step`` rows at a time, top first."""
+        written, ``step`` rows at a time, top first: read and interleaved on the pool's
+        threads, a few bands ahead of the one taken."""
         channels = len(self._order)
         order = [self._order.index(name) for name in self._names]
-        for y in range(0, self.height, step):
+
+        def band(y):
             count = min(step, self.height - y)
             lines = np.frombuffer(os.pread(self._handle, count * self._line_bytes, self._line(y)),
                                   dtype=np.uint8).reshape(count, self._line_bytes)
             planes = lines[:, 8:].view(np.float16).reshape(count, channels, self.width)
-            yield y, np.ascontiguousarray(planes[:, order].transpose(0, 2, 1))
+            rows = np.empty((count, self.width, channels), dtype=np.float16)
+            for k, stored in enumerate(order):
+                rows[:, :, k] = planes[:, stored]
+            return y, rows
+
+        return threads.in_order(band, range(0, self.height, step))
 
     def finish(self, meta):
         """Write the header with ``meta`` and the content hash of what was written (and,
@@ -237,7 +244,7 @@ class StreamedImage:
         the metadata written. The file is closed."""
         shape = (self.height, self.width, len(self._order))
         digest = hashlib.sha256(repr((shape, np.dtype(np.float16).str)).encode())
-        for _, rows in self._bands(max(1, (32 << 20) // self._line_bytes)):
+        for _, rows in self._bands(max(1, (4 << 20) // self._line_bytes)):
             digest.update(rows)
         full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
                          content_hash=digest.hexdigest())

@@ -16,9 +16,10 @@ def pool():
 
 def in_order(work, items, ahead=None):
     """Yield ``work(item)`` for each of ``items`` in order, computed on the pool with at
-    most ``ahead`` (default: a few per core) in flight, so that a long stream of items
-    is never all in memory."""
-    ahead = ahead or 2 * (os.cpu_count() or 1)
+    most ``ahead`` (default: four per core, enough to keep the cores busy while the
+    caller is busy reading or writing) in flight, so that a long stream of items is
+    never all in memory."""
+    ahead = ahead or 4 * (os.cpu_count() or 1)
     running = collections.deque()
     for item in items:
         running.append(pool().submit(work, item))
