@@ -182,6 +182,11 @@ def write_mipmapped(path, width, height, channels, bands, meta_json, compression
 
 #: Bytes left in a streamed image's header for the metadata to grow by before ``finish``.
 _META_SLACK = 256
+#: A streamed image of up to this many bytes is assembled in memory and written whole by
+#: ``finish``: a write per channel row into a fresh file costs about 10 us (the file's
+#: pages allocated a write at a time), 0.2 s for a 2048² RGB atlas's rows. A larger image
+#: goes to its file row by row, never whole in memory.
+_ASSEMBLED_BYTES = 128 << 20
 
 
 class StreamedImage:
@@ -192,7 +197,7 @@ class StreamedImage:
     y, its byte count and each channel's row, channels by name), so any rectangle of one
     channel is written where it belongs. The first line starts a little beyond the
     header (``_META_SLACK``), so that the metadata can still change; what is not written
-    reads 0."""
+    reads 0. A small image is assembled in memory instead (``_ASSEMBLED_BYTES``)."""
 
     def __init__(self, handle, width, height, channels, meta, path, tiled_compression=None):
         self._handle, self.width, self.height = handle, width, height
@@ -203,6 +208,12 @@ class StreamedImage:
         self._line_bytes = 8 + channels * self._row_bytes
         estimate = _half_header(width, height, self._order, dict(meta, content_hash="0" * 64))
         self._first_line = len(estimate) + 8 * height + _META_SLACK
+        self._lines = None  # the lines as in the file, when assembled in memory
+        if height * self._line_bytes <= _ASSEMBLED_BYTES:
+            self._lines = np.zeros((height, self._line_bytes), dtype=np.uint8)
+            heads = self._lines[:, :8].view("<i4")
+            heads[:, 0], heads[:, 1] = np.arange(height), channels * self._row_bytes
+            return
         os.ftruncate(handle, self._first_line + height * self._line_bytes)
         line = struct.pack("<i", channels * self._row_bytes)
         for y in range(height):
@@ -216,6 +227,10 @@ class StreamedImage:
         array: R, G, B, A) at columns x .. x + w - 1 of lines y .. y + n - 1."""
         rows = np.ascontiguousarray(rows, dtype=np.float16)
         start = 8 + self._order.index(self._names[channel]) * self._row_bytes + 2 * x
+        if self._lines is not None:
+            count, width = rows.shape
+            self._lines[y:y + count, start:start + 2 * width].view(np.float16)[...] = rows
+            return
         for k, row in enumerate(rows):
             os.pwrite(self._handle, row, self._line(y + k) + start)
 
@@ -228,8 +243,12 @@ class StreamedImage:
 
         def band(y):
             count = min(step, self.height - y)
-            lines = np.frombuffer(os.pread(self._handle, count * self._line_bytes, self._line(y)),
-                                  dtype=np.uint8).reshape(count, self._line_bytes)
+            if self._lines is not None:
+                lines = self._lines[y:y + count]
+            else:
+                lines = np.frombuffer(os.pread(self._handle, count * self._line_bytes,
+                                               self._line(y)),
+                                      dtype=np.uint8).reshape(count, self._line_bytes)
             planes = lines[:, 8:].view(np.float16).reshape(count, channels, self.width)
             rows = np.empty((count, self.width, channels), dtype=np.float16)
             for k, stored in enumerate(order):
@@ -253,7 +272,11 @@ class StreamedImage:
                 self._retile(json.dumps(full_meta, sort_keys=True))
             else:
                 self._write_header(full_meta)
+                if self._lines is not None:
+                    _write_all(self._handle, memoryview(self._lines).cast("B"),
+                               self._first_line)
         finally:
+            self._lines = None
             os.close(self._handle)
         return full_meta
 
@@ -276,6 +299,13 @@ class StreamedImage:
         finally:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tiled)
+
+
+def _write_all(handle, data, offset):
+    """``data`` written at ``offset`` of the file ``handle``, however many writes it takes."""
+    while data:
+        written = os.pwrite(handle, data, offset)
+        data, offset = data[written:], offset + written
 
 
 def _half_header(width, height, names, meta):

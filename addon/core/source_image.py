@@ -52,7 +52,10 @@ def finite_texels(rows):
     no filtered pixel exceeds what Blender's read shows (docs/addon.md, "Non-finite
     texels"). Changes ``rows`` in place.
     """
-    bad = ~np.isfinite(rows).all(axis=2)
+    finite = np.isfinite(rows)
+    if finite.all():  # the common case: one reduction over the whole strip, not per texel
+        return rows, 0
+    bad = ~finite.all(axis=2)
     count = int(np.count_nonzero(bad))
     if count:
         rows[bad] = 0.0
