@@ -126,7 +126,8 @@ def _stream_atlas(batch, out_path, path, wrap, colorspace, alpha, ocio_config, e
     with source_image.SourceImage(path, colorspace, ocio_config, alpha) as source:
         width, height, channels = source.width, source.height, source.channels
         layout = atlas_layout(width, height)
-        texels = source.strips()
+        # Strips a node-texel strip tall: its work starts as soon as the first is read.
+        texels = source.strips(encoded_texels.strip_height(width))
         if encoded_blend in encoded_texels.BLENDING:
             texels = encoded_texels.streamed_strips(texels, height, width, encoded_blend, wrap)
         planes = [np.empty((height, width), dtype=np.float32) for _ in range(channels)]

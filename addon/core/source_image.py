@@ -218,9 +218,11 @@ class SourceImage:
                 return None
         return np.ascontiguousarray(table.T)
 
-    def strips(self):
-        """Yield (first row, float32 rows x W x C) over the whole image, top first."""
-        spec, step = self._spec, strip_rows(self.width, max(self.channels, self.source_channels))
+    def strips(self, rows=None):
+        """Yield (first row, float32 rows x W x C) over the whole image, top first, ``rows``
+        rows at a time (default: ``box_pyramid.strip_rows``)."""
+        spec = self._spec
+        step = rows or strip_rows(self.width, max(self.channels, self.source_channels))
         native = self._table is not None
         for y0 in range(0, self.height, step):
             y1 = min(y0 + step, self.height)
