@@ -46,14 +46,25 @@ def _padded(values, axis, wrap, pad=PAD):
 
 def _blend_padded(padded, offset, kind, axis, pad=PAD):
     """The ``kind`` reconstruction along ``axis`` at each texel centre + ``offset`` texels
-    of an array carrying ``pad`` texels beyond each end of ``axis`` (``_padded``'s)."""
-    size = padded.shape[axis] - 2 * pad
+    of an array carrying ``pad`` texels beyond each end of ``axis`` (``_padded``'s). Along
+    x the rows are taken as one run of values (the blends that straddle two rows are
+    dropped): several times faster than a slice of every row."""
     first, weights = reconstruction.weights(np.array([0.5 + offset]), kind)
+    if axis == 1:
+        rows, line = padded.shape
+        values = np.ascontiguousarray(padded).reshape(-1)
+    else:
+        values = padded
+    size = values.shape[0] - 2 * pad
     out = None
     for k, weight in enumerate(weights[0]):
         start = pad + int(first[0]) + k
-        tap = np.float32(weight) * padded[(slice(None),) * axis + (slice(start, start + size),)]
+        tap = np.float32(weight) * values[start:start + size]
         out = tap if out is None else np.add(out, tap, out=out)
+    if axis == 1:  # texel (y, x) is the blend at y * line + x of the run
+        out = np.lib.stride_tricks.as_strided(out, (rows, line - 2 * pad),
+                                              (line * out.itemsize, out.itemsize))
+        return np.ascontiguousarray(out)
     return out
 
 
@@ -185,7 +196,7 @@ def _shift(block, kind, wrap):
     levels add again). Returns the strip's own rows."""
     height, width, channels = block.shape
     colours = 3 if channels >= 3 else channels
-    alpha = block[:, :, 3] if channels == 4 else None
+    alpha = np.ascontiguousarray(block[:, :, 3]) if channels == 4 else None
     inside = "extend"  # along the rows, the strip's halo holds the wrapped texels
     # The moments are needed on the strip's rows and one more each side (the spread's
     # stencil); their blends along y read the halo's rows beyond those.
@@ -209,7 +220,7 @@ def _shift(block, kind, wrap):
         total += product
 
     for c in range(colours):
-        linear = block[:, :, c]
+        linear = np.ascontiguousarray(block[:, :, c])  # a channel of the interleaved texels
         if alpha is None:
             encoded = reconstruction.srgb_encode(linear).astype(np.float32)
         else:  # Cycles' texels: encoded straight colour times alpha

@@ -117,17 +117,32 @@ def _extended(values, first, end, reach, axis, wrap):
 
 def _taps_into(out, extended, taps, axis):
     """``out`` = the sum over taps of weight x ``extended`` shifted by the tap's offset
-    along ``axis``, added in tap order from 0 (each weight in the values' precision)."""
+    along ``axis``, added in tap order from 0 (each weight in the values' precision).
+    Along x the rows are taken as one run of values (the sums that straddle two rows
+    are dropped): a whole contiguous array is several times faster to multiply than
+    the same values as a slice of every row."""
     offsets, weights = taps
     reach = int(np.abs(offsets).max())
-    size = out.shape[axis]
     kind = extended.dtype.type
+    if axis == 1:
+        extended = np.ascontiguousarray(extended)
+        rows, padded = extended.shape
+        values = extended.reshape(-1)
+        size = values.size - 2 * reach
+        total = np.zeros(rows * padded, dtype=out.dtype)
+        product = np.empty(size, dtype=out.dtype)
+        for offset, weight in zip(offsets, weights):
+            start = reach + int(offset)
+            np.multiply(values[start:start + size], kind(weight), out=product)
+            total[:size] += product
+        out[...] = total.reshape(rows, padded)[:, :out.shape[1]]
+        return out
+    size = out.shape[0]
     product = np.empty_like(out)
     out[...] = 0.0
     for offset, weight in zip(offsets, weights):
         start = reach + int(offset)
-        shifted = extended[start:start + size] if axis == 0 else extended[:, start:start + size]
-        np.multiply(shifted, kind(weight), out=product)
+        np.multiply(extended[start:start + size], kind(weight), out=product)
         out += product
     return out
 
@@ -182,16 +197,27 @@ def _resample(values, new_size, axis, wrap):
     shape[axis] = new_size
     out = np.empty(shape, dtype=np.float64)
 
+    def pick(block, index, axis):
+        """``block`` at ``index`` along ``axis``: a strided view when the indices step
+        evenly (a size halved exactly: every other sample), a gathered copy otherwise."""
+        step = int(index[1] - index[0]) if index.size > 1 else 1
+        if index.min() >= 0 and step > 0 and np.array_equal(
+                index, index[0] + step * np.arange(index.size)):
+            chosen = slice(int(index[0]), int(index[-1]) + 1, step)
+            return block[chosen] if axis == 0 else block[:, chosen]
+        picked = np.take(block, np.maximum(index, 0), axis=axis)
+        if index.min() < 0:  # Clip's samples beyond the edge
+            picked *= (index >= 0)[:, None] if axis == 0 else index >= 0
+        return picked
+
     def work(first, end):
         rows = out[first:end]
         for k, (index, weight) in enumerate(taps):
             if axis == 0:
-                index, weight = index[first:end, None], weight[first:end, None]
-                picked = np.take(values, np.maximum(index[:, 0], 0), axis=0)
+                index, weight = index[first:end], weight[first:end, None]
+                picked = pick(values, index, 0)
             else:
-                picked = np.take(values[first:end], np.maximum(index, 0), axis=1)
-            if index.min() < 0:  # Clip's samples beyond the edge
-                picked *= index >= 0
+                picked = pick(values[first:end], index, 1)
             if k == 0:
                 np.multiply(weight, picked, out=rows)
             else:
