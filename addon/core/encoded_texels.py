@@ -184,7 +184,7 @@ def _finished(item, kind, wrap):
 
 #: Texels per strip, and the rows read beyond it on each side: the Cubic read's reach,
 #: and one more for the moments' stencils.
-STRIP_TEXELS = 1 << 17
+STRIP_TEXELS = 1 << 18
 HALO = reconstruction.REACH["cubic"] + 1
 
 
