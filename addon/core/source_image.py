@@ -235,9 +235,10 @@ class SourceImage:
             rows = rows.reshape(y1 - y0, self.width, self.source_channels)
             if self._select is not None:
                 rows = rows[:, :, self._select]
-            if native:
-                rows = np.stack([self._table[k][rows[:, :, k]] for k in range(self.channels)],
-                                axis=-1)
+            if native:  # each channel's codes looked up (``take``: faster than indexing)
+                codes, rows = rows, np.empty(rows.shape[:2] + (self.channels,), dtype=np.float32)
+                for k in range(self.channels):
+                    rows[:, :, k] = self._table[k].take(codes[:, :, k])
             elif self._conversion is not None:
                 rows = self._convert(rows)
             if self.channels == 4 and self.alpha == "straight":
