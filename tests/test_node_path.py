@@ -241,15 +241,19 @@ def test_node_atlas_bakes_once_into_the_cache(tmp_path):
     assert size < 12 * raw  # half-float levels, 3x the texels, zip-compressed
 
 
+@pytest.mark.parametrize("row_by_row", [False, True])
 @pytest.mark.parametrize("channels, size, wrap, blend", [
     (3, (45, 31), "repeat", "linear"), (4, (20, 33), "mirror", "cubic"),
     (1, (17, 9), "clip", None), (2, (1, 1), "extend", "linear")])
-def test_the_streamed_atlas_is_the_atlas_of_the_levels_in_memory(tmp_path, channels, size, wrap,
-                                                                  blend):
-    """bake_atlas writes level by level and channel by channel into its file; the atlas is
-    bit for bit build_atlas of bake_levels of the whole texture (its node texels), with
-    the clamped count and the content hash of the whole array."""
+def test_the_streamed_atlas_is_the_atlas_of_the_levels_in_memory(tmp_path, monkeypatch, channels,
+                                                                  size, wrap, blend, row_by_row):
+    """bake_atlas writes level by level and channel by channel into its file (assembled in
+    memory when small, or written row by row where it belongs, as a large one is); the
+    atlas is bit for bit build_atlas of bake_levels of the whole texture (its node
+    texels), with the clamped count and the content hash of the whole array."""
     from ewa_texture_filter.core import encoded_texels, source_image
+    if row_by_row:
+        monkeypatch.setattr(exr, "_ASSEMBLED_BYTES", 0)
     codes = np.random.default_rng(channels).integers(0, 256, size + (channels,), dtype=np.uint8)
     codes[0, 0, :] = 255
     path = source_image.save_pixels(str(tmp_path / "t.png"), codes)
