@@ -197,9 +197,8 @@ def _shift(block, kind, wrap):
     height, width, channels = block.shape
     colours = 3 if channels >= 3 else channels
     alpha = np.ascontiguousarray(block[:, :, 3]) if channels == 4 else None
-    inside = "extend"  # along the rows, the strip's halo holds the wrapped texels
     # The moments are needed on the strip's rows and one more each side (the spread's
-    # stencil); their blends along y read the halo's rows beyond those.
+    # stencil); their blends along y read the halo's rows (the wrapped texels) beyond.
     skip = HALO - 1
     span = height - 2 * skip
     weight = np.float32(1.0 / len(OFFSETS))  # per axis
@@ -282,17 +281,14 @@ def _spread(mx, my, sxx, syy, mxy, wrap):
     moments ``sxx``, ``syy`` and cross moment ``mxy`` about each texel: the central
     differences of a point mass's derivatives; on the rows but the first and last (the
     stencil reads the rows beside them)."""
-    padded = {}
+    rows, width = mx.shape[0] - 2, mx.shape[1]
 
-    def at(values, dy, dx):  # values[j + dy, i + dx] moved onto texel (j, i)
-        key = id(values)
-        if key not in padded:
-            padded[key] = _padded(values, 1, wrap, 1)
-        return padded[key][1 + dy:values.shape[0] - 1 + dy, 1 + dx:1 + dx + values.shape[1]]
+    def at(padded, dy, dx):  # values[j + dy, i + dx] moved onto texel (j, i)
+        return padded[1 + dy:1 + dy + rows, 1 + dx:1 + dx + width]
 
-    inner = slice(1, -1)
+    mx, my, sxx, syy, mxy = (_padded(values, 1, wrap, 1) for values in (mx, my, sxx, syy, mxy))
     out = 0.5 * (at(mx, 0, -1) - at(mx, 0, 1)) + 0.5 * (at(my, -1, 0) - at(my, 1, 0))
-    out += 0.5 * (at(sxx, 0, -1) + at(sxx, 0, 1)) - sxx[inner]
-    out += 0.5 * (at(syy, -1, 0) + at(syy, 1, 0)) - syy[inner]
+    out += 0.5 * (at(sxx, 0, -1) + at(sxx, 0, 1)) - at(sxx, 0, 0)
+    out += 0.5 * (at(syy, -1, 0) + at(syy, 1, 0)) - at(syy, 0, 0)
     out += 0.25 * (at(mxy, -1, -1) + at(mxy, 1, 1) - at(mxy, -1, 1) - at(mxy, 1, -1))
     return out
