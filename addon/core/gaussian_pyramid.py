@@ -117,17 +117,32 @@ def _extended(values, first, end, reach, axis, wrap):
 
 def _taps_into(out, extended, taps, axis):
     """``out`` = the sum over taps of weight x ``extended`` shifted by the tap's offset
-    along ``axis``, added in tap order from 0 (each weight in the values' precision)."""
+    along ``axis``, added in tap order from 0 (each weight in the values' precision).
+    Along x the rows are taken as one run of values (the sums that straddle two rows
+    are dropped): a whole contiguous array is several times faster to multiply than
+    the same values as a slice of every row."""
     offsets, weights = taps
     reach = int(np.abs(offsets).max())
-    size = out.shape[axis]
     kind = extended.dtype.type
+    if axis == 1:
+        extended = np.ascontiguousarray(extended)
+        rows, padded = extended.shape
+        values = extended.reshape(-1)
+        size = values.size - 2 * reach
+        total = np.zeros(rows * padded, dtype=out.dtype)
+        product = np.empty(size, dtype=out.dtype)
+        for offset, weight in zip(offsets, weights):
+            start = reach + int(offset)
+            np.multiply(values[start:start + size], kind(weight), out=product)
+            total[:size] += product
+        out[...] = total.reshape(rows, padded)[:, :out.shape[1]]
+        return out
+    size = out.shape[0]
     product = np.empty_like(out)
     out[...] = 0.0
     for offset, weight in zip(offsets, weights):
         start = reach + int(offset)
-        shifted = extended[start:start + size] if axis == 0 else extended[:, start:start + size]
-        np.multiply(shifted, kind(weight), out=product)
+        np.multiply(extended[start:start + size], kind(weight), out=product)
         out += product
     return out
 
@@ -146,41 +161,70 @@ def _convolve(values, taps, axis, wrap):
     return out
 
 
-def _prefiltered_blocks(samples, wrap):
-    """The B-spline coefficients of a 2-D ``samples`` (the prefilter along x, then y) as
-    (first row, rows) blocks, top first: the rows along x are computed with the rows
-    around each block, so that no whole-level intermediate is held."""
+def _prefiltered_blocks(samples, wrap, finish):
+    """``finish(block)`` of each (first row, rows) block of the B-spline coefficients of a
+    2-D ``samples`` (the prefilter along x, then y), top first, computed on the pool's
+    threads a few blocks ahead: the rows along x are computed with the rows around each
+    block, so that no whole-level intermediate is held."""
     taps = _prefilter_taps()
     reach = int(np.abs(taps[0]).max())
     height, width = samples.shape
 
-    def work(first, end):
+    def work(block):
+        first, end = block
         rows = _extended(samples, first, end, reach, 0, wrap)
         along_x = _taps_into(np.empty_like(rows), _extended(rows, 0, rows.shape[0], reach, 1,
                                                             wrap), taps, 1)
-        return first, _taps_into(np.empty((end - first, width), dtype=samples.dtype),
-                                 along_x, taps, 0)
+        return finish((first, _taps_into(np.empty((end - first, width), dtype=samples.dtype),
+                                         along_x, taps, 0)))
 
-    blocks = _row_blocks(height, width + 2 * reach, 2 * reach)
-    for start in range(0, len(blocks), 8):  # a few blocks in flight at a time
-        yield from _in_blocks(work, blocks[start:start + 8])
+    yield from threads.in_order(work, _row_blocks(height, width + 2 * reach, 2 * reach))
 
 
 def _resample(values, new_size, axis, wrap):
     """Sample ``values`` at the centres of ``new_size`` equal cells of the same extent
-    (linear interpolation; pairs are averaged when the size halves exactly)."""
+    (linear interpolation, float64; pairs are averaged when the size halves exactly):
+    block by block of rows, on the pool's threads."""
     size = values.shape[axis]
     if new_size == size:
         return values
     centres = (np.arange(new_size) + 0.5) * (size / new_size) - 0.5
     base = np.floor(centres).astype(np.int64)
     frac = centres - base
-    shape = [1] * values.ndim
+    taps = [(wrap_index(base + k, size, wrap), weight) for k, weight in enumerate((1.0 - frac,
+                                                                                   frac))]
+    shape = list(values.shape)
     shape[axis] = new_size
-    frac = frac.reshape(shape)
-    lo, hi = (wrap_index(base + k, size, wrap) for k in (0, 1))
-    pick = lambda i: np.take(values, np.maximum(i, 0), axis=axis) * (i >= 0).reshape(shape)
-    return (1.0 - frac) * pick(lo) + frac * pick(hi)
+    out = np.empty(shape, dtype=np.float64)
+
+    def pick(block, index, axis):
+        """``block`` at ``index`` along ``axis``: a strided view when the indices step
+        evenly (a size halved exactly: every other sample), a gathered copy otherwise."""
+        step = int(index[1] - index[0]) if index.size > 1 else 1
+        if index.min() >= 0 and step > 0 and np.array_equal(
+                index, index[0] + step * np.arange(index.size)):
+            chosen = slice(int(index[0]), int(index[-1]) + 1, step)
+            return block[chosen] if axis == 0 else block[:, chosen]
+        picked = np.take(block, np.maximum(index, 0), axis=axis)
+        if index.min() < 0:  # Clip's samples beyond the edge
+            picked *= (index >= 0)[:, None] if axis == 0 else index >= 0
+        return picked
+
+    def work(first, end):
+        rows = out[first:end]
+        for k, (index, weight) in enumerate(taps):
+            if axis == 0:
+                index, weight = index[first:end], weight[first:end, None]
+                picked = pick(values, index, 0)
+            else:
+                picked = pick(values[first:end], index, 1)
+            if k == 0:
+                np.multiply(weight, picked, out=rows)
+            else:
+                rows += np.multiply(weight, picked)
+
+    _in_blocks(work, _row_blocks(shape[0], shape[1]))
+    return out
 
 
 def _resample_variance(size, new_size):
@@ -191,15 +235,18 @@ def _resample_variance(size, new_size):
     return float(np.mean(frac * (1.0 - frac)))
 
 
-def channel_levels(samples, wrap, report=None):
-    """Yield (level, (first row, B-spline coefficients) blocks) of one channel's levels
-    (a 2-D float32 ``samples``: level 0's texels, which level 0 holds itself), finest
-    first; each level's blocks must be taken before the next level is asked for. Only
-    the samples of the level in hand are held whole (and, while a level is made, the
-    next one's)."""
+def channel_levels(samples, wrap, report=None, finish=None):
+    """Yield (level, blocks) of one channel's levels (a 2-D float32 ``samples``: level
+    0's texels, which level 0 holds itself), finest first: the blocks are
+    ``finish(level, (first row, B-spline coefficients))`` (default: the block itself),
+    made on the pool's threads a few blocks ahead of the one taken; each level's blocks
+    must be taken before the next level is asked for. Only the samples of the level in
+    hand are held whole (and, while a level is made, the next one's)."""
+    finish = finish or (lambda level, block: block)
     height, width = samples.shape
     sizes = level_sizes(width, height)
-    yield 0, ((first, samples[first:end]) for first, end in _row_blocks(height, width))
+    yield 0, threads.in_order(lambda block: finish(0, (block[0], samples[block[0]:block[1]])),
+                              _row_blocks(height, width))
     have = 0.0  # Gaussian variance the samples carry, level-0 texels^2
     for level, (w, h) in enumerate(sizes[1:], start=1):
         # Blur on the previous grid, leaving room for what resampling adds.
@@ -211,7 +258,8 @@ def channel_levels(samples, wrap, report=None):
                 samples = _convolve(samples, _gaussian_taps(need), axis, wrap)
             samples = _resample(samples, new, axis, wrap)
         have = level_variance(level)
-        yield level, _prefiltered_blocks(samples, wrap)
+        yield level, _prefiltered_blocks(samples, wrap, lambda block, level=level:
+                                         finish(level, block))
         if report:
             report(level, len(sizes))
 

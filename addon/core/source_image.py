@@ -52,7 +52,10 @@ def finite_texels(rows):
     no filtered pixel exceeds what Blender's read shows (docs/addon.md, "Non-finite
     texels"). Changes ``rows`` in place.
     """
-    bad = ~np.isfinite(rows).all(axis=2)
+    finite = np.isfinite(rows)
+    if finite.all():  # the common case: one reduction over the whole strip, not per texel
+        return rows, 0
+    bad = ~finite.all(axis=2)
     count = int(np.count_nonzero(bad))
     if count:
         rows[bad] = 0.0
@@ -215,9 +218,11 @@ class SourceImage:
                 return None
         return np.ascontiguousarray(table.T)
 
-    def strips(self):
-        """Yield (first row, float32 rows x W x C) over the whole image, top first."""
-        spec, step = self._spec, strip_rows(self.width, max(self.channels, self.source_channels))
+    def strips(self, rows=None):
+        """Yield (first row, float32 rows x W x C) over the whole image, top first, ``rows``
+        rows at a time (default: ``box_pyramid.strip_rows``)."""
+        spec = self._spec
+        step = rows or strip_rows(self.width, max(self.channels, self.source_channels))
         native = self._table is not None
         for y0 in range(0, self.height, step):
             y1 = min(y0 + step, self.height)
@@ -230,9 +235,10 @@ class SourceImage:
             rows = rows.reshape(y1 - y0, self.width, self.source_channels)
             if self._select is not None:
                 rows = rows[:, :, self._select]
-            if native:
-                rows = np.stack([self._table[k][rows[:, :, k]] for k in range(self.channels)],
-                                axis=-1)
+            if native:  # each channel's codes looked up (``take``: faster than indexing)
+                codes, rows = rows, np.empty(rows.shape[:2] + (self.channels,), dtype=np.float32)
+                for k in range(self.channels):
+                    rows[:, :, k] = self._table[k].take(codes[:, :, k])
             elif self._conversion is not None:
                 rows = self._convert(rows)
             if self.channels == 4 and self.alpha == "straight":
