@@ -143,7 +143,9 @@ def measure_case(kind, size, res, repeats, folder, bpy52=None):
                    "render_path": os.path.join(folder, f"{kind}-{size}-{label}.exr")}
             runs.append(run_job(job, folder))
         first = dict(runs[0])
-        first["bake_seconds"] = float(np.median([run["bake_seconds"] for run in runs]))
+        for field in ("bake_seconds", "bake_scene_seconds"):
+            if field in first:
+                first[field] = float(np.median([run[field] for run in runs]))
         first["bake_runs"] = [run["bake_seconds"] for run in runs]
         arms[label] = first
     progress(f"{kind} {size}²: Blender's node")
@@ -152,7 +154,8 @@ def measure_case(kind, size, res, repeats, folder, bpy52=None):
                             "render_path": os.path.join(folder, f"{kind}-{size}-node.exr")},
                            folder)
     if bpy52:
-        for label, arm in (("default 5.2", "converted"), ("node 5.2", "unconverted")):
+        for label, arm in (("maketx 5.2", "maketx"), ("default 5.2", "converted"),
+                           ("node 5.2", "unconverted")):
             progress(f"{kind} {size}²: {label}")
             arms[label] = run_job({"arm": arm, "source": source, "res": res,
                                    "folder": os.path.join(folder, f"{kind}-{size}-{label}"),
@@ -206,9 +209,12 @@ def report(results, args, seconds):
         "*Files*: what the bake writes (the node path's atlas and level table; the OSL "
         "path's mip atlas); maketx: OpenImageIO's `make_texture` of the same file (tiled, "
         "mip-mapped, sRGB files to scene linear), its .tx's size beside its time. Bake "
-        "time: the public API's `bake_scene` in Blender (convert first, not counted), "
-        f"median of {args.repeats} for the default preset and maketx; peak: the process's "
-        "peak resident memory while it baked (GB, and above what it held before). "
+        "time: the texture's bake (the cache's, within the public API's `bake_scene` in "
+        "Blender; convert first, not counted), median of "
+        f"{args.repeats} for the default preset and maketx, and beside it all of "
+        "`bake_scene` (what an artist waits for: also the node graphs and the camera's "
+        "rays); peak: the process's peak resident memory while it baked (GB, and above "
+        "what it held before). "
         f"*Render*: one {args.res}² 1-spp render of test 2's grazing plane (its UVs "
         "tiled 8 times) with the texture on an emission shader, "
         "Cycles' peak device memory above the same scene untextured "
@@ -222,7 +228,7 @@ def report(results, args, seconds):
         maketx = arms["maketx"]
         rows.append([case["kind"], f"{case['size']}²", _mb(texels), "maketx",
                      _mb(maketx["bytes"]), f"{maketx['bytes'] / texels:.2f}",
-                     f"{maketx['bake_seconds']:.2f}", "1.00",
+                     f"{maketx['bake_seconds']:.2f}", "1.00", "",
                      f"{maketx['bake_peak_rss_mb'] / 1e3:.2f} (+{maketx['bake_peak_mb'] / 1e3:.2f})"])
         for label, _ in PRESETS:
             arm = arms[label]
@@ -230,9 +236,10 @@ def report(results, args, seconds):
                          f"{label} ({arm['path']})", _mb(arm["bytes"]),
                          f"{arm['bytes'] / texels:.2f}", f"{arm['bake_seconds']:.2f}",
                          f"{arm['bake_seconds'] / maketx['bake_seconds']:.2f}",
+                         f"{arm['bake_scene_seconds']:.2f}",
                          f"{arm['bake_peak_rss_mb'] / 1e3:.2f} (+{arm['bake_peak_mb'] / 1e3:.2f})"])
     lines += [table(["source", "size", "Cycles' texels MB", "bake", "files MB", "× texels",
-                     "bake s", "× maketx", "peak GB"], rows), ""]
+                     "bake s", "× maketx", "bake_scene s", "peak GB"], rows), ""]
     rows = []
     process_base = results["untextured"]["render_process_mb"]
     for case in results["cases"]:
@@ -260,18 +267,20 @@ def _bpy52_table(results):
     rows = []
     for case in results["cases"]:
         arms = case["arms"]
-        node, ewa = arms["node 5.2"], arms["default 5.2"]
+        node, ewa, maketx = arms["node 5.2"], arms["default 5.2"], arms["maketx 5.2"]
         device = [arm["device_mb"] - base["device_mb"] for arm in (node, ewa)]
         process = [arm["render_process_mb"] - base["render_process_mb"] for arm in (node, ewa)]
         rows.append([case["kind"], f"{case['size']}²", _mb(ewa["bytes"]),
                      f"{ewa['bytes'] / arms['cycles_texel_bytes']:.2f}",
-                     f"{ewa['bake_seconds']:.2f}", f"{device[0]:.1f}", f"{device[1]:.1f}",
+                     f"{ewa['bake_seconds']:.2f}",
+                     f"{ewa['bake_seconds'] / maketx['bake_seconds']:.2f}",
+                     f"{device[0]:.1f}", f"{device[1]:.1f}",
                      _ratio(device[1], device[0]), f"{process[0]:.0f}", f"{process[1]:.0f}",
                      _ratio(process[1], process[0])])
     return (f"bpy {base['bpy']}, texture cache {'on' if base['texture_cache'] else 'off'} "
             "(as 5.2 leaves it), auto-generated mipmaps off: the default preset bakes the "
             "tiled form there, whose tiles the cache streams\n\n" +
-            table(["source", "size", "files MB", "× texels", "bake s",
+            table(["source", "size", "files MB", "× texels", "bake s", "× maketx (5.2's)",
                    "device MB, Blender's node", "default", "× node",
                    "process MB, Blender's node", "default", "× node"], rows))
 

@@ -8,8 +8,8 @@ texture cache reads), ``untextured`` (the plane's emission a constant), ``unconv
 (Blender's Image Texture node, Linear), ``converted`` (the same scene converted with the
 job's preset through the public API, baked, then rendered). Every arm but ``maketx``
 renders the plane once at 1 spp; the bake and the render each report their wall time and
-the process's peak resident memory while they ran, the render also Cycles' peak device
-memory (its status line).
+the process's peak resident memory while they ran (the bake: ``bake_scene``'s time and the
+texture's bake within it), the render also Cycles' peak device memory (its status line).
 """
 
 import json
@@ -55,6 +55,21 @@ def _maketx(source, folder):
     return time.perf_counter() - start, os.path.getsize(target)
 
 
+def _timed_texture_bakes():
+    """The assets the cache's texture bakes return from now on (their ``seconds``: the
+    texture's bake alone, without what else ``bake_scene`` does: the graphs, the camera's
+    rays), recorded as they return."""
+    from ..core import cache
+    assets = []
+    for name in ("ensure_node_atlas", "ensure_node_tiles", "ensure_atlas", "ensure_tiles"):
+        def timed(*args, _bake=getattr(cache, name), **kwargs):
+            asset = _bake(*args, **kwargs)
+            assets.append(asset)
+            return asset
+        setattr(cache, name, timed)
+    return assets
+
+
 def _files(folder):
     """{name: bytes} of the files a bake left in ``folder`` (its locks aside)."""
     found = {}
@@ -85,9 +100,11 @@ def run(job):
     if arm == "converted":
         quiet = lambda *args: None
         api.convert_scene(scene, preset=job.get("preset"), report=quiet)
+        textures = _timed_texture_bakes()
         start = time.perf_counter()
         _, _, above = peak_memory(lambda: api.bake_scene(scene, report=quiet))
-        out.update(bake_seconds=time.perf_counter() - start, bake_peak_mb=above,
+        out.update(bake_scene_seconds=time.perf_counter() - start,
+                   bake_seconds=sum(asset.seconds for asset in textures), bake_peak_mb=above,
                    bake_peak_rss_mb=process_status_mb("VmHWM"),
                    path=scene.ewa_texture_filter.path, files=_files(folder))
         out["bytes"] = sum(out["files"].values())

@@ -12,12 +12,17 @@ Its *symmetry* decides which weight-map layouts can represent it exactly:
 """
 
 import enum
+import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import constants
+
+
+#: ``Kernel.second_moment_px2`` per kernel (its ``describe()``: name, size, parameters).
+_SECOND_MOMENTS = {}
 
 
 class Symmetry(enum.Enum):
@@ -68,8 +73,15 @@ class Kernel:
         """Per-axis variance of the normalised kernel, in pixels^2 (mean of both axes).
 
         The mip level's box reconstruction adds variance; docs/math.md ("Variance
-        compensation") subtracts it from the footprint using this number.
+        compensation") subtracts it from the footprint using this number. Integrated once
+        per kernel and parameters (a 801² grid: 40 ms, asked for by every probe pattern).
         """
+        key = json.dumps(self.describe(), sort_keys=True)
+        if key not in _SECOND_MOMENTS:
+            _SECOND_MOMENTS[key] = self._integrated_second_moment()
+        return _SECOND_MOMENTS[key]
+
+    def _integrated_second_moment(self):
         n = 801
         x = np.linspace(-1.0, 1.0, n)
         gx, gy = np.meshgrid(x, x, indexing="xy")
