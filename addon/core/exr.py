@@ -23,6 +23,10 @@ META_KEY = "ewa:meta"
 #: What stands between a temporary file's target and its writer's pid (``temporary_prefix``).
 TEMPORARY_MARK = ".tmp-"
 
+#: EXR channel names by channel count (Y, RGB, RGBA: what Cycles reads as grey, colour,
+#: colour and alpha).
+_CHANNEL_NAMES = {1: "Y", 3: "RGB", 4: "RGBA"}
+
 _COMPRESSION = {
     "none": OpenEXR.NO_COMPRESSION,
     "zip": OpenEXR.ZIP_COMPRESSION,
@@ -65,9 +69,9 @@ class Batch:
     def __init__(self):
         self._pending = []  # (temporary, path) in the order written
 
-    def write(self, path, pixels, meta, compression="zip", tiled=False):
+    def write(self, path, pixels, meta, compression="zip"):
         """``write``'s arguments; returns the metadata written. The file is in place once
-        the batch ends. ``tiled``: a tiled, mip-mapped file (``write_mipmapped``)."""
+        the batch ends."""
         pixels = np.ascontiguousarray(pixels)
         if pixels.dtype not in (np.float16, np.float32):
             raise ValueError(f"EXR pixels must be float16 or float32, got {pixels.dtype}")
@@ -75,7 +79,7 @@ class Batch:
             pixels = pixels[:, :, None]
         if pixels.ndim != 3 or pixels.shape[2] not in (1, 3, 4) or min(pixels.shape[:2]) < 1:
             raise ValueError(f"cannot store an array of shape {pixels.shape} as an EXR image")
-        names = {1: "Y", 3: "RGB", 4: "RGBA"}[pixels.shape[2]]
+        names = _CHANNEL_NAMES[pixels.shape[2]]
         channels = {names: pixels[:, :, 0] if names == "Y" else pixels}
         full_meta = dict(meta, format_version=constants.FORMAT_VERSION,
                          content_hash=content_hash(pixels))
@@ -84,21 +88,9 @@ class Batch:
             "type": OpenEXR.scanlineimage,
             META_KEY: json.dumps(full_meta, sort_keys=True),
         }
-        path = os.fspath(path)
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=".exr",
-                                             dir=folder)
+        handle, temporary = self._temporary(path)
         os.close(handle)
-        self._pending.append((temporary, path))
-        if tiled:
-            height, width, count = pixels.shape
-            bands = ((y, pixels[y:y + TILE].astype(np.float16)) for y in range(0, height, TILE))
-            write_mipmapped(temporary, width, height, count, bands, header[META_KEY], compression)
-        else:
-            OpenEXR.File(header, channels).write(temporary)
-        # mkstemp makes the file private (0600); baked files are shared (render farms)
-        os.chmod(temporary, 0o666 & ~_umask())
+        OpenEXR.File(header, channels).write(temporary)
         return full_meta
 
     def stream(self, path, width, height, channels, meta, tiled_compression=None):
@@ -107,6 +99,14 @@ class Batch:
         whole; ``meta`` as the one ``finish`` will write, but for a few numbers. With
         ``tiled_compression``, ``finish`` makes it a tiled, mip-mapped file of that
         compression (``write_mipmapped``)."""
+        handle, temporary = self._temporary(path)
+        return StreamedImage(handle, width, height, channels, meta, temporary,
+                             tiled_compression)
+
+    def _temporary(self, path):
+        """(open handle, name) of a new temporary file for ``path``, beside it, renamed into
+        place when the batch ends well; readable as baked files are shared (render farms:
+        mkstemp makes it private, 0600)."""
         path = os.fspath(path)
         folder = os.path.dirname(os.path.abspath(path))
         os.makedirs(folder, exist_ok=True)
@@ -114,8 +114,7 @@ class Batch:
                                              dir=folder)
         self._pending.append((temporary, path))
         os.chmod(temporary, 0o666 & ~_umask())
-        return StreamedImage(handle, width, height, channels, meta, temporary,
-                             tiled_compression)
+        return handle, temporary
 
     def __enter__(self):
         return self
@@ -202,7 +201,7 @@ class StreamedImage:
     def __init__(self, handle, width, height, channels, meta, path, tiled_compression=None):
         self._handle, self.width, self.height = handle, width, height
         self._path, self._tiled_compression = path, tiled_compression
-        self._names = {1: "Y", 3: "RGB", 4: "RGBA"}[channels]
+        self._names = _CHANNEL_NAMES[channels]
         self._order = sorted(self._names)
         self._row_bytes = 2 * width
         self._line_bytes = 8 + channels * self._row_bytes
@@ -290,15 +289,10 @@ class StreamedImage:
     def _retile(self, meta_json):
         """The written pixels as a tiled, mip-mapped file in this one's place, read back
         ``TILE`` rows at a time (so the image is never whole)."""
-        tiled = self._path + "-tiled.exr"  # a temporary's name: a cleaner's to remove
-        try:
+        with replacing(self._path, "tiled.exr") as tiled:
             write_mipmapped(tiled, self.width, self.height, len(self._order), self._bands(TILE),
                             meta_json, self._tiled_compression)
             os.chmod(tiled, 0o666 & ~_umask())
-            os.replace(tiled, self._path)
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tiled)
 
 
 def _write_all(handle, data, offset):

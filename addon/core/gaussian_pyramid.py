@@ -8,8 +8,9 @@ texels^2, stored as cubic B-spline coefficients, so that one Cubic read of the I
 Texture node *is* that Gaussian-blurred texture (the cardinal spline of its samples).
 Level ``l`` is sampled every ``2^(l // 2)`` texels: its deviation is 1 sample at odd
 levels and 0.71 at even ones (level 2 every 2 texels: measured as exact as every texel
-on test 2, for a quarter of its texels; docs/math.md section 8). ``node_filter`` blends the two levels around the variance a footprint
-needs (docs/math.md, "The node path"); ``node_atlas`` packs them into one file.
+on test 2, for a quarter of its texels; docs/math.md section 8). ``node_filter`` blends
+the two levels around the variance a footprint needs (docs/math.md, "The node path");
+``node_atlas`` packs them into one file.
 """
 
 import math
@@ -31,7 +32,7 @@ _PREFILTER_REACH = 10
 
 def level_step(level):
     """Level-0 texels per sample of ``level`` (before rounding sizes up)."""
-    return 1 if level == 0 else 2 ** (level // 2)
+    return 2 ** (level // 2)
 
 
 def level_sizes(width, height):

@@ -55,12 +55,18 @@ def atlas_layout(width, height, gutter=constants.ATLAS_GUTTER):
     return Layout(int(atlas_width), int(y + shelf_height), g, tuple(rects))
 
 
+def level_table(layout):
+    """The level table of ``layout`` (N, 4): x, y, W_l, H_l of each level, float32, what the
+    graph reads."""
+    return np.array(layout.rects, dtype=np.float32)
+
+
 def build_atlas(levels, wrap, gutter=constants.ATLAS_GUTTER, dtype=np.float32):
     """The atlas array of ``levels`` with gutters filled per ``wrap``; the level table
     (N, 4): x, y, W_l, H_l of each level (float32, what the graph reads)."""
     height, width = levels[0].shape[:2]
     layout = atlas_layout(width, height, gutter)
-    return pack_levels(levels, layout, wrap, dtype), np.array(layout.rects, dtype=np.float32)
+    return pack_levels(levels, layout, wrap, dtype), level_table(layout)
 
 
 def table_path(atlas_path):
@@ -174,7 +180,7 @@ def bake_atlas(path, out_path, wrap, colorspace=None, alpha=None, ocio_config=No
     report(0.0)
     with exr.Batch() as batch:  # both files or neither
         def write_table(layout):
-            table = np.array(layout.rects, dtype=np.float32)[None, :, :]
+            table = level_table(layout)[None, :, :]
             written = batch.write(table_path(out_path), table,
                                   with_extra({"kind": TABLE_KIND}, extra_meta), compression="none")
             return {"table_hash": written["content_hash"]}
@@ -236,7 +242,7 @@ def bake_tile_atlases(tiles, template, out_table, wrap, colorspace=None, alpha=N
                               "non_finite_texels": meta["non_finite_texels"]})
         width, height = sizes[numbers[0]]
         layout = atlas_layout(width, height)
-        table = np.array(layout.rects, dtype=np.float32)
+        table = level_table(layout)
         written = batch.write(out_table, table[None, :, :], with_extra({
             "kind": TABLE_KIND, "width": width, "height": height,
             "channels": max(tile["channels"] for tile in described), "levels": len(table),
