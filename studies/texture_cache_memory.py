@@ -11,7 +11,8 @@ spp, each render in its own bpy 5.2 process (so that its memory is its own), per
   and on with auto-generated mipmaps (the .tx files made by a first render, as a user's
   first F12 makes them; that render's seconds are printed with the files);
 - ``EWA, ...``: the same three for the scene converted with the add-on (default preset,
-  ``api.convert_scene`` + ``api.bake_scene``, then a plain render);
+  ``api.convert_scene`` + ``api.bake_scene``, then a plain render; in 5.2 the add-on
+  bakes its tiled, mip-mapped form, which ``EWA, cache on`` streams);
 - ``EWA, atlas tiled`` / ``EWA, atlas .tx``: cache on, the atlas image pointed (after the
   add-on's ``render_init``) at a tiled 64², one-level copy of the baked atlas EXR, and at
   OIIO's ``make_texture`` of it (tiled 64², mip-mapped, box, zip);
@@ -30,12 +31,12 @@ the max abs difference and NMSE (``core.metrics.nmse``) of the render against th
 scene's cache-off render at the same view and spp. A second table lists the files on disk.
 Every process's raw numbers go to ``results.json`` in the work folder.
 
-Rerun (the driver needs NumPy, OpenImageIO and scikit-image, as this project's .venv has; the
-bpy 5.2 processes need the OpenEXR module for Python 3.13, e.g. ``python3.13 -m pip install
---target DEPS build/wheels/linux-x64/py3.13/openexr-*.whl``)::
+Rerun (the driver needs NumPy, OpenImageIO and scikit-image, as this project's .venv has;
+the bpy 5.2 processes get the add-on and the OpenEXR module the extension bundles for
+Python 3.13 as ``bench memory``'s do: ``memory_command.bpy52_environment``)::
 
     .venv/bin/python studies/texture_cache_memory.py --bpy52 .venv-bpy52/bin/python \\
-        --deps DEPS [--res 128] [--size 2048] [--keep FOLDER]
+        [--res 128] [--size 2048] [--keep FOLDER]
 
 About 3 minutes on 2 cores.
 """
@@ -44,17 +45,13 @@ import argparse
 import json
 import os
 import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
-from ewa_texture_filter.bench.memory_command import make_source
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-ADDON = os.path.join(ROOT, "addon")
-sys.path.insert(0, ADDON)  # core.metrics (NumPy only), without the bpy-side package
-from core.metrics import nmse  # noqa: E402
+from ewa_texture_filter.bench.memory_command import bpy52_environment, make_source
+from ewa_texture_filter.core import exr
+from ewa_texture_filter.core.metrics import nmse
 
 SCENE = r"""
 import json, math, os, sys
@@ -230,8 +227,6 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bpy52", default=os.environ.get("EWA_BPY52_PYTHON"),
                         help="a Python with bpy 5.2 (default: $EWA_BPY52_PYTHON)")
-    parser.add_argument("--deps", default="",
-                        help="a folder with the OpenEXR module for that Python")
     parser.add_argument("--res", type=int, default=128)
     parser.add_argument("--size", type=int, default=2048)
     parser.add_argument("--keep", help="work in this folder (kept) instead of a temporary one")
@@ -248,13 +243,7 @@ def main():
 
 
 def study(args, folder):
-    packages = os.path.join(folder, "packages")
-    os.makedirs(packages, exist_ok=True)
-    for name, target in (("ewa_texture_filter", ADDON), ("osl", os.path.join(ROOT, "osl"))):
-        link = os.path.join(packages, name)  # the package, and its shader beside it
-        if not os.path.islink(link):
-            os.symlink(target, link)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (packages, args.deps) if p))
+    env = bpy52_environment(folder)
     # each family of arms in a folder of its own, with its own copy of the source (and its
     # own bake): the .tx files a cache arm finds are the ones its own family made
     blends, sources, atlases = {}, {}, {}
@@ -344,7 +333,8 @@ def study(args, folder):
     print("|---|---:|")
     print(f"| source PNG | {megabytes(os.path.getsize(sources['plain']))} |")
     table = atlas[:-len(".exr")] + "-levels.exr"
-    print(f"| EWA atlas + level table (EXR, scanline, half, uncompressed) "
+    form = exr.read_meta(atlas)["file_form"]
+    print(f"| EWA atlas + level table (the add-on's {form} form, half) "
           f"| {megabytes(os.path.getsize(atlas) + os.path.getsize(table))} |")
     for family, (seconds, files) in made_by_first.items():
         for path, size in files:

@@ -100,8 +100,10 @@ def bpy52_environment(folder):
     wheels = build.fetch_wheels(build.host_platform(), pins, os.path.join(root, "build", "wheels"))
     packages = os.path.join(folder, "bpy52-packages")
     os.makedirs(packages, exist_ok=True)
-    os.symlink(os.path.join(root, "addon"), os.path.join(packages, "ewa_texture_filter"))
-    os.symlink(os.path.join(root, "osl"), os.path.join(packages, "osl"))  # the script, beside
+    for name, target in (("ewa_texture_filter", "addon"), ("osl", "osl")):  # the script beside
+        link = os.path.join(packages, name)
+        if not os.path.lexists(link):  # a folder kept from an earlier run has them
+            os.symlink(os.path.join(root, target), link)
     for wheel in wheels:
         if f"{os.sep}py3.13{os.sep}" in wheel:
             with zipfile.ZipFile(wheel) as archive:
