@@ -126,6 +126,13 @@ def run_job(job, folder, python=None, env=None):
     return json.loads(line[len(RESULT):])
 
 
+def _job(arm, tag, folder, source="", res=0, preset=None):
+    """A ``memory_job`` of ``arm`` whose files are named by ``tag`` in ``folder``."""
+    return {"arm": arm, "preset": preset, "source": source, "res": res,
+            "folder": os.path.join(folder, tag),
+            "render_path": os.path.join(folder, f"{tag}.exr")}
+
+
 def measure_case(kind, size, res, repeats, folder, bpy52=None):
     """{arm: result} for one source: maketx and each preset's bake ``repeats`` times (their
     times' medians), each arm's render once, and Blender's node's render; with ``bpy52``
@@ -139,11 +146,9 @@ def measure_case(kind, size, res, repeats, folder, bpy52=None):
         runs = []
         for k in range(repeats if label in ("maketx", "default") else 1):
             progress(f"{kind} {size}²: {label}" + (f" ({k + 1}/{repeats})" if repeats > 1 else ""))
-            job = {"arm": "maketx" if label == "maketx" else "converted", "preset": preset,
-                   "source": source, "res": res,
-                   "folder": os.path.join(folder, f"{kind}-{size}-{label}-{k}"),
-                   "render_path": os.path.join(folder, f"{kind}-{size}-{label}.exr")}
-            runs.append(run_job(job, folder))
+            arm = "maketx" if label == "maketx" else "converted"
+            runs.append(run_job(_job(arm, f"{kind}-{size}-{label}-{k}", folder, source, res,
+                                     preset), folder))
         first = dict(runs[0])
         for field in ("bake_seconds", "bake_scene_seconds"):
             if field in first:
@@ -151,17 +156,13 @@ def measure_case(kind, size, res, repeats, folder, bpy52=None):
         first["bake_runs"] = [run["bake_seconds"] for run in runs]
         arms[label] = first
     progress(f"{kind} {size}²: Blender's node")
-    arms["node"] = run_job({"arm": "unconverted", "source": source, "res": res,
-                            "folder": os.path.join(folder, f"{kind}-{size}-node"),
-                            "render_path": os.path.join(folder, f"{kind}-{size}-node.exr")},
+    arms["node"] = run_job(_job("unconverted", f"{kind}-{size}-node", folder, source, res),
                            folder)
     if bpy52:
         for label, arm in (("maketx 5.2", "maketx"), ("default 5.2", "converted"),
                            ("node 5.2", "unconverted")):
             progress(f"{kind} {size}²: {label}")
-            arms[label] = run_job({"arm": arm, "source": source, "res": res,
-                                   "folder": os.path.join(folder, f"{kind}-{size}-{label}"),
-                                   "render_path": os.path.join(folder, f"{kind}-{size}-{label}.exr")},
+            arms[label] = run_job(_job(arm, f"{kind}-{size}-{label}", folder, source, res),
                                   folder, *bpy52)
     arms["source_bytes"] = os.path.getsize(source)
     arms["cycles_texel_bytes"] = cycles_texel_bytes(kind, size)
@@ -178,10 +179,8 @@ def measure(cases, res, repeats, bpy52_python=None):
             if runner is None:
                 continue
             progress(label)
-            results[label] = run_job({"arm": "untextured", "source": "", "res": res,
-                                      "folder": os.path.join(folder, label),
-                                      "render_path": os.path.join(folder, f"{label}.exr")},
-                                     folder, *runner)
+            results[label] = run_job(_job("untextured", label, folder, res=res), folder,
+                                     *runner)
         results["cases"] = [{"kind": kind, "size": size,
                              "arms": measure_case(kind, size, res, repeats, folder, bpy52)}
                             for kind, size in cases]
